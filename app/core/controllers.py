@@ -1,0 +1,133 @@
+"""Controllers: each maps the state and the reference to a commanded joint acceleration a_cmd.
+
+All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
+τ = M̂(q)·a_cmd + Ĉ(q, q̇)q̇ + Ĝ(q) = RNEA_nominal(q, q̇, a_cmd), which is the form of the paper's
+(11) and (13). With e = q − q_d, ė = q̇ − q̇_d (per joint, rad and rad/s):
+
+* :class:`ContinuousTSM` — surface (8) σ = e + b·sig(ė)^γ, reaching law (12) σ̇ = −k1σ − k2·sig(σ)^ρ,
+  torque (13) *as corrected* (NOTES.md, print error 1): the paper prints |ė|^(2−γ), but only the
+  sign-preserving sig(ė)^(2−γ) makes σ̇ = −bγ|ė|^(γ−1)·(k1σ + k2·sig(σ)^ρ) (the form of eq. 14):
+  a_cmd = q̈_d − k1σ − k2·sig(σ)^ρ − sig(ė)^(2−γ)/(bγ).
+* :class:`DiscontinuousTSM` — same surface, reaching law (10) generalised to
+  σ̇ = −k1σ − k2·sw(σ) with sw = sign (eq. 10 when k1 = 0) or the boundary layer sat(σ/Δ) of §4.1;
+  torque (11) corrected the same way. It is the ρ → 0 limit of the continuous law.
+* :class:`ConventionalSMC` — linear surface s = ė + λe, ṡ = −k1·s − k2·sat(s/Δ) (or sign):
+  a_cmd = q̈_d − λė − k1·s − k2·sw(s). Its sliding phase is exponential (no finite time).
+* :class:`ComputedTorquePD` — a_cmd = q̈_d − kd·ė − kp·e; its "σ" is recorded as ė + (kp/kd)·e.
+
+``b`` is β for the ``printed`` convention σ = e + β·sig(ė)^γ and β⁻¹ for the ``inverse`` one,
+σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; NOTES.md, print error 3).
+
+The hot loop calls :meth:`law` with plain Python floats: for 2-3 joints this is several times
+faster than NumPy on tiny arrays, and it is the only implementation of each formula.
+"""
+from __future__ import annotations
+
+from math import copysign
+from typing import Protocol, Sequence
+
+Vec = Sequence[float]
+
+
+def sig(x: float, p: float) -> float:
+    """sig(x)^p = |x|^p·sign(x), the sign-preserving power of the paper's notation."""
+    return copysign(abs(x) ** p, x)
+
+
+def sign(x: float) -> float:
+    return (x > 0.0) - (x < 0.0)
+
+
+def sat(x: float) -> float:
+    """sat(x) = x for |x| ≤ 1, else sign(x)."""
+    return x if -1.0 <= x <= 1.0 else sign(x)
+
+
+class Controller(Protocol):
+    def law(self, q: Vec, v: Vec, qd: Vec, vd: Vec, ad: Vec) -> tuple[list[float], list[float]]:
+        """(a_cmd in rad/s², σ) per joint for state (q, q̇) and reference (q_d, q̇_d, q̈_d)."""
+        ...
+
+
+class ContinuousTSM:
+    """Continuous terminal sliding mode control, eqs. (8), (12), (13) (corrected)."""
+
+    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, rho: float):
+        self.b, self.gamma, self.k1, self.k2, self.rho = tuple(b), gamma, tuple(k1), tuple(k2), rho
+        self.c = tuple(1.0 / (bi * gamma) for bi in b)  # β⁻¹γ⁻¹ of (13) for the printed convention
+
+    def law(self, q, v, qd, vd, ad):
+        g, g2, rho = self.gamma, 2.0 - self.gamma, self.rho
+        acc, sigma = [], []
+        for qi, vi, qdi, vdi, adi, bi, ci, k1i, k2i in zip(q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2):
+            e, ed = qi - qdi, vi - vdi
+            m = abs(ed)
+            s = e + bi * copysign(m**g, ed)  # (8)
+            acc.append(adi - k1i * s - k2i * copysign(abs(s) ** rho, s) - ci * copysign(m**g2, ed))  # (13)
+            sigma.append(s)
+        return acc, sigma
+
+
+class DiscontinuousTSM:
+    """Discontinuous TSM, eqs. (8), (10), (11) (corrected), switching by sign or sat(σ/Δ)."""
+
+    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, switching: str, boundary: float):
+        self.b, self.gamma, self.k1, self.k2 = tuple(b), gamma, tuple(k1), tuple(k2)
+        self.c = tuple(1.0 / (bi * gamma) for bi in b)
+        self.inv_boundary = 1.0 / boundary
+        self.switch = sign if switching == "sign" else None
+
+    def law(self, q, v, qd, vd, ad):
+        g, g2, inv = self.gamma, 2.0 - self.gamma, self.inv_boundary
+        acc, sigma = [], []
+        for qi, vi, qdi, vdi, adi, bi, ci, k1i, k2i in zip(q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2):
+            e, ed = qi - qdi, vi - vdi
+            m = abs(ed)
+            s = e + bi * copysign(m**g, ed)  # (8)
+            w = sign(s) if self.switch else sat(s * inv)
+            acc.append(adi - k1i * s - k2i * w - ci * copysign(m**g2, ed))  # (11)
+            sigma.append(s)
+        return acc, sigma
+
+
+class ConventionalSMC:
+    """Conventional SMC: s = ė + λe, ṡ = −k1·s − k2·sw(s) (sw = sat(s/Δ) or sign)."""
+
+    def __init__(self, lam: Vec, k1: Vec, k2: Vec, switching: str, boundary: float):
+        self.lam, self.k1, self.k2 = tuple(lam), tuple(k1), tuple(k2)
+        self.inv_boundary = 1.0 / boundary
+        self.switch = sign if switching == "sign" else None
+
+    def law(self, q, v, qd, vd, ad):
+        inv = self.inv_boundary
+        acc, sigma = [], []
+        for qi, vi, qdi, vdi, adi, li, k1i, k2i in zip(q, v, qd, vd, ad, self.lam, self.k1, self.k2):
+            e, ed = qi - qdi, vi - vdi
+            s = ed + li * e
+            w = sign(s) if self.switch else sat(s * inv)
+            acc.append(adi - li * ed - k1i * s - k2i * w)
+            sigma.append(s)
+        return acc, sigma
+
+
+class ComputedTorquePD:
+    """Computed-torque PD: a_cmd = q̈_d − kd·ė − kp·e (linear, exponential error decay)."""
+
+    def __init__(self, kp: Vec, kd: Vec):
+        self.kp, self.kd = tuple(kp), tuple(kd)
+
+    def law(self, q, v, qd, vd, ad):
+        acc, sigma = [], []
+        for qi, vi, qdi, vdi, adi, kpi, kdi in zip(q, v, qd, vd, ad, self.kp, self.kd):
+            e, ed = qi - qdi, vi - vdi
+            acc.append(adi - kdi * ed - kpi * e)
+            sigma.append(ed + (kpi / kdi) * e)
+        return acc, sigma
+
+
+CONTROLLERS: dict[str, str] = {
+    "tsm": "continuous TSM (eq. 12-13)",
+    "tsm_discontinuous": "discontinuous TSM (eq. 10-11)",
+    "smc": "conventional SMC (linear surface)",
+    "ctc": "computed torque PD",
+}

@@ -1,0 +1,164 @@
+"""Arm dynamics M(q)q̈ + C(q,q̇)q̇ + G(q) = τ (paper eq. 7) evaluated by Pinocchio.
+
+:func:`load_arm` builds, from a robot's URDF and its ``robot.json``:
+
+* ``arm.nominal``: the model the controller believes (nominal masses, paper Table III);
+* ``arm.plant(uncertainty=u)``: the "true" arm the simulation integrates, with the paper's
+  bounded uncertainty scaled by ``u >= 0`` (``u = 1`` is the paper, ``u = 0`` the true
+  parameters without the load):
+
+  - ``planar_load`` (eq. 17): link 2 carries a load, its mass becomes
+    m2 + Δm2(q) with Δm2 = u·0.5·max(0, sin q2) kg, its centre of mass moves out by
+    Δl2 = u·0.25 m and it gains ΔI2 = u·0.5 kg·m² about its centre of mass (isotropic; only
+    the component about the joint axis acts in the plane). Δm2 depends on q2, so the plant
+    re-reads its parameters at every state it is evaluated at ("parameters frozen at the
+    current state"; the ∂m/∂q terms of a true variable-mass system are not modelled).
+    sin q2 < 0 would make the load negative; it is clamped at 0 so that (17)'s 0 ≤ Δm2 holds.
+  - ``diagonal_inertia`` (eq. 19): M(q) + u·diag(add), i.e. extra armature.
+
+Units: rad, rad/s, rad/s², N·m, kg·m². Each :class:`ArmDynamics` owns its Pinocchio ``Data``:
+one per thread; :func:`load_arm` returns fresh objects on every call.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .robots import RobotSpec, robot_spec
+
+
+@lru_cache(maxsize=None)
+def _urdf_model(name: str) -> pin.Model:
+    spec = robot_spec(name)
+    model = pin.buildModelFromUrdf(str(spec.urdf))
+    names = tuple(model.names[i] for i in range(1, model.njoints))
+    if names != spec.joints:
+        raise RuntimeError(f"{spec.urdf}: joints {names} differ from robot.json {spec.joints}")
+    return model
+
+
+def _joint_of_link(model: pin.Model, link: str) -> int:
+    return model.frames[model.getFrameId(link)].parentJoint
+
+
+class ArmDynamics:
+    """Rigid-body terms of one arm model (Pinocchio ``Model`` + its own ``Data``).
+
+    ``state_hook(q)``, if given, updates state-dependent parameters before each evaluation
+    (the plant of eq. 17). All methods take and return NumPy arrays of length ``dof``.
+    """
+
+    def __init__(self, model: pin.Model, state_hook: Callable[[np.ndarray], None] | None = None):
+        self.model = model
+        self.data = model.createData()
+        self.state_hook = state_hook
+
+    @property
+    def dof(self) -> int:
+        return self.model.nv
+
+    def _at(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if self.state_hook is not None:
+            self.state_hook(q)
+        return q
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q), kg·m², including the armature (rotor inertia) on the diagonal (CRBA)."""
+        q = self._at(q)
+        M = pin.crba(self.model, self.data, q).copy()
+        return np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+
+    def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, q̇), the Christoffel-symbol Coriolis/centrifugal matrix (Ṁ − 2C is skew)."""
+        q = self._at(q)
+        return pin.computeCoriolisMatrix(self.model, self.data, q, np.asarray(v, float)).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q), N·m (gravity 9.81 m/s² along −z)."""
+        q = self._at(q)
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, q̇)q̇ + G(q), N·m."""
+        q = self._at(q)
+        return pin.nonLinearEffects(self.model, self.data, q, np.asarray(v, float)).copy()
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """τ = M(q)a + C(q, q̇)q̇ + G(q) (RNEA), N·m."""
+        q = self._at(q)
+        return pin.rnea(self.model, self.data, q, np.asarray(v, float), np.asarray(a, float))
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ = M(q)⁻¹(τ − C(q, q̇)q̇ − G(q)) (ABA), rad/s²."""
+        q = self._at(q)
+        return pin.aba(self.model, self.data, q, np.asarray(v, float), np.asarray(tau, float))
+
+
+def _planar_load(model: pin.Model, spec: RobotSpec, u: float) -> Callable[[np.ndarray], None]:
+    """Apply eq. (17) scaled by ``u`` to ``model``; return the hook that sets Δm2(q)."""
+    unc = spec.uncertainty
+    jid = _joint_of_link(model, unc["link"])
+    base = model.inertias[jid]
+    lever = np.array(base.lever)
+    length = float(np.linalg.norm(lever))
+    m_true = float(base.mass)
+    new_lever = lever * (length + u * float(unc["dl"])) / length
+    model.inertias[jid] = pin.Inertia(m_true, new_lever, np.array(base.inertia) + u * float(unc["dI"]) * np.eye(3))
+    inertia = model.inertias[jid]  # a reference into the model: set its mass in place
+    amplitude = u * float(unc["dm_amplitude"])
+    index = int(unc["sin_joint"])
+    sin = math.sin
+
+    def hook(q: np.ndarray) -> None:
+        inertia.mass = m_true + amplitude * max(0.0, sin(q[index]))
+
+    hook(np.zeros(model.nq))
+    return hook
+
+
+@dataclass
+class Arm:
+    """A robot: its spec, the controller's nominal model and a factory for the plant."""
+
+    spec: RobotSpec
+    nominal: ArmDynamics
+
+    @property
+    def dof(self) -> int:
+        return self.spec.dof
+
+    def plant(self, uncertainty: float = 1.0) -> ArmDynamics:
+        """The true arm with the paper's uncertainty scaled by ``uncertainty`` (≥ 0)."""
+        u = float(uncertainty)
+        if not (u >= 0.0 and math.isfinite(u)):
+            raise ValueError(f"uncertainty: must be a finite number >= 0, got {uncertainty!r}")
+        model = _urdf_model(self.spec.name).copy()
+        model.armature = np.array(self.spec.armature)
+        kind = self.spec.uncertainty["kind"]
+        if kind == "planar_load":
+            return ArmDynamics(model, _planar_load(model, self.spec, u))
+        if kind == "diagonal_inertia":
+            model.armature = model.armature + u * np.array(self.spec.uncertainty["add"], dtype=float)
+            return ArmDynamics(model)
+        raise RuntimeError(f"{self.spec.name}: unknown uncertainty kind {kind!r}")
+
+
+def nominal_model(spec: RobotSpec) -> pin.Model:
+    """The URDF model with the nominal masses of ``robot.json`` and the armature."""
+    model = _urdf_model(spec.name).copy()
+    model.armature = np.array(spec.armature)
+    for link, mass in spec.nominal_mass.items():
+        model.inertias[_joint_of_link(model, link)].mass = mass
+    return model
+
+
+def load_arm(name: str) -> Arm:
+    """Fresh :class:`Arm` for one of the known robots (``ValueError`` for an unknown name)."""
+    spec = robot_spec(name)
+    return Arm(spec=spec, nominal=ArmDynamics(nominal_model(spec)))

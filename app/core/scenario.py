@@ -1,0 +1,199 @@
+"""A simulation scenario: robot, controller, gains, uncertainty, noise and numerics.
+
+:class:`Scenario` is a frozen dataclass; change it with ``dataclasses.replace`` (which
+re-validates). Per-joint fields accept a scalar (used for every joint) or a sequence of
+length ``dof``; ``None`` takes the robot's default. Every rule below raises ``ValueError``
+whose message starts with the field's name and states the allowed range.
+
+Units: β per the surface convention (σ = e + β·sig(ė)^γ for ``printed``, e + β⁻¹·sig(ė)^γ for
+``inverse``), k1 in 1/s, k2 in rad^(1−ρ)/s, λ in 1/s, kp in 1/s², kd in 1/s, boundary Δ in the
+units of σ, noise power P in N²·m²·s, times in s, ``control`` in Hz.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from .controllers import CONTROLLERS
+from .robots import check_robot_name, robot_spec
+
+SURFACES = ("printed", "inverse")
+SWITCHINGS = ("sat", "sign")
+PLANTS = ("true", "nominal")
+MAX_STEPS = 2_000_000
+MAX_DURATION = 600.0
+
+Vector = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    robot: str = "planar_rr"
+    controller: str = "tsm"
+    beta: Vector | float | None = None  # default: the paper's β
+    gamma: float | None = None  # default: the paper's 11/9; 1 < γ < 2
+    k1: Vector | float | None = None  # default: the paper's k1
+    k2: Vector | float | None = None  # default: the paper's k2
+    rho: float | None = None  # default: the paper's 2/5; 0 < ρ < 1
+    surface: str = "printed"
+    switching: str = "sat"  # discontinuous TSM and SMC: sat(σ/Δ) or sign(σ)
+    boundary: float = 0.05  # Δ of sat(σ/Δ)
+    lam: Vector | float | None = 5.0  # SMC surface slope λ
+    kp: Vector | float | None = 100.0  # computed torque
+    kd: Vector | float | None = 20.0
+    uncertainty: float = 1.0  # u: 0 = true parameters, 1 = the paper's bounds (17)/(19)
+    plant: str = "true"  # "true": true parameters + uncertainty; "nominal": no model mismatch
+    noise_power: float = 0.1  # P; 0 = off
+    noise_sample_time: float = 0.1  # Ts
+    seed: int = 0
+    duration: float = 10.0
+    dt: float = 1e-3  # RK4 step
+    control: str | float = "continuous"  # or a sample rate in Hz (zero-order hold)
+    q0: Vector | None = None  # default: the paper's initial state
+    v0: Vector | None = None
+    band: float = 0.01  # convergence band of t_sigma and t_e
+
+    def __post_init__(self) -> None:
+        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 (frozen)
+        set_("robot", check_robot_name(self.robot))
+        spec = robot_spec(self.robot)
+        n = spec.dof
+        _choice("controller", self.controller, tuple(CONTROLLERS))
+        _choice("surface", self.surface, SURFACES)
+        _choice("switching", self.switching, SWITCHINGS)
+        _choice("plant", self.plant, PLANTS)
+        paper = spec.paper
+        set_("beta", _vector("beta", paper["beta"] if self.beta is None else self.beta, n, low=0.0, strict=True))
+        set_("k1", _vector("k1", paper["k1"] if self.k1 is None else self.k1, n, low=0.0))
+        set_("k2", _vector("k2", paper["k2"] if self.k2 is None else self.k2, n, low=0.0))
+        set_("lam", _vector("lam", 5.0 if self.lam is None else self.lam, n, low=0.0))
+        set_("kp", _vector("kp", 100.0 if self.kp is None else self.kp, n, low=0.0))
+        set_("kd", _vector("kd", 20.0 if self.kd is None else self.kd, n, low=0.0, strict=True))
+        set_("gamma", _open("gamma", paper["gamma"] if self.gamma is None else self.gamma, 1.0, 2.0))
+        set_("rho", _open("rho", paper["rho"] if self.rho is None else self.rho, 0.0, 1.0))
+        set_("boundary", _positive("boundary", self.boundary))
+        set_("uncertainty", _nonneg("uncertainty", self.uncertainty))
+        set_("noise_power", _nonneg("noise_power", self.noise_power))
+        set_("noise_sample_time", _positive("noise_sample_time", self.noise_sample_time))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
+        duration = _positive("duration", self.duration)
+        if duration > MAX_DURATION:
+            raise ValueError(f"duration: must be in (0, {MAX_DURATION:g}] s, got {duration!r}")
+        set_("duration", duration)
+        dt = _positive("dt", self.dt)
+        if dt > duration or duration / dt > MAX_STEPS:
+            raise ValueError(
+                f"dt: must be in [duration/{MAX_STEPS}, duration] = [{duration / MAX_STEPS:g}, {duration:g}] s, got {dt!r}"
+            )
+        set_("dt", dt)
+        set_("control", _control(self.control, dt))
+        set_("q0", _vector("q0", spec.q0 if self.q0 is None else self.q0, n))
+        set_("v0", _vector("v0", spec.v0 if self.v0 is None else self.v0, n))
+        set_("band", _positive("band", self.band))
+
+    @property
+    def dof(self) -> int:
+        return len(self.beta)  # type: ignore[arg-type]
+
+    @property
+    def hold_steps(self) -> int:
+        """Integrator steps per controller sample (1 in continuous mode)."""
+        if self.control == "continuous":
+            return 1
+        return int(round(1.0 / (float(self.control) * self.dt)))
+
+    @property
+    def b(self) -> Vector:
+        """The surface coefficient actually used: β (printed) or 1/β (inverse)."""
+        beta: Vector = self.beta  # type: ignore[assignment]
+        return beta if self.surface == "printed" else tuple(1.0 / x for x in beta)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (tuples become lists); :meth:`from_dict` reads it back."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{unknown[0]}: not a scenario field; fields are {', '.join(sorted(known))}")
+        return cls(**data)
+
+
+def paper_scenario(robot: str) -> Scenario:
+    """The paper's case for ``robot`` (§4.1.1 or §4.2.1): its gains, u = 1 (eq. 17 or 19),
+    band-limited noise P = 0.1 with Ts = 0.1 s, 10 s, continuous TSM, printed β convention."""
+    return Scenario(robot=check_robot_name(robot), uncertainty=1.0, noise_power=0.1, noise_sample_time=0.1)
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be a number, got {value!r}") from None
+    if isinstance(value, bool) or not math.isfinite(x):
+        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+    return x
+
+
+def _open(name: str, value: Any, lo: float, hi: float) -> float:
+    x = _finite(name, value)
+    if not lo < x < hi:
+        raise ValueError(f"{name}: must be in the open interval ({lo:g}, {hi:g}), got {x!r}")
+    return x
+
+
+def _positive(name: str, value: Any) -> float:
+    x = _finite(name, value)
+    if not x > 0.0:
+        raise ValueError(f"{name}: must be > 0, got {x!r}")
+    return x
+
+
+def _nonneg(name: str, value: Any) -> float:
+    x = _finite(name, value)
+    if not x >= 0.0:
+        raise ValueError(f"{name}: must be >= 0, got {x!r}")
+    return x
+
+
+def _vector(name: str, value: Any, n: int, low: float | None = None, strict: bool = False) -> Vector:
+    items = [value] * n if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    try:
+        items = list(items)
+    except TypeError:
+        raise ValueError(f"{name}: must be a number or a sequence of {n} numbers, got {value!r}") from None
+    if len(items) != n:
+        raise ValueError(f"{name}: must have {n} entries (one per joint), got {len(items)}")
+    out = tuple(_finite(f"{name}[{i}]", x) for i, x in enumerate(items))
+    if low is not None:
+        for i, x in enumerate(out):
+            if x < low or (strict and x == low):
+                rule = f"> {low:g}" if strict else f">= {low:g}"
+                raise ValueError(f"{name}[{i}]: must be {rule}, got {x!r}")
+    return out
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name}: must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def _control(value: Any, dt: float) -> str | float:
+    if value == "continuous":
+        return "continuous"
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"control: must be 'continuous' or a sample rate in Hz, got {value!r}") from None
+    rate = _positive("control", value)
+    steps = 1.0 / (rate * dt)
+    if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6 * steps:
+        raise ValueError(
+            f"control: a sample rate must be 1/(m·dt) for a whole m >= 1 (dt = {dt:g} s, so at most {1 / dt:g} Hz), got {rate:g} Hz"
+        )
+    return rate

@@ -1,0 +1,86 @@
+"""Reproduce the paper's Tables I and II: ``python -m app.reproduce [--json PATH]``.
+
+For each robot, the paper preset (§4.1.1 / §4.2.1: u = 1, noise P = 0.1, Ts = 0.1 s, 10 s,
+continuous control, dt = 1 ms) is run with both β conventions, and again without uncertainty
+and noise (u = 0, P = 0). Our metrics are defined in :mod:`app.core.metrics`; the paper's are
+not defined (NOTES.md, print error 4), so its numbers are printed beside ours, not matched.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+
+from .core import METRIC_KEYS, paper_scenario, robot_spec, simulate
+
+CASES = (
+    ("paper (u=1, P=0.1)", dict()),
+    ("clean (u=0, P=0)", dict(uncertainty=0.0, noise_power=0.0)),
+)
+COLUMNS = ("iae", "tv", "l2", "t_sigma", "t_e")
+
+
+def run_all() -> list[dict]:
+    rows = []
+    for robot in ("planar_rr", "puma560"):
+        table = robot_spec(robot).paper_table
+        for surface in ("printed", "inverse"):
+            for label, change in CASES:
+                sc = dataclasses.replace(paper_scenario(robot), surface=surface, **change)
+                res = simulate(sc)
+                for j, m in enumerate(res.metrics):
+                    rows.append(
+                        {
+                            "robot": robot,
+                            "table": table["name"],
+                            "surface": surface,
+                            "case": label,
+                            "joint": j + 1,
+                            "status": res.status,
+                            "ours": {k: m[k] for k in METRIC_KEYS},
+                            "paper": {k: table[k][j] for k in COLUMNS},
+                        }
+                    )
+    return rows
+
+
+def _fmt(x: float) -> str:
+    return "∞" if not math.isfinite(x) else f"{x:.4g}"
+
+
+def markdown(rows: list[dict]) -> str:
+    """The rows as Markdown tables, one per robot: ours / paper in every cell."""
+    out = []
+    for robot in ("planar_rr", "puma560"):
+        sub = [r for r in rows if r["robot"] == robot]
+        out.append(f"**{sub[0]['table']}** — each cell: ours / paper\n")
+        out.append("| β convention | case | joint | IAE | TV | 2-norm | t_σ (s) | t_e (s) |")
+        out.append("|---|---|---|---|---|---|---|---|")
+        for r in sub:
+            cells = [f"{_fmt(r['ours'][k])} / {r['paper'][k]:g}" for k in COLUMNS]
+            out.append(f"| {r['surface']} | {r['case']} | {r['joint']} | " + " | ".join(cells) + " |")
+        out.append("")
+    out.append(
+        "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| (N·m); 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the commanded "
+        "torque; t_σ, t_e: first time after which |σ|, |e| ≤ 0.01 until 10 s (∞: never). "
+        "dt = 1 ms, continuous control."
+    )
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    args = parser.parse_args(argv)
+    rows = run_all()
+    print(markdown(rows))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1, default=lambda x: None)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""Scenario presets and every ValueError path, each naming its field and range."""
+import dataclasses
+from fractions import Fraction
+
+import pytest
+
+from app.core import Scenario, paper_scenario
+
+
+def test_paper_presets_are_the_papers_numbers():
+    sc = paper_scenario("planar_rr")  # §4.1.1
+    assert sc.beta == (15.0, 15.0) and sc.k1 == sc.k2 == (5.0, 5.0)
+    assert sc.gamma == float(Fraction(11, 9)) and sc.rho == 0.4
+    assert (sc.uncertainty, sc.noise_power, sc.noise_sample_time, sc.duration) == (1.0, 0.1, 0.1, 10.0)
+    assert sc.controller == "tsm" and sc.surface == "printed" and sc.control == "continuous"
+    assert sc.q0 == (0.4, 1.8) and sc.v0 == (0.0, 0.0)
+    pu = paper_scenario("puma560")  # §4.2.1
+    assert pu.beta == (21.0, 9.0, 20.0) and pu.k1 == pu.k2 == (10.0, 20.0, 10.0)
+    assert pu.q0 == (0.4, 1.8, 1.8)
+
+
+def test_replace_revalidates_and_broadcasts_scalars():
+    sc = dataclasses.replace(paper_scenario("puma560"), beta=3, k1=[1, 2, 3])
+    assert sc.beta == (3.0, 3.0, 3.0) and sc.k1 == (1.0, 2.0, 3.0)
+    assert sc.b == (3.0,) * 3
+    assert dataclasses.replace(sc, surface="inverse").b == (1 / 3,) * 3
+
+
+def test_round_trip_through_dict():
+    sc = dataclasses.replace(paper_scenario("puma560"), control=200.0, seed=7)
+    assert Scenario.from_dict(sc.to_dict()) == sc
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(gamma=1.0), r"gamma: must be in the open interval \(1, 2\)"),
+        (dict(gamma=2.0), r"gamma: must be in the open interval \(1, 2\)"),
+        (dict(rho=0.0), r"rho: must be in the open interval \(0, 1\)"),
+        (dict(rho=1.0), r"rho: must be in the open interval \(0, 1\)"),
+        (dict(rho="x"), r"rho: must be a number"),
+        (dict(beta=0.0), r"beta\[0\]: must be > 0"),
+        (dict(k1=[5, -1]), r"k1\[1\]: must be >= 0"),
+        (dict(k2=-1), r"k2\[0\]: must be >= 0"),
+        (dict(kd=0), r"kd\[0\]: must be > 0"),
+        (dict(lam=-2), r"lam\[0\]: must be >= 0"),
+        (dict(beta=[1, 2, 3]), r"beta: must have 2 entries \(one per joint\), got 3"),
+        (dict(q0=[0.1]), r"q0: must have 2 entries"),
+        (dict(k1=float("nan")), r"k1\[0\]: must be a finite number"),
+        (dict(robot="ur5"), r"robot: unknown robot 'ur5'; choose one of planar_rr, puma560"),
+        (dict(controller="pid"), r"controller: must be one of tsm, tsm_discontinuous, smc, ctc"),
+        (dict(surface="x"), r"surface: must be one of printed, inverse"),
+        (dict(switching="x"), r"switching: must be one of sat, sign"),
+        (dict(plant="x"), r"plant: must be one of true, nominal"),
+        (dict(uncertainty=-1), r"uncertainty: must be >= 0"),
+        (dict(noise_power=-0.1), r"noise_power: must be >= 0"),
+        (dict(noise_sample_time=0), r"noise_sample_time: must be > 0"),
+        (dict(boundary=0), r"boundary: must be > 0"),
+        (dict(seed=-1), r"seed: must be an integer >= 0"),
+        (dict(seed=1.5), r"seed: must be an integer >= 0"),
+        (dict(duration=0), r"duration: must be > 0"),
+        (dict(duration=1e4), r"duration: must be in \(0, 600\] s"),
+        (dict(dt=0), r"dt: must be > 0"),
+        (dict(dt=20.0), r"dt: must be in \["),
+        (dict(dt=1e-9), r"dt: must be in \["),
+        (dict(control=3000.0), r"control: a sample rate must be 1/\(m·dt\)"),
+        (dict(control=300.0), r"control: a sample rate must be 1/\(m·dt\)"),
+        (dict(control="fast"), r"control: must be 'continuous' or a sample rate in Hz"),
+        (dict(band=0), r"band: must be > 0"),
+    ],
+)
+def test_bad_input_raises_value_error_naming_the_field(change, message):
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(paper_scenario("planar_rr"), **change)
+
+
+def test_unknown_field_in_dict():
+    with pytest.raises(ValueError, match="betta: not a scenario field"):
+        Scenario.from_dict({"betta": 1})
+
+
+def test_unknown_robot_preset():
+    with pytest.raises(ValueError, match="robot: unknown robot"):
+        paper_scenario("kuka")
