@@ -133,6 +133,17 @@ class Arm:
     def dof(self) -> int:
         return self.spec.dof
 
+    def end_effector_positions(self, qs: np.ndarray) -> np.ndarray:
+        """World position (m) of the robot's end-effector frame for each row of ``qs`` (K, dof)."""
+        model = self.nominal.model
+        data = model.createData()
+        fid = model.getFrameId(self.spec.end_effector)
+        out = np.empty((len(qs), 3))
+        for k, q in enumerate(np.asarray(qs, dtype=float)):
+            pin.framesForwardKinematics(model, data, q)
+            out[k] = data.oMf[fid].translation
+        return out
+
     def plant(self, uncertainty: float = 1.0) -> ArmDynamics:
         """The true arm with the paper's uncertainty scaled by ``uncertainty`` (≥ 0)."""
         u = float(uncertainty)

@@ -90,3 +90,19 @@ def theory(scenario, t: np.ndarray, e: np.ndarray, sigma: np.ndarray, metrics: l
             row["t_slide"] = row["t_e_pred"] = math.inf
         out.append(row)
     return out
+
+
+def manifold_velocity(e: np.ndarray, b: float, gamma: float) -> np.ndarray:
+    """ė on the sliding manifold σ = e + b·sig(ė)^γ = 0: ė = −sig(e/b)^(1/γ) (rad/s)."""
+    e = np.asarray(e, dtype=float)
+    return -np.sign(e) * np.abs(e / b) ** (1.0 / gamma)
+
+
+def manifold_for(scenario, joint: int, e: np.ndarray) -> np.ndarray:
+    """ė on the controller's surface σ = 0 for joint ``joint`` (the line a phase portrait shows):
+    TSM: −sig(e/b)^(1/γ); SMC: −λe; computed torque: −(kp/kd)e."""
+    if scenario.controller in ("tsm", "tsm_discontinuous"):
+        return manifold_velocity(e, scenario.b[joint], scenario.gamma)
+    if scenario.controller == "smc":
+        return -scenario.lam[joint] * np.asarray(e, dtype=float)
+    return -(scenario.kp[joint] / scenario.kd[joint]) * np.asarray(e, dtype=float)

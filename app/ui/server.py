@@ -1,0 +1,81 @@
+"""``python -m app``: serve tsmc-lab with viser; one :class:`Session` per browser tab."""
+from __future__ import annotations
+
+import argparse
+import socket
+import sys
+import threading
+import time
+
+import viser
+
+from .session import Session
+
+
+def port_free(host: str, port: int) -> bool:
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+class App:
+    """The viser server and the sessions of the connected tabs."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080):
+        if port != 0 and not port_free(host, port):
+            raise OSError(f"port {port} on {host} is already in use; pick another with --port")
+        self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
+        real = self.server.get_port()
+        if port != 0 and real != port:  # viser silently moves on when a port is busy
+            self.server.stop()
+            raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
+        self.host, self.port = host, real
+        self.sessions: dict[int, Session] = {}
+        self._lock = threading.Lock()
+        self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        session = Session(client)
+        with self._lock:
+            self.sessions[client.client_id] = session
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            session.close()
+
+    def stop(self) -> None:
+        with self._lock:
+            sessions, self.sessions = list(self.sessions.values()), {}
+        for s in sessions:
+            s.close()
+        self.server.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 in Docker)")
+    parser.add_argument("--port", type=int, default=8080, help="port (default 8080; fails if taken)")
+    args = parser.parse_args(argv)
+    try:
+        app = App(args.host, args.port)
+    except OSError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"tsmc-lab is running: open {app.url} in a browser (Ctrl+C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        app.stop()
+    return 0
