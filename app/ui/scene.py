@@ -16,8 +16,11 @@ TRAIL_POINTS = 400
 # A camera that frames each arm: (position, look_at), metres
 CAMERAS = {
     "planar_rr": ((0.6, -3.6, 1.0), (0.6, 0.0, 0.3)),
-    "puma560": ((1.9, -1.9, 1.5), (0.2, 0.0, 0.7)),
+    "puma560": ((1.5, -1.6, 1.25), (0.15, 0.0, 0.75)),
 }
+
+
+GRID_AT = {"planar_rr": (0.0, 0.0, -1.2), "puma560": (0.0, 0.0, 0.0)}
 
 
 def _segments(points: np.ndarray) -> np.ndarray:
@@ -33,6 +36,7 @@ class ArmScene:
         self.robot: str | None = None
         self._arm = self._ghost = None
         self._trails: list[Any] = []
+        self._grid: Any = None
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -43,6 +47,7 @@ class ArmScene:
         self._arm = ViserUrdf(self.target, arm.spec.urdf, root_node_name="/arm")
         self._ghost = ViserUrdf(self.target, arm.spec.urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
         self.robot = robot
+        self._grid = self.target.scene.add_grid("/grid", width=4.0, height=4.0, cell_size=0.25, position=GRID_AT[robot])
         q0 = np.array(arm.spec.q0)
         self.pose(q0, q0)
         camera = getattr(self.target, "camera", None)
@@ -59,6 +64,9 @@ class ArmScene:
                     node.remove()
             for trail in self._trails:
                 trail.remove()
+            if self._grid is not None:
+                self._grid.remove()
+                self._grid = None
         self._arm = self._ghost = None
         self._trails = []
         self.robot = None

@@ -33,6 +33,7 @@ class Session:
         self.scene = ArmScene(target)
         self.result: Result | None = None
         self.frames_sent = 0
+        self.streamed = 0  # partial results pushed to the plots
         self._suspend = 0
         self._lock = threading.Lock()
         self._last_stream = 0.0
@@ -93,6 +94,7 @@ class Session:
             part = snapshot()
             if generation == self.worker.generation:
                 self.plots.update(part)
+                self.streamed += 1
                 self._status(f"running: t = {part.t_end:.2f} s of {part.scenario.duration:g} s")
 
     def _on_done(self, generation: int, res: Result) -> None:

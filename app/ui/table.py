@@ -6,7 +6,7 @@ import math
 
 from ..core import Result, paper_scenario, robot_spec
 
-COLUMNS = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm"), ("t_sigma", "t_σ (s)"), ("t_e", "t_e (s)"), ("max_tau", "max|τ| (N·m)"))
+COLUMNS = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm"), ("t_sigma", "t_σ (s)"), ("t_e", "t_e (s)"), ("max_tau", "peak τ (N·m)"))
 
 
 def fmt(x: float | None) -> str:
@@ -31,7 +31,9 @@ def status_line(res: Result) -> str:
 
 def metrics_markdown(res: Result) -> str:
     sc = res.scenario
-    lines = [f"**Status:** {status_line(res)}", ""]
+    lines = [f"**{robot_spec(sc.robot).title}**, {sc.controller}, β convention {sc.surface}, "
+             f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
+             f"P = {sc.noise_power:g}", ""]
     lines.append("| joint | " + " | ".join(h for _, h in COLUMNS) + " |")
     lines.append("|---" * (len(COLUMNS) + 1) + "|")
     paper = robot_spec(sc.robot).paper_table if is_paper_case(res) else None

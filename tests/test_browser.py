@@ -1,0 +1,101 @@
+"""End-to-end in Debian's chromium (Playwright, no browser download). Screenshots go to
+``test-output/`` at the top of the repository, for a person to look at."""
+import pathlib
+import shutil
+import time
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+OUT = pathlib.Path(__file__).resolve().parents[1] / "test-output"
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run", "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
+
+
+def wait_for(cond, timeout=30.0, what="condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    assert pathlib.Path(CHROMIUM).exists(), "Debian's chromium is required (apt-get install chromium)"
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture()
+def app_page(browser):
+    from app.ui.server import App
+
+    app = App(port=0)
+    page = browser.new_page(viewport={"width": 1500, "height": 950})
+    page.goto(app.url)
+    wait_for(lambda: "Connecting" not in page.inner_text("body"), what="the page to connect")
+    wait_for(lambda: len(app.sessions) == 1, what="a session")
+    session = next(iter(app.sessions.values()))
+    assert session.wait_idle(30)
+    yield app, page, session
+    page.close()
+    app.stop()
+
+
+def number_box(page, label):
+    """The number input of a viser slider: the non-hidden input in the label's Flex-root row."""
+    row = page.get_by_text(label, exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
+    return row.locator("input:not([type=hidden])").last
+
+
+def test_page_loads_with_canvas_and_panel(app_page):
+    app, page, session = app_page
+    assert page.locator("canvas").count() >= 1
+    body = page.inner_text("body")
+    for text in ("Robot & controller", "Gains", "Uncertainty & noise", "Reset to paper", "Status:"):
+        assert text in body
+    OUT.mkdir(exist_ok=True)
+    time.sleep(1.5)
+    page.screenshot(path=str(OUT / "app_tune.png"))
+    page.get_by_text("Results", exact=True).click()
+    wait_for(lambda: "IAE" in page.inner_text("body"), what="the metrics table")
+    time.sleep(1.0)
+    page.screenshot(path=str(OUT / "app_results.png"))
+
+
+def test_beta_number_box_updates_the_metrics_table(app_page):
+    app, page, session = app_page
+    page.get_by_text("Results", exact=True).click()
+    wait_for(lambda: "Table I" in page.inner_text("body"), what="the paper rows")
+    page.get_by_text("Tune", exact=True).click()
+    box = number_box(page, "β1")
+    box.fill("3")
+    box.press("Enter")
+    wait_for(lambda: session.result is not None and session.result.scenario.beta[0] == 3.0, what="a run with β1 = 3")
+    iae = f"{session.result.metrics[0]['iae']:.4g}"
+    page.get_by_text("Results", exact=True).click()
+    wait_for(lambda: iae in page.inner_text("body") and "Table I" not in page.inner_text("body"), what="the new IAE")
+
+
+def test_switching_to_the_puma_loads_its_preset(app_page):
+    app, page, session = app_page
+    robot = page.get_by_text("Robot", exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
+    robot.get_by_role("combobox").click()
+    page.get_by_role("option", name="PUMA 560 joints 1–3 (paper §4.2)").click()
+    wait_for(lambda: session.result is not None and session.result.scenario.robot == "puma560", what="the PUMA run")
+    wait_for(lambda: "β3" in page.inner_text("body"), what="the third joint's sliders")
+    assert number_box(page, "β1").input_value() == "21"
+    time.sleep(1.5)
+    OUT.mkdir(exist_ok=True)
+    page.screenshot(path=str(OUT / "app_puma.png"))

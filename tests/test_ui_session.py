@@ -1,0 +1,108 @@
+"""App logic without a browser: a Session built on the server's own GUI and scene."""
+import json
+import threading
+import time
+
+import pytest
+
+from app.core import paper_scenario
+from app.ui.server import App
+from app.ui.session import Session
+
+
+@pytest.fixture()
+def session():
+    app = App(port=0)
+    s = Session(app.server)
+    assert s.wait_idle(30)
+    yield s
+    s.close()
+    app.stop()
+
+
+def test_first_run_is_the_paper_preset(session):
+    assert session.result.scenario == paper_scenario("planar_rr")
+    assert "Table I" in session.panel.table.content
+    assert session.panel.status.content.startswith("**Status:** ok")
+
+
+def test_changing_beta_runs_a_new_simulation_and_updates_the_table(session):
+    before = session.panel.table.content
+    session.panel.beta[0].value = 3.0
+    assert session.wait_idle(30)
+    assert session.result.scenario.beta == (3.0, 15.0)
+    assert session.panel.table.content != before
+    assert "Table I" not in session.panel.table.content
+
+
+def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
+    names = lambda: [t for t in threading.enumerate() if t.name == "sim"]  # noqa: E731
+    threads_before = len(names())
+    for i in range(40):
+        session.panel.k1[0].value = 1.0 + 0.25 * i
+    assert session.wait_idle(60)
+    assert session.result.scenario.k1[0] == 1.0 + 0.25 * 39
+    w = session.worker
+    assert w.started < 41  # changes that arrive while a run is going are coalesced
+    assert w.started == w.finished + w.cancelled
+    assert len(names()) == threads_before  # still one worker for this session
+
+
+def test_robot_switch_loads_the_puma_preset(session):
+    session.panel.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    assert session.wait_idle(30)
+    assert session.result.scenario == paper_scenario("puma560")
+    assert session.panel.beta[2].visible and session.panel.beta[2].value == 20.0
+    assert session.scene.robot == "puma560" and session.plots.dof == 3
+    session.panel.k1[0].value = 33.0
+    assert session.wait_idle(30)
+    session.panel.reset.value = True  # a click
+    assert session.wait_idle(30)
+    assert session.result.scenario == paper_scenario("puma560") and session.panel.k1[0].value == 10.0
+    session.panel.robot.value = "2-link planar (paper §4.1)"
+    assert session.wait_idle(30)
+    assert not session.panel.beta[2].visible
+
+
+def test_invalid_value_is_reported_not_run(session):
+    started = session.worker.started
+    session.panel.k1[1].value = -1.0
+    time.sleep(0.2)
+    assert "not run: k1[1]: must be >= 0" in session.panel.status.content
+    assert session.worker.started == started
+
+
+def test_partial_results_stream_and_animation_runs(session):
+    session.panel.duration.value = 20.0
+    assert session.wait_idle(60)
+    assert session.streamed >= 1
+    frames = session.frames_sent
+    time.sleep(0.5)
+    assert session.frames_sent > frames  # the animation loop poses the arm
+
+
+def test_downloads(session):
+    sent = {}
+
+    class Client:
+        def send_file_download(self, name, content):
+            sent[name] = content
+
+    class Event:
+        client = Client()
+
+    session._download(Event(), "csv")
+    session._download(Event(), "json")
+    csv = sent["tsmc_planar_rr_tsm.csv"].decode().splitlines()
+    assert csv[0].startswith("t,q1,q2,v1,v2") and len(csv) == 10002
+    doc = json.loads(sent["tsmc_planar_rr_tsm.json"])
+    assert doc["scenario"]["beta"] == [15.0, 15.0] and len(doc["metrics"]) == 2
+
+
+def test_busy_port_fails_loudly():
+    app = App(port=0)
+    try:
+        with pytest.raises(OSError, match="already in use"):
+            App(port=app.port)
+    finally:
+        app.stop()
