@@ -99,3 +99,26 @@ def test_switching_to_the_puma_loads_its_preset(app_page):
     time.sleep(1.5)
     OUT.mkdir(exist_ok=True)
     page.screenshot(path=str(OUT / "app_puma.png"))
+
+
+def test_closing_the_tab_releases_its_session(browser):
+    from app.ui.server import App
+
+    app = App(port=0)
+    try:
+        page = browser.new_page()
+        page.goto(app.url)
+        wait_for(lambda: len(app.sessions) == 1, what="a session")
+        session = next(iter(app.sessions.values()))
+        session.panel.duration.value = 20.0  # a run is going when the tab closes
+        page.close()
+        wait_for(lambda: not app.sessions, what="the session to be released")
+        assert session._closed.is_set() and not session._animator.is_alive()
+        assert not app.scheduler.busy(session)
+        other = browser.new_page()  # the server keeps serving
+        other.goto(app.url)
+        wait_for(lambda: len(app.sessions) == 1, what="a new session")
+        assert next(iter(app.sessions.values())).wait_idle(30)
+        other.close()
+    finally:
+        app.stop()

@@ -36,16 +36,16 @@ def test_changing_beta_runs_a_new_simulation_and_updates_the_table(session):
 
 
 def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
-    names = lambda: [t for t in threading.enumerate() if t.name == "sim"]  # noqa: E731
+    names = lambda: [t for t in threading.enumerate() if t.name.startswith("sim-")]  # noqa: E731
     threads_before = len(names())
     for i in range(40):
         session.panel.k1[0].value = 1.0 + 0.25 * i
     assert session.wait_idle(60)
     assert session.result.scenario.k1[0] == 1.0 + 0.25 * 39
-    w = session.worker
-    assert w.started < 41  # changes that arrive while a run is going are coalesced
-    assert w.started == w.finished + w.cancelled
-    assert len(names()) == threads_before  # still one worker for this session
+    w = session.scheduler
+    assert w.started < 2 * 41  # changes that arrive while a run is going are coalesced
+    assert w.cancelled >= 1 and w.failed == 0
+    assert len(names()) == threads_before  # still the same worker pool
 
 
 def test_robot_switch_loads_the_puma_preset(session):
@@ -65,11 +65,11 @@ def test_robot_switch_loads_the_puma_preset(session):
 
 
 def test_invalid_value_is_reported_not_run(session):
-    started = session.worker.started
+    started = session.scheduler.started
     session.panel.k1[1].value = -1.0
     time.sleep(0.2)
     assert "not run: k1[1]: must be >= 0" in session.panel.status.content
-    assert session.worker.started == started
+    assert session.scheduler.started == started
 
 
 def test_partial_results_stream_and_animation_runs(session):
@@ -106,3 +106,15 @@ def test_busy_port_fails_loudly():
             App(port=app.port)
     finally:
         app.stop()
+
+
+def test_dt_check_marks_unconverged_metrics(session):
+    """The paper preset's TV is not dt-converged in continuous mode (tests/test_simulate.py)."""
+    assert session.wait_checked(60)
+    conv = session.convergence
+    assert all(row["iae"] for row in conv)
+    table = session.panel.table.content
+    assert ("not dt-converged" in table) == any(not ok for row in conv for ok in row.values())
+    session.panel.control.value = "200 Hz"
+    assert session.wait_checked(60)
+    assert "dt check" in session.panel.table.content

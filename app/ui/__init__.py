@@ -1,1 +1,1 @@
-"""Viser UI of tsmc-lab: one place each for the panel, scene, plots, table, worker, session."""
+"""Viser UI of tsmc-lab: one place each for the panel, scene, plots, table, scheduler, session."""

@@ -9,6 +9,7 @@ import time
 
 import viser
 
+from .scheduler import Scheduler
 from .session import Session
 
 
@@ -34,6 +35,7 @@ class App:
             raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
         self.host, self.port = host, real
         self.sessions: dict[int, Session] = {}
+        self.scheduler = Scheduler()  # one simulation per core, shared by every tab
         self._lock = threading.Lock()
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.on_client_connect(self._connect)
@@ -44,7 +46,7 @@ class App:
         return f"http://{self.host}:{self.port}"
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client)
+        session = Session(client, scheduler=self.scheduler)
         with self._lock:
             self.sessions[client.client_id] = session
 
@@ -59,6 +61,7 @@ class App:
             sessions, self.sessions = list(self.sessions.values()), {}
         for s in sessions:
             s.close()
+        self.scheduler.close()
         self.server.stop()
 
 

@@ -1,9 +1,10 @@
 """One browser tab: its panel, 3D scene, plots, metrics table, worker and animation loop.
 
-Threads: viser runs GUI callbacks in a pool; they only read the controls and call
-``SimWorker.submit``. The worker thread streams partial results (≤ 4 plot updates/s) and the
-final one; a generation number drops anything stale. A small animation thread poses the arm at
-~30 frames/s from the newest finished result.
+Threads: viser runs GUI callbacks in a pool; they only read the controls and submit a job to
+the shared :class:`Scheduler` (newest parameters win). A worker streams partial results
+(≤ 4 plot updates/s) and the final one; results of any job but the newest are dropped. Each
+finished run is re-run at dt/2 in the background and the table marks metrics that change by
+more than 2 %. A small animation thread poses the arm at ~30 frames/s.
 """
 from __future__ import annotations
 
@@ -13,20 +14,28 @@ from typing import Any
 
 
 from ..core import Result, Scenario, paper_scenario
+from ..core.convergence import compare, half_dt
 from ..core.export import to_csv, to_json
 from .panel import Panel
 from .plots import Plots
 from .scene import ArmScene
+from .scheduler import Job, Scheduler
 from .table import metrics_markdown, status_line
-from .worker import SimWorker
 
 FPS = 30.0
 STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
 
 
 class Session:
-    def __init__(self, target: Any, robot: str = "planar_rr"):
+    def __init__(self, target: Any, robot: str = "planar_rr", scheduler: Scheduler | None = None):
         self.target = target
+        self._own_scheduler = scheduler is None
+        self.scheduler = scheduler if scheduler is not None else Scheduler(workers=1)
+        self._job: Job | None = None  # the newest main job
+        self._check: Job | None = None  # the dt/2 check of the shown result
+        self._wanted: Scenario | None = None
+        self.convergence: list[dict[str, bool]] | None = None
+        self._queued_at: int | None = None
         self.gui = target.gui
         self.panel = Panel(self.gui)
         self.plots = Plots(self.gui)
@@ -39,7 +48,6 @@ class Session:
         self._last_stream = 0.0
         self._play_t = 0.0
         self._closed = threading.Event()
-        self.worker = SimWorker(self._on_progress, self._on_done, self._on_error)
         self._wire()
         self.apply(paper_scenario(robot))
         self._animator = threading.Thread(target=self._animate, name="animate", daemon=True)
@@ -69,8 +77,7 @@ class Session:
             self.scene.load(sc.robot)
             with self.panel.plots_folder:
                 self.plots.build(sc.dof)
-        self.worker.submit(sc)
-        self._status(f"running {sc.robot}…")
+        self.submit(sc)
 
     def _changed(self) -> None:
         if self._suspend:
@@ -82,35 +89,67 @@ class Session:
             self._notify("Invalid parameter", str(exc), "red")
             return
         self.panel.time.max = sc.duration
-        self.worker.submit(sc)
+        self.submit(sc)
+
+    def submit(self, sc: Scenario) -> None:
+        """Ask the scheduler for a run of ``sc`` (replacing any older request of this tab)."""
+        job = Job(self, "main", sc, self._on_done, self._on_progress, self._on_error, self._on_queued)
+        self._job, self._wanted, self._check = job, sc, None
+        self._queued_at = None
         self._status("running…")
+        self.scheduler.submit(job)
 
     # ---- worker callbacks (worker thread) -----------------------------------------------
-    def _on_progress(self, generation: int, fraction: float, snapshot) -> None:
+    def _on_queued(self, job: Job, ahead: int) -> None:
+        if job is self._job and not job.started and ahead != self._queued_at:
+            self._queued_at = ahead
+            self._status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
+
+    def _on_progress(self, job: Job, fraction: float, snapshot) -> None:
+        if job is not self._job:
+            return
         self.panel.progress.value = 100.0 * fraction
         now = time.perf_counter()
         if now - self._last_stream >= STREAM_PERIOD or self._last_stream == 0.0:
             self._last_stream = now
             part = snapshot()
-            if generation == self.worker.generation:
+            if job is self._job:
                 self.plots.update(part)
                 self.streamed += 1
                 self._status(f"running: t = {part.t_end:.2f} s of {part.scenario.duration:g} s")
 
-    def _on_done(self, generation: int, res: Result) -> None:
-        if generation != self.worker.generation:
+    def _on_done(self, job: Job, res: Result) -> None:
+        if job is not self._job or self._closed.is_set():
             return
         self._last_stream = 0.0
+        self.convergence = None
         self.plots.update(res)
-        self.panel.table.content = metrics_markdown(res)
+        self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
         self.scene.trails(res)
         self.panel.progress.value = 100.0
         self._status(status_line(res))
         self.result, self._play_t = res, 0.0
         if res.status != "ok":
             self._notify(f"Run {res.status}", res.message, "yellow")
+            return
+        fine = half_dt(res.scenario)
+        if fine is not None:
+            self._check = Job(self, "check", fine, self._on_check, on_error=self._on_error)
+            self.scheduler.submit(self._check)
 
-    def _on_error(self, generation: int, text: str) -> None:
+    def _on_check(self, job: Job, fine: Result) -> None:
+        res = self.result
+        if job is not self._check or res is None or self._closed.is_set():
+            return
+        if fine.status != "ok":
+            self.convergence = [{k: False for k in m} for m in res.metrics]
+        else:
+            self.convergence = compare(res.metrics, fine.metrics, res.scenario.dt)
+        self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
+
+    def _on_error(self, job: Job, text: str) -> None:
+        if job is not self._job and job is not self._check:
+            return
         self._status("error inside the simulation; see the notification")
         self._notify("Simulation error", text.strip().splitlines()[-1], "red")
 
@@ -172,7 +211,9 @@ class Session:
 
     def close(self) -> None:
         self._closed.set()
-        self.worker.close()
+        self.scheduler.cancel(self)
+        if self._own_scheduler:
+            self.scheduler.close()
         self._animator.join(2.0)
         try:
             self.scene.clear()
@@ -184,7 +225,16 @@ class Session:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             res = self.result
-            if not self.worker.busy() and res is not None and res.scenario == self.worker.last_scenario:
+            if not self.scheduler.busy(self) and res is not None and res.scenario == self._wanted:
+                return True
+            time.sleep(0.01)
+        return False
+
+    def wait_checked(self, timeout: float = 60.0) -> bool:
+        """Block until the dt/2 check of the newest result is in (tests)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.wait_idle(max(0.0, end - time.monotonic())) and self.convergence is not None:
                 return True
             time.sleep(0.01)
         return False

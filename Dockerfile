@@ -1,0 +1,15 @@
+# tsmc-lab: docker build -t tsmc-lab . && docker run --rm -p 8080:8080 tsmc-lab
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+RUN useradd --create-home --uid 10001 tsmc
+WORKDIR /opt/tsmc-lab
+COPY pyproject.toml README.md ./
+COPY app ./app
+COPY robots ./robots
+RUN pip install -e .
+USER tsmc
+EXPOSE 8080
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+  CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8080/', timeout=4)"
+CMD ["python", "-m", "app", "--host", "0.0.0.0", "--port", "8080"]

@@ -1,0 +1,161 @@
+"""Shared simulation capacity: a fixed pool of worker threads for all sessions.
+
+* At most ``workers`` simulations run at once (default: the number of cores), whatever the
+  number of sessions.
+* Each session has at most one pending job per kind. A new request from a session replaces its
+  pending job (newest parameters win), cancels its running one and joins the back of the queue:
+  round-robin across sessions, so a session that keeps dragging a slider cannot starve others
+  and none starves (its last request is served once it stops changing).
+* Two kinds: ``main`` (what the user asked for) before ``check`` (the background dt/2 re-run of
+  a finished result). Sessions are told their queue position ("queued (k ahead)").
+* Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
+  the job's ``on_error`` and the worker goes on.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import traceback
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from ..core import Result, Scenario, simulate
+
+
+@dataclass(eq=False)
+class Job:
+    key: Any  # the session
+    kind: str  # "main" or "check"
+    scenario: Scenario
+    on_done: Callable[["Job", Result], None]
+    on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
+    on_error: Callable[["Job", str], None] | None = None
+    on_queued: Callable[["Job", int], None] | None = None
+    cancelled: bool = field(default=False)
+    started: bool = field(default=False)
+
+
+class Scheduler:
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self._cond = threading.Condition()
+        self._queues: dict[str, OrderedDict[Any, Job]] = {"main": OrderedDict(), "check": OrderedDict()}
+        self._running: dict[tuple[Any, str], Job] = {}
+        self._closed = False
+        self.started = self.finished = self.cancelled = self.failed = 0
+        self.peak_running = 0
+        self._threads = [threading.Thread(target=self._loop, name=f"sim-{i}", daemon=True) for i in range(self.workers)]
+        for t in self._threads:
+            t.start()
+
+    # ---- API ---------------------------------------------------------------------------
+    def submit(self, job: Job) -> None:
+        with self._cond:
+            if job.kind == "main":  # a new main request makes the session's check stale too
+                self._drop(job.key, "check")
+            self._drop(job.key, job.kind)
+            self._queues[job.kind][job.key] = job
+            self._cond.notify()
+        self._announce()
+
+    def cancel(self, key: Any) -> None:
+        """Forget every pending and running job of ``key`` (a closed session)."""
+        with self._cond:
+            for kind in self._queues:
+                self._drop(key, kind)
+        self._announce()
+
+    def busy(self, key: Any, kind: str = "main") -> bool:
+        """True while ``key`` has a job of ``kind`` pending or running (and not cancelled)."""
+        with self._cond:
+            running = self._running.get((key, kind))
+            return key in self._queues[kind] or (running is not None and not running.cancelled)
+
+    def running(self) -> int:
+        with self._cond:
+            return len(self._running)
+
+    def position(self, key: Any) -> int | None:
+        with self._cond:
+            for i, k in enumerate(self._queues["main"]):
+                if k == key:
+                    return i
+        return None
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            for kind in self._queues:
+                for key in list(self._queues[kind]):
+                    self._drop(key, kind)
+            self._cond.notify_all()
+        for t in self._threads:
+            t.join(5.0)
+
+    # ---- internals ---------------------------------------------------------------------
+    def _drop(self, key: Any, kind: str) -> None:
+        self._queues[kind].pop(key, None)
+        running = self._running.get((key, kind))
+        if running is not None:
+            running.cancelled = True
+
+    def _announce(self) -> None:
+        with self._cond:
+            waiting = list(self._queues["main"].values())
+        for ahead, job in enumerate(waiting):
+            if job.on_queued is not None:
+                self._safe(job, job.on_queued, job, ahead)
+
+    def _next(self) -> Job | None:
+        with self._cond:
+            while not self._closed:
+                for kind in ("main", "check"):
+                    if self._queues[kind]:
+                        _, job = self._queues[kind].popitem(last=False)
+                        self._running[(job.key, job.kind)] = job
+                        self.peak_running = max(self.peak_running, len(self._running))
+                        job.started = True
+                        return job
+                self._cond.wait()
+        return None
+
+    def _safe(self, job: Job, fn: Callable, *args) -> bool:
+        try:
+            fn(*args)
+            return True
+        except Exception:
+            self.failed += 1
+            if job.on_error is not None and fn is not job.on_error:
+                try:
+                    job.on_error(job, traceback.format_exc(limit=3))
+                except Exception:
+                    pass
+            return False
+
+    def _loop(self) -> None:
+        while True:
+            job = self._next()
+            if job is None:
+                return
+            self._announce()
+            self.started += 1
+            stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
+            try:
+                progress = None
+                if job.on_progress is not None:
+                    progress = lambda f, snap, j=job: None if stale() else self._safe(j, j.on_progress, j, f, snap)  # noqa: E731
+                result = simulate(job.scenario, progress=progress, cancel=stale)
+                if result.status == "cancelled" or stale():
+                    self.cancelled += 1
+                else:
+                    self.finished += 1
+                    self._safe(job, job.on_done, job, result)
+            except Exception:  # a failing simulation must not take the worker with it
+                self.failed += 1
+                if job.on_error is not None:
+                    self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
+            finally:
+                with self._cond:
+                    if self._running.get((job.key, job.kind)) is job:
+                        del self._running[(job.key, job.kind)]

@@ -1,0 +1,146 @@
+"""The shared scheduler: capacity, fairness, queue positions, faults, cancellation."""
+import dataclasses
+import threading
+import time
+
+import pytest
+
+import app.ui.scheduler as scheduler_mod
+from app.core import paper_scenario
+from app.ui.scheduler import Job, Scheduler
+
+SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)
+
+
+class Client:
+    """A fake session: remembers what it asked for last and what it got."""
+
+    def __init__(self, sched, name):
+        self.sched, self.name = sched, name
+        self.done, self.errors, self.queued = [], [], []
+        self.last = None
+        self.event = threading.Event()
+
+    def ask(self, sc):
+        self.last = sc
+        self.event.clear()
+        self.sched.submit(Job(self, "main", sc, self.on_done, on_error=self.on_error, on_queued=self.on_queued))
+
+    def on_done(self, job, res):
+        self.done.append(res)
+        if res.scenario == self.last:
+            self.event.set()
+
+    def on_error(self, job, text):
+        self.errors.append(text)
+        self.event.set()
+
+    def on_queued(self, job, ahead):
+        self.queued.append(ahead)
+
+
+@pytest.fixture()
+def sched():
+    s = Scheduler(workers=2)
+    yield s
+    s.close()
+
+
+def test_twenty_sessions_share_two_workers_fairly(sched):
+    clients = [Client(sched, i) for i in range(20)]
+    for round_ in range(5):
+        for c in clients:
+            c.ask(dataclasses.replace(SHORT, seed=100 * c.name + round_))
+    for c in clients:
+        assert c.event.wait(60), f"session {c.name} starved"
+        assert c.done[-1].scenario == c.last  # its final parameters
+    assert sched.peak_running <= 2
+    assert sched.failed == 0
+    assert any(ahead > 0 for c in clients for ahead in c.queued)  # they were told their place
+
+
+def test_queue_positions():
+    sched = Scheduler(workers=1)
+    try:
+        long = dataclasses.replace(SHORT, duration=30.0)
+        a, b, c = (Client(sched, n) for n in "abc")
+        a.ask(long)
+        time.sleep(0.2)  # a is running
+        b.ask(SHORT)
+        c.ask(SHORT)
+        assert sched.position(b) == 0 and sched.position(c) == 1
+        assert c.queued[-1] == 1
+        b.ask(dataclasses.replace(SHORT, seed=3))  # newest wins, b goes to the back
+        assert sched.position(c) == 0 and sched.position(b) == 1
+        sched.cancel(a)
+        assert c.event.wait(30) and b.event.wait(30)
+        assert len(b.done) == 1 and b.done[0].scenario.seed == 3
+    finally:
+        sched.close()
+
+
+def test_cancel_mid_run_frees_the_worker(sched):
+    a = Client(sched, "a")
+    a.ask(dataclasses.replace(SHORT, duration=60.0))
+    time.sleep(0.3)
+    assert sched.busy(a)
+    sched.cancel(a)
+    assert not sched.busy(a)  # nothing of a's will be delivered any more
+    deadline = time.monotonic() + 5
+    while sched.running() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sched.running() == 0 and sched.cancelled == 1 and not a.done  # the worker is free
+
+
+def test_a_simulation_that_raises_does_not_hurt_others(sched, monkeypatch):
+    real = scheduler_mod.simulate
+
+    def flaky(sc, **kw):
+        if sc.seed == 666:
+            raise RuntimeError("boom inside the simulation")
+        return real(sc, **kw)
+
+    monkeypatch.setattr(scheduler_mod, "simulate", flaky)
+    bad, good = Client(sched, "bad"), Client(sched, "good")
+    bad.ask(dataclasses.replace(SHORT, seed=666))
+    good.ask(SHORT)
+    assert bad.event.wait(30) and good.event.wait(30)
+    assert "boom inside the simulation" in bad.errors[0] and good.done
+    bad.ask(SHORT)  # the affected session can start a new run
+    assert bad.event.wait(30) and bad.done[-1].scenario == SHORT
+    assert all(t.is_alive() for t in sched._threads)
+
+
+def test_a_callback_that_raises_is_reported_and_the_worker_survives(sched):
+    errors = []
+
+    def broken(job, res):
+        raise ConnectionError("client went away")
+
+    sched.submit(Job("gone", "main", SHORT, broken, on_error=lambda j, t: errors.append(t)))
+    ok = Client(sched, "ok")
+    ok.ask(SHORT)
+    assert ok.event.wait(30)
+    deadline = time.monotonic() + 5
+    while not errors and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert "client went away" in errors[0]
+    assert all(t.is_alive() for t in sched._threads)
+
+
+def test_main_jobs_go_before_checks_and_replace_them():
+    sched = Scheduler(workers=1)
+    try:
+        a, b = Client(sched, "a"), Client(sched, "b")
+        a.ask(dataclasses.replace(SHORT, duration=3.0))
+        time.sleep(0.1)
+        order = []
+        sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check")))
+        sched.submit(Job(a, "main", SHORT, lambda j, r: order.append("main")))
+        sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check2")))  # replaces the first
+        deadline = time.monotonic() + 30
+        while len(order) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert order == ["main", "check2"]
+    finally:
+        sched.close()
