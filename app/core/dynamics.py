@@ -50,7 +50,7 @@ class ArmDynamics:
     """Rigid-body terms of one arm model (Pinocchio ``Model`` + its own ``Data``).
 
     ``state_hook(q)``, if given, updates state-dependent parameters before each evaluation
-    (the plant of eq. 17). All methods take and return NumPy arrays of length ``dof``.
+    (the plant of eq. 17); it accepts an array or a list of floats. All methods take and return NumPy arrays of length ``dof``.
     """
 
     def __init__(self, model: pin.Model, state_hook: Callable[[np.ndarray], None] | None = None):

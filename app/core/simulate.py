@@ -140,7 +140,7 @@ def simulate(
     law = make_controller(sc).law
     n, h = sc.dof, sc.dt
     steps = int(round(sc.duration / h))
-    noise = band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed)
+    noise = list(band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed))  # rows
     steps_per_noise = sc.noise_sample_time / h
     hold = sc.hold_steps
     rec = _Recorder(sc, traj)
@@ -150,19 +150,26 @@ def simulate(
     rnea, aba, arr = pin.rnea, pin.aba, np.array
 
     def accel(q: list[float], v: list[float], tau_app: np.ndarray) -> list[float]:
-        qa = arr(q)
         if hook is not None:
-            hook(qa)
-        return aba(pm, pdata, qa, arr(v), tau_app).tolist()
+            hook(q)
+        return aba(pm, pdata, arr(q), arr(v), tau_app).tolist()
 
-    def closed_loop(q, v, qd, vd, ad, w):
+    def closed_loop(q, v, qd, vd, ad, w, law=law, rnea=rnea, aba=aba, arr=arr, hook=hook):
         """One continuous-mode evaluation: (q̈, σ, τ_cmd)."""
         a_cmd, sigma = law(q, v, qd, vd, ad)
         qa, va = arr(q), arr(v)
         tau = rnea(nm, ndata, qa, va, arr(a_cmd))
         if hook is not None:
-            hook(qa)
+            hook(q)
         return aba(pm, pdata, qa, va, tau + w).tolist(), sigma, tau
+
+    def stage(q, v, qd, vd, ad, w, law=law, rnea=rnea, aba=aba, arr=arr, hook=hook):
+        """RK4 stages 2-4 of the continuous mode: q̈ only (same law as ``closed_loop``)."""
+        qa, va = arr(q), arr(v)
+        tau = rnea(nm, ndata, qa, va, arr(law(q, v, qd, vd, ad)[0]))
+        if hook is not None:
+            hook(q)
+        return aba(pm, pdata, qa, va, tau + w).tolist()
 
     q, v = list(sc.q0), list(sc.v0)
     h2, h6 = 0.5 * h, h / 6.0
@@ -181,13 +188,13 @@ def simulate(
                     a1, sigma, tau = closed_loop(q, v, qd0[i], vd0[i], ad0[i], w)
                     q2 = [x + h2 * y for x, y in zip(q, v)]
                     v2 = [x + h2 * y for x, y in zip(v, a1)]
-                    a2 = closed_loop(q2, v2, qdm[i], vdm[i], adm[i], w)[0]
+                    a2 = stage(q2, v2, qdm[i], vdm[i], adm[i], w)
                     q3 = [x + h2 * y for x, y in zip(q, v2)]
                     v3 = [x + h2 * y for x, y in zip(v, a2)]
-                    a3 = closed_loop(q3, v3, qdm[i], vdm[i], adm[i], w)[0]
+                    a3 = stage(q3, v3, qdm[i], vdm[i], adm[i], w)
                     q4 = [x + h * y for x, y in zip(q, v3)]
                     v4 = [x + h * y for x, y in zip(v, a3)]
-                    a4 = closed_loop(q4, v4, qd0[i + 1], vd0[i + 1], ad0[i + 1], w)[0]
+                    a4 = stage(q4, v4, qd0[i + 1], vd0[i + 1], ad0[i + 1], w)
                 else:  # sampled controller, zero-order hold
                     a_cmd, sigma = law(q, v, qd0[i], vd0[i], ad0[i])
                     if (k + i) % hold == 0 or tau_hold is None:
