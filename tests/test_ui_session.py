@@ -118,3 +118,14 @@ def test_dt_check_marks_unconverged_metrics(session):
     session.panel.control.value = "200 Hz"
     assert session.wait_checked(60)
     assert "dt check" in session.panel.table.content
+
+
+def test_only_the_gains_a_controller_uses_are_shown(session):
+    p = session.panel
+    assert p.beta[0].visible and p.rho.visible and not p.kp.visible and not p.beta[2].visible
+    p.controller.value = "computed torque PD"
+    assert session.wait_idle(30) and session.result.scenario.controller == "ctc"
+    assert p.kp.visible and p.kd.visible and not p.beta[0].visible and not p.k1[0].visible
+    p.controller.value = "conventional SMC (linear surface)"
+    assert session.wait_idle(30)
+    assert p.lam.visible and p.boundary.visible and p.k1[1].visible and not p.gamma.visible

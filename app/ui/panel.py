@@ -62,6 +62,24 @@ class Panel:
             self.table = gui.add_markdown("")
             self.plots_folder = gui.add_folder("Plots", expand_by_default=True)
 
+    # which gain controls each controller reads (the others are hidden)
+    RELEVANT = {
+        "tsm": ("beta", "k1", "k2", "gamma", "rho"),
+        "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "boundary"),
+        "smc": ("lam", "k1", "k2", "boundary"),
+        "ctc": ("kp", "kd"),
+    }
+
+    def show_relevant(self, controller: str, dof: int) -> None:
+        """Show the gain controls that ``controller`` uses, for ``dof`` joints."""
+        used = self.RELEVANT[controller]
+        for name in ("beta", "k1", "k2"):
+            for j, h in enumerate(getattr(self, name)):
+                h.visible = name in used and j < dof
+        for name in ("gamma", "rho", "boundary", "lam", "kp", "kd"):
+            getattr(self, name).visible = name in used
+        self.surface.visible = "beta" in used
+
     def inputs(self) -> list[Any]:
         """Every handle whose change should start a new simulation."""
         return [
@@ -105,10 +123,9 @@ class Panel:
         self.surface.value = sc.surface
         self.control.value = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
         for group, values in ((self.beta, sc.beta), (self.k1, sc.k1), (self.k2, sc.k2)):
-            for j, h in enumerate(group):
-                h.visible = j < n
-                if j < n:
-                    h.value = values[j]
+            for j, h in enumerate(group[:n]):
+                h.value = values[j]
+        self.show_relevant(sc.controller, n)
         self.gamma.value, self.rho.value, self.boundary.value = sc.gamma, sc.rho, sc.boundary
         self.lam.value, self.kp.value, self.kd.value = sc.lam[0], sc.kp[0], sc.kd[0]
         self.uncertainty.value, self.noise_power.value = sc.uncertainty, sc.noise_power

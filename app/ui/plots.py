@@ -49,6 +49,7 @@ class Plots:
         self.dof = dof
         zero = np.zeros(2)
         x = {"x": uplot.Scale(time=False, auto=True)}
+        axes = (uplot.Axis(), uplot.Axis(size=64))  # room for "-0.015"-wide tick labels
         joints = [str(j + 1) for j in range(dof)]
         q_labels = [lab for j in joints for lab in (f"q{j}", f"q{j} ref")]
         specs = {
@@ -59,7 +60,7 @@ class Plots:
         }
         for key, (title, labels, dashed) in specs.items():
             data = (zero,) + (zero,) * len(labels)
-            self.handles[key] = self.gui.add_uplot(data, _series(labels, dashed), title=title, scales=x, aspect=1.6)
+            self.handles[key] = self.gui.add_uplot(data, _series(labels, dashed), title=title, scales=x, axes=axes, aspect=1.6)
         for j in range(dof):
             series = (
                 uplot.Series(label=f"e{j + 1} (rad)"),
@@ -68,7 +69,7 @@ class Plots:
             )
             self.handles[f"phase{j}"] = self.gui.add_uplot(
                 (zero, zero, zero), series, title=f"Phase portrait joint {j + 1}: ė vs e (rad/s)", scales=x,
-                aspect=1.3, cursor={"show": False},
+                axes=axes, aspect=1.3, cursor={"show": False},
             )
 
     def update(self, res: Result) -> None:

@@ -89,6 +89,7 @@ class Session:
             self._notify("Invalid parameter", str(exc), "red")
             return
         self.panel.time.max = sc.duration
+        self.panel.show_relevant(sc.controller, sc.dof)
         self.submit(sc)
 
     def submit(self, sc: Scenario) -> None:
