@@ -122,3 +122,26 @@ def test_closing_the_tab_releases_its_session(browser):
         other.close()
     finally:
         app.stop()
+
+
+def test_a_share_link_opens_the_prepared_case(browser):
+    import dataclasses
+
+    from app.core import paper_scenario
+    from app.core.presets import encode
+    from app.ui.links import share_link
+    from app.ui.server import App
+
+    case = dataclasses.replace(paper_scenario("puma560"), surface="inverse", k2=[7, 8, 9])
+    app = App(port=0)
+    try:
+        page = browser.new_page(viewport={"width": 1500, "height": 950})
+        page.goto(share_link(f"127.0.0.1:{app.port}", encode(case)))
+        wait_for(lambda: len(app.sessions) == 1, what="a session")
+        session = next(iter(app.sessions.values()))
+        assert session.wait_idle(30) and session.result.scenario == case
+        wait_for(lambda: "β3" in page.inner_text("body"), what="the PUMA's sliders")
+        assert number_box(page, "k2 joint 3").input_value() == "9"
+        page.close()
+    finally:
+        app.stop()

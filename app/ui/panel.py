@@ -11,6 +11,7 @@ from typing import Any
 from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, robot_spec
 
 MAX_DOF = 3
+MAX_NOTES = 6
 RATES = ("continuous", "1000 Hz", "500 Hz", "200 Hz", "100 Hz", "50 Hz")
 ROBOT_TITLES = {name: robot_spec(name).title for name in ROBOT_NAMES}
 CONTROLLER_TITLES = {v: k for k, v in CONTROLLERS.items()}
@@ -55,7 +56,17 @@ class Panel:
                 self.loop = gui.add_checkbox("Loop", True)
                 self.speed = gui.add_slider("Speed", 0.1, 4.0, 0.1, 1.0)
                 self.time = gui.add_slider("Time (s)", 0.0, 10.0, 0.01, 0.0)
-            with gui.add_folder("Download"):
+            with gui.add_folder("What to try", expand_by_default=False):
+                self.notes = gui.add_markdown("")
+                self.note_buttons = [gui.add_button(f"Try note {i + 1}") for i in range(MAX_NOTES)]
+            with gui.add_folder("Presets & sharing", expand_by_default=False):
+                self.save_preset = gui.add_button("Save preset (JSON)")
+                self.load_preset = gui.add_upload_button("Load preset (JSON)", mime_type="application/json")
+                self.share = gui.add_button("Share link", hint="A link that opens this exact case")
+                self.share_text = gui.add_markdown("")
+                self.code = gui.add_text("Preset code", "")
+                self.apply_code = gui.add_button("Apply preset code")
+            with gui.add_folder("Download", expand_by_default=False):
                 self.download_csv = gui.add_button("Download CSV (time series)")
                 self.download_json = gui.add_button("Download JSON (scenario + metrics)")
         with self.results_tab:
@@ -79,6 +90,12 @@ class Panel:
         for name in ("gamma", "rho", "boundary", "lam", "kp", "kd"):
             getattr(self, name).visible = name in used
         self.surface.visible = "beta" in used
+
+    def show_notes(self, texts: list[str]) -> None:
+        """The "what to try" notes of the current preset, one button each."""
+        self.notes.content = "\n\n".join(f"**{i + 1}.** {t}" for i, t in enumerate(texts)) or "No notes for this robot."
+        for i, button in enumerate(self.note_buttons):
+            button.visible = i < len(texts)
 
     def inputs(self) -> list[Any]:
         """Every handle whose change should start a new simulation."""

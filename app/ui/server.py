@@ -9,6 +9,7 @@ import time
 
 import viser
 
+from .links import code_from_path, request_of
 from .scheduler import Scheduler
 from .session import Session
 
@@ -46,7 +47,9 @@ class App:
         return f"http://{self.host}:{self.port}"
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client, scheduler=self.scheduler)
+        request = request_of(self.server, client)
+        path, host = request if request is not None else ("/", f"{self.host}:{self.port}")
+        session = Session(client, scheduler=self.scheduler, host=host or f"{self.host}:{self.port}", preset_code=code_from_path(path))
         with self._lock:
             self.sessions[client.client_id] = session
 

@@ -8,6 +8,7 @@ more than 2 %. A small animation thread poses the arm at ~30 frames/s.
 """
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from typing import Any
@@ -16,6 +17,9 @@ from typing import Any
 from ..core import Result, Scenario, paper_scenario
 from ..core.convergence import compare, half_dt
 from ..core.export import to_csv, to_json
+from ..core.notes import notes
+from ..core.presets import decode, encode, from_preset_json, to_preset_json
+from .links import share_link
 from .panel import Panel
 from .plots import Plots
 from .scene import ArmScene
@@ -27,8 +31,18 @@ STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
 
 
 class Session:
-    def __init__(self, target: Any, robot: str = "planar_rr", scheduler: Scheduler | None = None):
+    def __init__(
+        self,
+        target: Any,
+        robot: str = "planar_rr",
+        scheduler: Scheduler | None = None,
+        host: str = "127.0.0.1:8080",
+        preset_code: str | None = None,
+    ):
+        """``host`` is how the browser reached us (for share links); ``preset_code`` a code from
+        the tab's link (see :mod:`app.ui.links`), applied instead of the paper preset."""
         self.target = target
+        self.host = host
         self._own_scheduler = scheduler is None
         self.scheduler = scheduler if scheduler is not None else Scheduler(workers=1)
         self._job: Job | None = None  # the newest main job
@@ -43,13 +57,19 @@ class Session:
         self.result: Result | None = None
         self.frames_sent = 0
         self.streamed = 0  # partial results pushed to the plots
-        self._suspend = 0
-        self._lock = threading.Lock()
+        self._quiet = threading.local()  # per thread: setting a handle from Python runs its
+        # callbacks synchronously in *that* thread, so only that thread's callbacks are muted
         self._last_stream = 0.0
         self._play_t = 0.0
         self._closed = threading.Event()
         self._wire()
-        self.apply(paper_scenario(robot))
+        first = paper_scenario(robot)
+        if preset_code:
+            try:
+                first = decode(preset_code)
+            except ValueError as exc:
+                self._notify("Preset link not loaded", str(exc), "red")
+        self.apply(first)
         self._animator = threading.Thread(target=self._animate, name="animate", daemon=True)
         self._animator.start()
 
@@ -58,29 +78,32 @@ class Session:
         p = self.panel
         for handle in p.inputs():
             handle.on_update(lambda _event: self._changed())
-        p.robot.on_update(lambda _event: None if self._suspend else self.apply(paper_scenario(p.robot_name())))
+        p.robot.on_update(lambda _event: None if self._muted() else self.apply(paper_scenario(p.robot_name())))
         p.reset.on_click(lambda _event: self.apply(paper_scenario(p.robot_name())))
         p.time.on_update(lambda _event: self._scrub())
         p.download_csv.on_click(lambda event: self._download(event, "csv"))
+        p.save_preset.on_click(lambda event: self._save_preset(event))
+        p.load_preset.on_upload(lambda event: self._load_preset(event.target.value.content))
+        p.share.on_click(lambda _event: self._share())
+        p.apply_code.on_click(lambda _event: self._load_code(p.code.value))
+        for i, button in enumerate(p.note_buttons):
+            button.on_click(lambda _event, i=i: self._try_note(i))
         p.download_json.on_click(lambda event: self._download(event, "json"))
 
     def apply(self, sc: Scenario) -> None:
         """Show ``sc`` in the panel (without one run per control) and run it."""
-        with self._lock:
-            self._suspend += 1
-            try:
-                self.panel.show(sc)
-            finally:
-                self._suspend -= 1
+        with self._silently():
+            self.panel.show(sc)
         if self.scene.robot != sc.robot:
             self.result = None  # the old arm's motion does not fit the new one
+            self.panel.show_notes([n.text for n in notes(sc.robot)])
             self.scene.load(sc.robot)
             with self.panel.plots_folder:
                 self.plots.build(sc.dof)
         self.submit(sc)
 
     def _changed(self) -> None:
-        if self._suspend:
+        if self._muted():
             return
         try:
             sc = Scenario(**self.panel.scenario_kwargs())
@@ -168,12 +191,8 @@ class Session:
             self._play_t = t
             try:
                 self._pose(res, t)
-                with self._lock:
-                    self._suspend += 1
-                    try:
-                        self.panel.time.value = round(t, 2)
-                    finally:
-                        self._suspend -= 1
+                with self._silently():
+                    self.panel.time.value = round(t, 2)
             except Exception as exc:  # a disconnecting client must not kill the loop
                 self._status(f"animation: {exc}")
 
@@ -185,12 +204,24 @@ class Session:
         self.frames_sent += 1
 
     def _scrub(self) -> None:
-        if self._suspend or self.result is None:
+        if self._muted() or self.result is None:
             return
         self._play_t = float(self.panel.time.value)
         self._pose(self.result, self._play_t)
 
     # ---- helpers -------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _silently(self):
+        """Set controls from Python without their callbacks starting runs (this thread only)."""
+        self._quiet.depth = getattr(self._quiet, "depth", 0) + 1
+        try:
+            yield
+        finally:
+            self._quiet.depth -= 1
+
+    def _muted(self) -> bool:
+        return getattr(self._quiet, "depth", 0) > 0
+
     def _status(self, text: str) -> None:
         self.panel.status.content = f"**Status:** {text}"
 
@@ -209,6 +240,44 @@ class Session:
             client.send_file_download(name + ".csv", to_csv(res).encode())
         else:
             client.send_file_download(name + ".json", to_json(res).encode())
+
+    # ---- presets and notes --------------------------------------------------------------
+    def _save_preset(self, event: Any) -> None:
+        client = getattr(event, "client", None) or self.target
+        if self._wanted is not None and hasattr(client, "send_file_download"):
+            client.send_file_download(f"tsmc_preset_{self._wanted.robot}.json", to_preset_json(self._wanted).encode())
+
+    def _load_preset(self, content: bytes) -> None:
+        try:
+            sc = from_preset_json(content)
+        except ValueError as exc:
+            self._status(f"preset not loaded: {exc}")
+            self._notify("Preset not loaded", str(exc), "red")
+            return
+        self.apply(sc)
+
+    def _load_code(self, code: str) -> None:
+        try:
+            sc = decode(code)
+        except ValueError as exc:
+            self._status(f"preset not loaded: {exc}")
+            self._notify("Preset not loaded", str(exc), "red")
+            return
+        self.apply(sc)
+
+    def _share(self) -> None:
+        if self._wanted is None:
+            return
+        code = encode(self._wanted)
+        self.panel.code.value = code
+        link = share_link(self.host, code)
+        self.panel.share_text.content = f"Open this case: [{link[:48]}…]({link})\n\nor paste the preset code below."
+
+    def _try_note(self, index: int) -> None:
+        robot = self.scene.robot or "planar_rr"
+        items = notes(robot)
+        if index < len(items):
+            self.apply(items[index].tried)
 
     def close(self) -> None:
         self._closed.set()

@@ -1,0 +1,50 @@
+"""Teaching notes: "what to try" for each paper preset, kept in ``robots/<name>/robot.json``.
+
+Each note has a ``text``, the scenario changes to ``try`` (applied to the paper preset), an
+optional ``base`` (changes that give the comparison case; default: the paper preset) and a
+``check`` that states what the app shows, so ``tests/test_notes.py`` can hold every note to it:
+``finite``/``base_finite`` (is the metric of joint ``joint`` finite in the tried/base run) or
+``ratio_at_least`` (tried / base ≥ x).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from .robots import robot_spec
+from .scenario import Scenario, paper_scenario
+
+
+@dataclass(frozen=True)
+class Note:
+    text: str
+    base: Scenario
+    tried: Scenario
+    check: dict[str, Any]
+
+
+def notes(robot: str) -> list[Note]:
+    """The notes of ``robot``'s paper preset, with the scenarios they compare."""
+    paper = paper_scenario(robot)
+    out = []
+    for raw in robot_spec(robot).raw.get("notes", []):
+        base = dataclasses.replace(paper, **raw.get("base", {}))
+        out.append(Note(raw["text"], base, dataclasses.replace(paper, **raw["try"]), raw["check"]))
+    return out
+
+
+def holds(note: Note, base_metrics: list[dict], tried_metrics: list[dict]) -> bool:
+    """Whether the two runs show what the note says."""
+    c = note.check
+    j, key = c["joint"] - 1, c["metric"]
+    b, t = base_metrics[j][key], tried_metrics[j][key]
+    ok = True
+    if "finite" in c:
+        ok &= math.isfinite(t) == c["finite"]
+    if "base_finite" in c:
+        ok &= math.isfinite(b) == c["base_finite"]
+    if "ratio_at_least" in c:
+        ok &= math.isfinite(b) and b > 0 and t / b >= c["ratio_at_least"]
+    return bool(ok)

@@ -1,0 +1,76 @@
+"""Presets: a full scenario saved as JSON, or packed into a short code for a link.
+
+A preset file is ``{"tsmc_lab_preset": 1, "scenario": {...Scenario fields...}}`` (plus an
+optional ``"note"``). A preset *code* is the same JSON, zlib-compressed and base64url-encoded
+(URL-safe, no padding), so a teacher can hand students a link to a prepared case. Decoding never
+inflates more than :data:`MAX_JSON` bytes and every field is validated by :class:`Scenario`;
+anything wrong raises ``ValueError`` saying what.
+"""
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import re
+import zlib
+from typing import Any
+
+from .scenario import Scenario
+
+VERSION = 1
+MAX_JSON = 16_384  # bytes of JSON a preset may hold
+MAX_CODE = 8_192  # characters of a preset code
+CODE_CHARS = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def preset_document(sc: Scenario, note: str = "") -> dict[str, Any]:
+    doc: dict[str, Any] = {"tsmc_lab_preset": VERSION, "scenario": sc.to_dict()}
+    if note:
+        doc["note"] = note
+    return doc
+
+
+def to_preset_json(sc: Scenario, note: str = "") -> str:
+    return json.dumps(preset_document(sc, note), indent=1)
+
+
+def from_preset_json(text: str | bytes) -> Scenario:
+    """The scenario of a preset file (``ValueError`` if it is not one)."""
+    if len(text) > MAX_JSON:
+        raise ValueError(f"preset: larger than {MAX_JSON} bytes")
+    try:
+        doc = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"preset: not JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("tsmc_lab_preset") != VERSION or not isinstance(doc.get("scenario"), dict):
+        raise ValueError(f'preset: expected {{"tsmc_lab_preset": {VERSION}, "scenario": {{...}}}}')
+    try:
+        return Scenario.from_dict(doc["scenario"])
+    except TypeError as exc:  # e.g. a field given a nested object
+        raise ValueError(f"preset: {exc}") from None
+
+
+def encode(sc: Scenario) -> str:
+    """A URL-safe code for ``sc``."""
+    raw = json.dumps(preset_document(sc), separators=(",", ":")).encode()
+    return base64.urlsafe_b64encode(zlib.compress(raw, 9)).decode().rstrip("=")
+
+
+def decode(code: str) -> Scenario:
+    """The scenario of a code made by :func:`encode` (``ValueError`` if it is not one)."""
+    code = code.strip()
+    if not code or len(code) > MAX_CODE:
+        raise ValueError(f"preset code: must be 1 to {MAX_CODE} characters")
+    if not CODE_CHARS.fullmatch(code):
+        raise ValueError("preset code: not a tsmc-lab preset code (letters, digits, - and _ only)")
+    try:
+        packed = base64.b64decode(code + "=" * (-len(code) % 4), altchars=b"-_", validate=True)
+        inflater = zlib.decompressobj()
+        raw = inflater.decompress(packed, MAX_JSON + 1)
+    except (binascii.Error, ValueError, zlib.error):
+        raise ValueError("preset code: not a tsmc-lab preset code") from None
+    if len(raw) > MAX_JSON or inflater.unconsumed_tail:
+        raise ValueError(f"preset code: expands beyond {MAX_JSON} bytes")
+    if not raw:
+        raise ValueError("preset code: not a tsmc-lab preset code")
+    return from_preset_json(raw)

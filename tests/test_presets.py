@@ -1,0 +1,86 @@
+"""Presets: JSON files and link codes carry the full scenario; bad ones are refused clearly."""
+import base64
+import dataclasses
+import json
+import zlib
+
+import pytest
+
+from app.core import paper_scenario
+from app.core.notes import holds, notes
+from app.core.presets import decode, encode, from_preset_json, to_preset_json
+from app.ui.links import code_from_path, share_link
+from app.ui.server import App
+from app.ui.session import Session
+
+CASE = dataclasses.replace(paper_scenario("puma560"), surface="inverse", control=200.0, k1=[3, 4, 5], seed=9)
+
+
+def test_json_and_code_round_trip():
+    assert from_preset_json(to_preset_json(CASE, note="for lab 2")) == CASE
+    code = encode(CASE)
+    assert decode(code) == CASE
+    assert all(c.isalnum() or c in "-_" for c in code) and len(code) < 600
+
+
+@pytest.mark.parametrize(
+    "code, message",
+    [
+        ("", "preset code: must be 1 to"),
+        ("!!!", "preset code: not a tsmc-lab preset code"),
+        (base64.urlsafe_b64encode(zlib.compress(b"[1, 2]")).decode().rstrip("="), "preset: expected"),
+        (base64.urlsafe_b64encode(zlib.compress(b" " * 100_000)).decode().rstrip("="), "expands beyond"),
+    ],
+)
+def test_bad_codes(code, message):
+    with pytest.raises(ValueError, match=message):
+        decode(code)
+
+
+def test_bad_preset_field_is_named():
+    doc = json.loads(to_preset_json(CASE))
+    doc["scenario"]["gamma"] = 3.0
+    with pytest.raises(ValueError, match=r"gamma: must be in the open interval \(1, 2\)"):
+        from_preset_json(json.dumps(doc))
+
+
+def test_link_paths():
+    link = share_link("example.org:8080", "abc")
+    assert link == "http://example.org:8080/?websocket=ws://example.org:8080/preset/abc"
+    assert code_from_path("/preset/abc") == "abc" and code_from_path("/") is None
+
+
+def test_a_session_opened_with_a_code_runs_that_case():
+    app = App(port=0)
+    try:
+        s = Session(app.server, scheduler=app.scheduler, preset_code=encode(CASE))
+        assert s.wait_idle(30) and s.result.scenario == CASE
+        assert s.panel.control.value == "200 Hz" and s.panel.surface.value == "inverse"
+        s._share()
+        assert decode(s.panel.code.value) == CASE and "/preset/" in s.panel.share_text.content
+        s._load_code("garbage")
+        assert "preset not loaded" in s.panel.status.content
+        s._load_preset(to_preset_json(paper_scenario("planar_rr")).encode())
+        assert s.wait_idle(30) and s.result.scenario == paper_scenario("planar_rr")
+        s.close()
+    finally:
+        app.stop()
+
+
+def test_note_buttons_apply_the_note(tmp_path):
+    app = App(port=0)
+    try:
+        s = Session(app.server, scheduler=app.scheduler)
+        assert s.wait_idle(30)
+        assert s.panel.note_buttons[0].visible and "inverse" in s.panel.notes.content
+        s.panel.note_buttons[0].value = True  # a click
+        assert s.wait_idle(30) and s.result.scenario == notes("planar_rr")[0].tried
+        s.close()
+    finally:
+        app.stop()
+
+
+def test_holds_can_fail():
+    note = notes("planar_rr")[1]  # TV ratio ≥ 10
+    assert not holds(note, [{"tv": 100.0}] * 2, [{"tv": 200.0}] * 2)
+    assert holds(note, [{"tv": 100.0}] * 2, [{"tv": 2000.0}] * 2)
