@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 
 from ..core import Result, Scenario, paper_scenario
@@ -248,17 +248,15 @@ class Session:
             client.send_file_download(f"tsmc_preset_{self._wanted.robot}.json", to_preset_json(self._wanted).encode())
 
     def _load_preset(self, content: bytes) -> None:
-        try:
-            sc = from_preset_json(content)
-        except ValueError as exc:
-            self._status(f"preset not loaded: {exc}")
-            self._notify("Preset not loaded", str(exc), "red")
-            return
-        self.apply(sc)
+        self._load(from_preset_json, content)
 
     def _load_code(self, code: str) -> None:
+        self._load(decode, code)
+
+    def _load(self, parse: Callable[[Any], Scenario], payload: Any) -> None:
+        """Apply the scenario ``parse(payload)``, or say why it is not a preset."""
         try:
-            sc = decode(code)
+            sc = parse(payload)
         except ValueError as exc:
             self._status(f"preset not loaded: {exc}")
             self._notify("Preset not loaded", str(exc), "red")
