@@ -95,7 +95,7 @@ def test_mdot_minus_2c_is_skew(robot):
 
 
 def test_unknown_robot_and_bad_uncertainty():
-    with pytest.raises(ValueError, match="robot: unknown robot 'ur5'.*planar_rr"):
-        load_arm("ur5")
+    with pytest.raises(ValueError, match="robot: unknown robot 'kuka'.*planar_rr"):
+        load_arm("kuka")
     with pytest.raises(ValueError, match="uncertainty: must be a finite number >= 0"):
         load_arm("planar_rr").plant(uncertainty=-0.1)

@@ -21,8 +21,11 @@ def test_specs_are_complete_and_consistent():
         for key in ("beta", "k1", "k2"):
             assert len(s.paper[key]) == n
         assert abs(s.paper["gamma"] - 11 / 9) < 1e-15 and abs(s.paper["rho"] - 0.4) < 1e-15
-        for key in ("iae", "tv", "l2", "t_sigma", "t_e"):
-            assert len(s.paper_table[key]) == n
+        assert set(s.camera) == {"position", "look_at"}
+        assert s.from_paper == (name in ("planar_rr", "puma560"))
+        if s.from_paper:
+            for key in ("iae", "tv", "l2", "t_sigma", "t_e"):
+                assert len(s.paper_table[key]) == n
 
 
 def test_puma_armature_is_jm_times_g_squared():

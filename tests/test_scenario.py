@@ -47,7 +47,7 @@ def test_round_trip_through_dict():
         (dict(beta=[1, 2, 3]), r"beta: must have 2 entries \(one per joint\), got 3"),
         (dict(q0=[0.1]), r"q0: must have 2 entries"),
         (dict(k1=float("nan")), r"k1\[0\]: must be a finite number"),
-        (dict(robot="ur5"), r"robot: unknown robot 'ur5'; choose one of planar_rr, puma560"),
+        (dict(robot="kuka"), r"robot: unknown robot 'kuka'; choose one of planar_rr, puma560, ur5, panda, z1, xarm7, so100"),
         (dict(controller="pid"), r"controller: must be one of tsm, tsm_discontinuous, smc, ctc"),
         (dict(surface="x"), r"surface: must be one of printed, inverse"),
         (dict(switching="x"), r"switching: must be one of sat, sign"),

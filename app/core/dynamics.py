@@ -15,6 +15,8 @@
     current state"; the ∂m/∂q terms of a true variable-mass system are not modelled).
     sin q2 < 0 would make the load negative; it is clamped at 0 so that (17)'s 0 ≤ Δm2 holds.
   - ``diagonal_inertia`` (eq. 19): M(q) + u·diag(add), i.e. extra armature.
+  - ``payload`` (the example-robot-data arms): a payload of u·m kg at the tool and every
+    link's mass and inertia ×(1 + 0.1·u).
 
 Units: rad, rad/s, rad/s², N·m, kg·m². Each :class:`ArmDynamics` owns its Pinocchio ``Data``:
 one per thread; :func:`load_arm` returns fresh objects on every call.
@@ -22,6 +24,7 @@ one per thread; :func:`load_arm` returns fresh objects on every call.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
@@ -35,7 +38,12 @@ from .robots import RobotSpec, robot_spec
 @lru_cache(maxsize=None)
 def _urdf_model(name: str) -> pin.Model:
     spec = robot_spec(name)
-    model = pin.buildModelFromUrdf(str(spec.urdf))
+    text = spec.urdf.read_text()
+    for joint in spec.locked_joints:  # grippers are locked at 0: a fixed joint, merged into the parent
+        text, count = re.subn(rf'(<joint\s+name="{re.escape(joint)}"\s+type=")\w+(")', r"\1fixed\2", text)
+        if count != 1:
+            raise RuntimeError(f"{spec.urdf}: cannot lock joint {joint!r}")
+    model = pin.buildModelFromXML(text)
     names = tuple(model.names[i] for i in range(1, model.njoints))
     if names != spec.joints:
         raise RuntimeError(f"{spec.urdf}: joints {names} differ from robot.json {spec.joints}")
@@ -43,7 +51,7 @@ def _urdf_model(name: str) -> pin.Model:
 
 
 def _joint_of_link(model: pin.Model, link: str) -> int:
-    return model.frames[model.getFrameId(link)].parentJoint
+    return model.frames[model.getFrameId(link, pin.FrameType.BODY)].parentJoint
 
 
 class ArmDynamics:
@@ -122,6 +130,20 @@ def _planar_load(model: pin.Model, spec: RobotSpec, u: float) -> Callable[[np.nd
     return hook
 
 
+def _payload(model: pin.Model, spec: RobotSpec, u: float) -> None:
+    """Plant of the example-robot-data arms: a point payload of u·mass kg at ``link`` (offset in
+    its frame, m) and every body's mass and rotational inertia scaled by (1 + scale·u)."""
+    unc = spec.uncertainty
+    grow = 1.0 + u * float(unc["scale"])
+    for i in range(1, model.njoints):
+        body = model.inertias[i]
+        model.inertias[i] = pin.Inertia(body.mass * grow, np.array(body.lever), np.array(body.inertia) * grow)
+    frame = model.frames[model.getFrameId(unc["link"], pin.FrameType.BODY)]
+    lever = frame.placement.act(np.array(unc["offset"], dtype=float))
+    load = pin.Inertia(u * float(unc["mass"]), lever, np.zeros((3, 3)))
+    model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + load
+
+
 @dataclass
 class Arm:
     """A robot: its spec, the controller's nominal model and a factory for the plant."""
@@ -137,7 +159,7 @@ class Arm:
         """World position (m) of the robot's end-effector frame for each row of ``qs`` (K, dof)."""
         model = self.nominal.model
         data = model.createData()
-        fid = model.getFrameId(self.spec.end_effector)
+        fid = model.getFrameId(self.spec.end_effector, pin.FrameType.BODY)
         out = np.empty((len(qs), 3))
         for k, q in enumerate(np.asarray(qs, dtype=float)):
             pin.framesForwardKinematics(model, data, q)
@@ -154,6 +176,9 @@ class Arm:
         kind = self.spec.uncertainty["kind"]
         if kind == "planar_load":
             return ArmDynamics(model, _planar_load(model, self.spec, u))
+        if kind == "payload":
+            _payload(model, self.spec, u)
+            return ArmDynamics(model)
         if kind == "diagonal_inertia":
             model.armature = model.armature + u * np.array(self.spec.uncertainty["add"], dtype=float)
             return ArmDynamics(model)

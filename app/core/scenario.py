@@ -124,9 +124,17 @@ class Scenario:
 
 
 def paper_scenario(robot: str) -> Scenario:
-    """The paper's case for ``robot`` (§4.1.1 or §4.2.1): its gains, u = 1 (eq. 17 or 19),
-    band-limited noise P = 0.1 with Ts = 0.1 s, 10 s, continuous TSM, printed β convention."""
-    return Scenario(robot=check_robot_name(robot), uncertainty=1.0, noise_power=0.1, noise_sample_time=0.1)
+    """The preset of ``robot``. For the paper's robots, the paper's case (§4.1.1 or §4.2.1): its
+    gains, u = 1 (eq. 17 or 19), band-limited noise P = 0.1 with Ts = 0.1 s, 10 s, continuous
+    TSM, printed β convention. For the other arms, their ``preset`` in ``robot.json``."""
+    preset = robot_spec(check_robot_name(robot)).paper
+    return Scenario(
+        robot=robot,
+        uncertainty=1.0,
+        surface=preset.get("surface", "printed"),
+        noise_power=float(preset.get("noise_power", 0.1)),
+        noise_sample_time=float(preset.get("noise_sample_time", 0.1)),
+    )
 
 
 def _finite(name: str, value: Any) -> float:

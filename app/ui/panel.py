@@ -1,8 +1,8 @@
 """The GUI panel of one session: every control, and the map between controls and a Scenario.
 
 Controls never compute anything: :meth:`Panel.scenario_kwargs` reads them into the fields of
-:class:`app.core.Scenario`, and the core validates. Per-joint sliders exist for 3 joints and the
-third is hidden for the 2-link arm.
+:class:`app.core.Scenario`, and the core validates. Per-joint sliders exist for 7 joints; those beyond
+the robot's are hidden.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, robot_spec
 
-MAX_DOF = 3
+MAX_DOF = 7
 MAX_NOTES = 6
 RATES = ("continuous", "1000 Hz", "500 Hz", "200 Hz", "100 Hz", "50 Hz")
 ROBOT_TITLES = {name: robot_spec(name).title for name in ROBOT_NAMES}
@@ -37,8 +37,8 @@ class Panel:
                 self.reset = gui.add_button("Reset to paper", hint="Load the paper's preset for this robot")
             with gui.add_folder("Gains"):
                 self.beta = [gui.add_slider(f"β{j + 1}", 0.05, 50.0, 0.05, 15.0) for j in range(MAX_DOF)]
-                self.k1 = [gui.add_slider(f"k1 joint {j + 1}", 0.0, 60.0, 0.1, 5.0) for j in range(MAX_DOF)]
-                self.k2 = [gui.add_slider(f"k2 joint {j + 1}", 0.0, 60.0, 0.1, 5.0) for j in range(MAX_DOF)]
+                self.k1 = [gui.add_slider(f"k1 joint {j + 1}", 0.0, 100.0, 0.1, 5.0) for j in range(MAX_DOF)]
+                self.k2 = [gui.add_slider(f"k2 joint {j + 1}", 0.0, 400.0, 0.5, 5.0) for j in range(MAX_DOF)]
                 self.gamma = gui.add_slider("γ (1 < γ < 2)", 1.01, 1.99, 0.01, 11 / 9)
                 self.rho = gui.add_slider("ρ (0 < ρ < 1)", 0.01, 0.99, 0.01, 0.4)
                 self.boundary = gui.add_slider("Boundary layer Δ", 0.001, 1.0, 0.001, 0.05, hint="sat(σ/Δ): discontinuous TSM and SMC")

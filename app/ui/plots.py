@@ -14,7 +14,7 @@ from ..core import Result
 from ..core.metrics import manifold_for
 
 MAX_POINTS = 400
-COLORS = ("#e4572e", "#2e86ab", "#3bb273", "#7768ae")
+COLORS = ("#e4572e", "#2e86ab", "#3bb273", "#7768ae", "#f0a202", "#17becf", "#8c564b")
 
 
 def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:

@@ -5,22 +5,30 @@ import warnings
 from typing import Any
 
 import numpy as np
+import yourdfpy
 from viser.extras import ViserUrdf
 
 from ..core import Result, load_arm
+from ..core.robots import RobotSpec
 
 GHOST_COLOR = (0.30, 0.62, 1.0, 0.35)
 TRAIL_ACTUAL = (230, 90, 30)
 TRAIL_REF = (60, 140, 255)
 TRAIL_POINTS = 400
-# A camera that frames each arm: (position, look_at), metres
-CAMERAS = {
-    "planar_rr": ((0.6, -3.6, 1.0), (0.6, 0.0, 0.3)),
-    "puma560": ((1.5, -1.6, 1.25), (0.15, 0.0, 0.75)),
-}
+PACKAGE = "package://example-robot-data/robots/"
 
 
-GRID_AT = {"planar_rr": (0.0, 0.0, -1.2), "puma560": (0.0, 0.0, 0.0)}
+def _urdf(spec: RobotSpec) -> Any:
+    """The URDF to display: a path for ours (primitives), a yourdfpy.URDF with meshes resolved
+    for the example-robot-data arms (their ``package://`` paths point into the package)."""
+    if spec.mesh_root is None:
+        return spec.urdf
+    root = spec.mesh_root
+
+    def resolve(fname: str) -> str:
+        return str(root / fname[len(PACKAGE):]) if fname.startswith(PACKAGE) else fname
+
+    return yourdfpy.URDF.load(str(spec.urdf), filename_handler=resolve, load_collision_meshes=False)
 
 
 def _segments(points: np.ndarray) -> np.ndarray:
@@ -35,6 +43,7 @@ class ArmScene:
         self.target = target
         self.robot: str | None = None
         self._arm = self._ghost = None
+        self._index: list[int] = []
         self._trails: list[Any] = []
         self._grid: Any = None
 
@@ -43,17 +52,22 @@ class ArmScene:
             return
         self.clear()
         arm = load_arm(robot)
+        spec = arm.spec
         self._kin = arm
-        self._arm = ViserUrdf(self.target, arm.spec.urdf, root_node_name="/arm")
-        self._ghost = ViserUrdf(self.target, arm.spec.urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
+        self._arm = ViserUrdf(self.target, _urdf(spec), root_node_name="/arm")
+        self._ghost = ViserUrdf(self.target, _urdf(spec), root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
+        # display configuration = the model's joints plus the locked ones (at 0)
+        shown = self._arm.get_actuated_joint_names()
+        self._index = [spec.joints.index(j) if j in spec.joints else -1 for j in shown]
         self.robot = robot
-        self._grid = self.target.scene.add_grid("/grid", width=4.0, height=4.0, cell_size=0.25, position=GRID_AT[robot])
+        self._grid = self.target.scene.add_grid(
+            "/grid", width=4.0, height=4.0, cell_size=0.25, position=(0.0, 0.0, spec.floor_z)
+        )
         q0 = np.array(arm.spec.q0)
         self.pose(q0, q0)
         camera = getattr(self.target, "camera", None)
         if camera is not None:
-            position, look_at = CAMERAS[robot]
-            camera.position, camera.look_at = position, look_at
+            camera.position, camera.look_at = spec.camera["position"], spec.camera["look_at"]
             camera.up_direction = (0.0, 0.0, 1.0)
 
     def clear(self) -> None:
@@ -74,8 +88,13 @@ class ArmScene:
     def pose(self, q: np.ndarray, q_ref: np.ndarray) -> None:
         """Show the arm at q and the ghost at q_ref (rad)."""
         if self._arm is not None:
-            self._arm.update_cfg(np.asarray(q, dtype=float))
-            self._ghost.update_cfg(np.asarray(q_ref, dtype=float))
+            self._arm.update_cfg(self._display(q))
+            self._ghost.update_cfg(self._display(q_ref))
+
+    def _display(self, q: np.ndarray) -> np.ndarray:
+        """Model configuration → the display URDF's actuated joints (locked ones at 0)."""
+        padded = np.append(np.asarray(q, dtype=float), 0.0)
+        return padded[self._index]
 
     def trails(self, res: Result) -> None:
         """End-effector paths of the run (actual, orange) and of the reference (blue)."""

@@ -14,7 +14,7 @@ import time
 from typing import Any, Callable
 
 
-from ..core import Result, Scenario, paper_scenario
+from ..core import Result, Scenario, paper_scenario, robot_spec
 from ..core.convergence import compare, half_dt
 from ..core.export import to_csv, to_json
 from ..core.notes import notes
@@ -97,6 +97,7 @@ class Session:
         if self.scene.robot != sc.robot:
             self.result = None  # the old arm's motion does not fit the new one
             self.panel.show_notes([n.text for n in notes(sc.robot)])
+            self.panel.reset.label = "Reset to paper" if robot_spec(sc.robot).from_paper else "Reset to preset"
             self.scene.load(sc.robot)
             with self.panel.plots_folder:
                 self.plots.build(sc.dof)

@@ -18,9 +18,9 @@ def fmt(x: float | None) -> str:
 
 
 def is_paper_case(res: Result) -> bool:
-    """True when the run is the paper's preset (either β convention)."""
+    """True when the run is the paper's preset (either β convention) of a paper robot."""
     sc = res.scenario
-    return dataclasses.replace(sc, surface="printed") == paper_scenario(sc.robot)
+    return robot_spec(sc.robot).from_paper and dataclasses.replace(sc, surface="printed") == paper_scenario(sc.robot)
 
 
 def status_line(res: Result) -> str:
