@@ -145,3 +145,32 @@ def test_a_share_link_opens_the_prepared_case(browser):
         page.close()
     finally:
         app.stop()
+
+
+def choose(page, label, option):
+    row = page.get_by_text(label, exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
+    row.get_by_role("combobox").click()
+    page.get_by_role("option", name=option).click()
+
+
+def test_compare_mode_in_the_page(app_page):
+    app, page, session = app_page
+    page.get_by_text("Compare A vs B", exact=True).click()
+    choose(page, "B controller", "conventional SMC (linear surface)")
+    wait_for(lambda: session.result_b is not None, what="case B")
+    page.get_by_text("Results", exact=True).click()
+    wait_for(lambda: "Better values: A" in page.inner_text("body"), what="the A/B table")
+    assert "B: smc" in page.inner_text("body")
+    OUT.mkdir(exist_ok=True)
+    time.sleep(1.0)
+    page.screenshot(path=str(OUT / "app_compare.png"))
+
+
+def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
+    app, page, session = app_page
+    choose(page, "Robot", "UR5 (example-robot-data)")
+    wait_for(lambda: session.result is not None and session.result.scenario.robot == "ur5", what="the UR5 run")
+    wait_for(lambda: "β6" in page.inner_text("body") and "Reset to preset" in page.inner_text("body"), what="six joints")
+    time.sleep(2.0)
+    OUT.mkdir(exist_ok=True)
+    page.screenshot(path=str(OUT / "app_ur5.png"))

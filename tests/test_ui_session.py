@@ -129,3 +129,26 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
     p.controller.value = "conventional SMC (linear surface)"
     assert session.wait_idle(30)
     assert p.lam.visible and p.boundary.visible and p.k1[1].visible and not p.gamma.visible
+
+
+def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
+    p = session.panel
+    p.b_controller.value = "computed torque PD"
+    deadline = time.monotonic() + 60
+    while session.result_b is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    b = session.result_b
+    assert b is not None and b.scenario.controller == "ctc"
+    assert b.scenario.uncertainty == session.result.scenario.uncertainty and b.scenario.seed == session.result.scenario.seed
+    table = p.table.content
+    assert "**Compare**" in table and "**B**: ctc" in table and "Better values: A" in table
+    assert session.plots.compare and len(session.plots.handles["e"].data) == 1 + 2 * 2
+    # a change of A's situation re-runs B in it
+    p.uncertainty.value = 0.5
+    assert session.wait_idle(30)
+    deadline = time.monotonic() + 60
+    while (session.result_b is None or session.result_b.scenario.uncertainty != 0.5) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert session.result_b.scenario.uncertainty == 0.5 and session.result_b.scenario.controller == "ctc"
+    p.compare_off.value = True
+    assert session.compare_b is None and not session.plots.compare and "**Compare**" not in p.table.content

@@ -45,6 +45,16 @@ class Panel:
                 self.lam = gui.add_slider("SMC slope λ", 0.1, 50.0, 0.1, 5.0, hint="Conventional SMC surface s = ė + λe")
                 self.kp = gui.add_slider("CTC kp", 1.0, 1000.0, 1.0, 100.0)
                 self.kd = gui.add_slider("CTC kd", 1.0, 100.0, 0.5, 20.0)
+            with gui.add_folder("Compare A vs B", expand_by_default=False):
+                self.compare_help = gui.add_markdown(
+                    "A is what the panel shows. **Freeze as B** keeps the current controller and gains as B; "
+                    "or pick a controller for B. B then runs in A's situation (robot, uncertainty, noise, seed, "
+                    "horizon) after every change: green ghost, dashed curves, a B column in the table."
+                )
+                self.freeze_b = gui.add_button("Freeze current as B")
+                self.b_controller = gui.add_dropdown("B controller", ("—",) + tuple(CONTROLLERS.values()), initial_value="—")
+                self.compare_off = gui.add_button("Stop comparing", visible=False)
+                self.b_summary = gui.add_markdown("")
             with gui.add_folder("Uncertainty & noise"):
                 self.uncertainty = gui.add_slider("Uncertainty u", 0.0, 2.0, 0.05, 1.0, hint="0 = true parameters, 1 = the paper's bounds (eq. 17 / 19)")
                 self.noise_power = gui.add_slider("Noise power P", 0.0, 1.0, 0.01, 0.1, hint="Band-limited white noise on τ, variance P/Ts; 0 = off")

@@ -24,6 +24,13 @@ def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.unique(np.linspace(0, k - 1, max_points).astype(int))
 
 
+def _on(t: np.ndarray, res: Result | None, name: str, j: int) -> np.ndarray:
+    """Signal ``name`` of joint ``j`` of ``res`` at times ``t`` (held last value; 0 if no run)."""
+    if res is None or len(res.t) == 0:
+        return np.zeros_like(t)
+    return np.interp(t, res.t, getattr(res, name)[:, j])
+
+
 def _series(labels: list[str], dashed: set[int] = frozenset()) -> tuple:
     out = [uplot.Series(label="t (s)")]
     for i, label in enumerate(labels):
@@ -40,27 +47,32 @@ class Plots:
     def __init__(self, gui: Any):
         self.gui = gui
         self.dof = 0
+        self.compare = False
         self.handles: dict[str, Any] = {}
 
-    def build(self, dof: int) -> None:
+    def build(self, dof: int, compare: bool = False) -> None:
+        """Plots for ``dof`` joints; with ``compare`` every curve of case B is added, dashed."""
         for h in self.handles.values():
             h.remove()
         self.handles = {}
-        self.dof = dof
+        self.dof, self.compare = dof, compare
         zero = np.zeros(2)
         x = {"x": uplot.Scale(time=False, auto=True)}
         axes = (uplot.Axis(), uplot.Axis(size=64))  # room for "-0.015"-wide tick labels
         joints = [str(j + 1) for j in range(dof)]
-        q_labels = [lab for j in joints for lab in (f"q{j}", f"q{j} ref")]
+        second = "B" if compare else "ref"  # the dashed partner of each joint's curve
+        pair = lambda name: [lab for j in joints for lab in (f"{name}{j}" + (" A" if compare else ""), f"{name}{j} {second}")]  # noqa: E731
+        single = lambda name: pair(name) if compare else [f"{name}{j}" for j in joints]  # noqa: E731
+        dashed = {2 * j + 1 for j in range(dof)}
         specs = {
-            "q": ("Joint angle q vs reference q_d (rad)", q_labels, {2 * j + 1 for j in range(dof)}),
-            "e": ("Tracking error e = q − q_d (rad)", [f"e{j}" for j in joints], set()),
-            "sigma": ("Sliding variable σ", [f"σ{j}" for j in joints], set()),
-            "tau": ("Commanded torque τ (N·m)", [f"τ{j}" for j in joints], set()),
+            "q": ("Joint angle q (rad): " + ("A solid, B dashed" if compare else "dashed: reference q_d"), pair("q"), dashed),
+            "e": ("Tracking error e = q − q_d (rad)", single("e"), dashed if compare else set()),
+            "sigma": ("Sliding variable σ", single("σ"), dashed if compare else set()),
+            "tau": ("Commanded torque τ (N·m)", single("τ"), dashed if compare else set()),
         }
-        for key, (title, labels, dashed) in specs.items():
+        for key, (title, labels, dash) in specs.items():
             data = (zero,) + (zero,) * len(labels)
-            self.handles[key] = self.gui.add_uplot(data, _series(labels, dashed), title=title, scales=x, axes=axes, aspect=1.6)
+            self.handles[key] = self.gui.add_uplot(data, _series(labels, dash), title=title, scales=x, axes=axes, aspect=1.6)
         for j in range(dof):
             series = (
                 uplot.Series(label=f"e{j + 1} (rad)"),
@@ -72,18 +84,25 @@ class Plots:
                 axes=axes, aspect=1.3, cursor={"show": False},
             )
 
-    def update(self, res: Result) -> None:
+    def update(self, res: Result, other: Result | None = None) -> None:
+        """Show ``res`` (case A); in compare mode ``other`` is case B (resampled onto A's time)."""
         if len(res.t) < 2 or self.dof != res.scenario.dof:
             return
         idx = thin(len(res.t))
         t = res.t[idx]
-        q = []
-        for j in range(self.dof):
-            q += [res.q[idx, j], res.q_ref[idx, j]]
-        self.handles["q"].data = (t, *q)
-        self.handles["e"].data = (t, *(res.e[idx, j] for j in range(self.dof)))
-        self.handles["sigma"].data = (t, *(res.sigma[idx, j] for j in range(self.dof)))
-        self.handles["tau"].data = (t, *(res.tau_cmd[idx, j] for j in range(self.dof)))
+        n = self.dof
+        if self.compare:
+            b = lambda name, j: _on(t, other, name, j)  # noqa: E731
+            partner = {"q": b, "e": b, "sigma": b, "tau_cmd": b}
+        else:
+            partner = {"q": lambda name, j: res.q_ref[idx, j]}
+        for key, name in (("q", "q"), ("e", "e"), ("sigma", "sigma"), ("tau", "tau_cmd")):
+            series = []
+            for j in range(n):
+                series.append(getattr(res, name)[idx, j])
+                if name in partner:
+                    series.append(partner[name](name, j))
+            self.handles[key].data = (t, *series)
         for j in range(self.dof):
             e, ed = res.e[idx, j], res.ed[idx, j]
             self.handles[f"phase{j}"].data = (e, ed, manifold_for(res.scenario, j, e))

@@ -12,6 +12,7 @@ from ..core import Result, load_arm
 from ..core.robots import RobotSpec
 
 GHOST_COLOR = (0.30, 0.62, 1.0, 0.35)
+COMPARE_COLOR = (0.20, 0.80, 0.35, 0.55)  # case B of compare mode
 TRAIL_ACTUAL = (230, 90, 30)
 TRAIL_REF = (60, 140, 255)
 TRAIL_POINTS = 400
@@ -42,7 +43,7 @@ class ArmScene:
     def __init__(self, target: Any):
         self.target = target
         self.robot: str | None = None
-        self._arm = self._ghost = None
+        self._arm = self._ghost = self._b = None
         self._index: list[int] = []
         self._trails: list[Any] = []
         self._grid: Any = None
@@ -73,7 +74,7 @@ class ArmScene:
     def clear(self) -> None:
         with warnings.catch_warnings():  # ViserUrdf.remove() warns about its nested nodes
             warnings.simplefilter("ignore", UserWarning)
-            for node in (self._arm, self._ghost):
+            for node in (self._arm, self._ghost, self._b):
                 if node is not None:
                     node.remove()
             for trail in self._trails:
@@ -81,15 +82,27 @@ class ArmScene:
             if self._grid is not None:
                 self._grid.remove()
                 self._grid = None
-        self._arm = self._ghost = None
+        self._arm = self._ghost = self._b = None
         self._trails = []
         self.robot = None
 
-    def pose(self, q: np.ndarray, q_ref: np.ndarray) -> None:
-        """Show the arm at q and the ghost at q_ref (rad)."""
+    def show_b(self, on: bool) -> None:
+        """Add (or remove) the green arm of compare mode's case B."""
+        if on and self._b is None and self.robot is not None:
+            self._b = ViserUrdf(self.target, _urdf(self._kin.spec), root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
+        elif not on and self._b is not None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self._b.remove()
+            self._b = None
+
+    def pose(self, q: np.ndarray, q_ref: np.ndarray, q_b: np.ndarray | None = None) -> None:
+        """Show the arm at q, the ghost at q_ref and, in compare mode, arm B at q_b (rad)."""
         if self._arm is not None:
             self._arm.update_cfg(self._display(q))
             self._ghost.update_cfg(self._display(q_ref))
+            if self._b is not None and q_b is not None:
+                self._b.update_cfg(self._display(q_b))
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         """Model configuration → the display URDF's actuated joints (locked ones at 0)."""

@@ -6,8 +6,8 @@
   pending job (newest parameters win), cancels its running one and joins the back of the queue:
   round-robin across sessions, so a session that keeps dragging a slider cannot starve others
   and none starves (its last request is served once it stops changing).
-* Two kinds: ``main`` (what the user asked for) before ``check`` (the background dt/2 re-run of
-  a finished result). Sessions are told their queue position ("queued (k ahead)").
+* Three kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
+  compare mode) and ``check`` (the background dt/2 re-run of a finished result). Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 """
@@ -22,11 +22,12 @@ from typing import Any, Callable
 
 from ..core import Result, Scenario, simulate
 
+KINDS = ("main", "compare", "check")  # priority order
 
 @dataclass(eq=False)
 class Job:
     key: Any  # the session
-    kind: str  # "main" or "check"
+    kind: str  # one of KINDS
     scenario: Scenario
     on_done: Callable[["Job", Result], None]
     on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
@@ -40,7 +41,7 @@ class Scheduler:
     def __init__(self, workers: int | None = None):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self._cond = threading.Condition()
-        self._queues: dict[str, OrderedDict[Any, Job]] = {"main": OrderedDict(), "check": OrderedDict()}
+        self._queues: dict[str, OrderedDict[Any, Job]] = {kind: OrderedDict() for kind in KINDS}
         self._running: dict[tuple[Any, str], Job] = {}
         self._closed = False
         self.started = self.finished = self.cancelled = self.failed = 0
@@ -86,7 +87,7 @@ class Scheduler:
     def close(self) -> None:
         with self._cond:
             self._closed = True
-            for kind in self._queues:
+            for kind in KINDS:
                 for key in list(self._queues[kind]):
                     self._drop(key, kind)
             self._cond.notify_all()
@@ -110,7 +111,7 @@ class Scheduler:
     def _next(self) -> Job | None:
         with self._cond:
             while not self._closed:
-                for kind in ("main", "check"):
+                for kind in KINDS:  # in priority order
                     if self._queues[kind]:
                         _, job = self._queues[kind].popitem(last=False)
                         self._running[(job.key, job.kind)] = job

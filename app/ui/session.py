@@ -9,22 +9,24 @@ more than 2 %. A small animation thread poses the arm at ~30 frames/s.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import threading
 import time
 from typing import Any, Callable
 
 
 from ..core import Result, Scenario, paper_scenario, robot_spec
+from ..core.compare import same_conditions
 from ..core.convergence import compare, half_dt
 from ..core.export import to_csv, to_json
 from ..core.notes import notes
 from ..core.presets import decode, encode, from_preset_json, to_preset_json
 from .links import share_link
-from .panel import Panel
+from .panel import CONTROLLER_TITLES, Panel
 from .plots import Plots
 from .scene import ArmScene
 from .scheduler import Job, Scheduler
-from .table import metrics_markdown, status_line
+from .table import compare_markdown, describe, metrics_markdown, status_line
 
 FPS = 30.0
 STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
@@ -55,6 +57,9 @@ class Session:
         self.plots = Plots(self.gui)
         self.scene = ArmScene(target)
         self.result: Result | None = None
+        self.compare_b: Scenario | None = None  # compare mode: case B's controller side
+        self.result_b: Result | None = None
+        self._job_b: Job | None = None
         self.frames_sent = 0
         self.streamed = 0  # partial results pushed to the plots
         self._quiet = threading.local()  # per thread: setting a handle from Python runs its
@@ -89,12 +94,17 @@ class Session:
         for i, button in enumerate(p.note_buttons):
             button.on_click(lambda _event, i=i: self._try_note(i))
         p.download_json.on_click(lambda event: self._download(event, "json"))
+        p.freeze_b.on_click(lambda _event: self._wanted and self.start_compare(self._wanted))
+        p.b_controller.on_update(lambda _event: self._pick_b())
+        p.compare_off.on_click(lambda _event: self.stop_compare())
 
     def apply(self, sc: Scenario) -> None:
         """Show ``sc`` in the panel (without one run per control) and run it."""
         with self._silently():
             self.panel.show(sc)
         if self.scene.robot != sc.robot:
+            if self.compare_b is not None:  # B's per-joint gains do not fit another robot
+                self.stop_compare()
             self.result = None  # the old arm's motion does not fit the new one
             self.panel.show_notes([n.text for n in notes(sc.robot)])
             self.panel.reset.label = "Reset to paper" if robot_spec(sc.robot).from_paper else "Reset to preset"
@@ -123,6 +133,61 @@ class Session:
         self._queued_at = None
         self._status("running…")
         self.scheduler.submit(job)
+        if self.compare_b is not None:
+            self._submit_b()
+
+    # ---- compare mode ---------------------------------------------------------------------
+    def start_compare(self, b: Scenario) -> None:
+        """Compare the panel's scenario (A) with ``b``'s controller and gains (B)."""
+        self.compare_b, self.result_b = b, None
+        with self.panel.plots_folder:
+            self.plots.build(b.dof, compare=True)
+        self.scene.show_b(True)
+        self.panel.compare_off.visible = True
+        self.panel.b_summary.content = f"**B**: {describe(b)}"
+        if self.result is not None:
+            self.plots.update(self.result, None)
+        self._submit_b()
+
+    def stop_compare(self) -> None:
+        self.compare_b = self.result_b = self._job_b = None
+        self.scene.show_b(False)
+        with self.panel.plots_folder:
+            self.plots.build(self.plots.dof or (self._wanted.dof if self._wanted else 2))
+        self.panel.compare_off.visible = False
+        self.panel.b_summary.content = ""
+        with self._silently():
+            self.panel.b_controller.value = "—"
+        if self.result is not None:
+            self.plots.update(self.result)
+            self.panel.table.content = metrics_markdown(self.result, convergence=self.convergence)
+
+    def _pick_b(self) -> None:
+        choice = self.panel.b_controller.value
+        if self._muted() or choice == "—" or self._wanted is None:
+            return
+        self.start_compare(dataclasses.replace(self._wanted, controller=CONTROLLER_TITLES[choice]))
+
+    def _submit_b(self) -> None:
+        try:
+            sc = same_conditions(self.compare_b, self._wanted)
+        except ValueError as exc:
+            self._notify("Compare stopped", str(exc), "red")
+            self.stop_compare()
+            return
+        if self.result_b is not None and self.result_b.scenario == sc:
+            return  # B's situation did not change
+        self.result_b = None
+        self._job_b = Job(self, "compare", sc, self._on_done_b, on_error=self._on_error)
+        self.scheduler.submit(self._job_b)
+
+    def _on_done_b(self, job: Job, res: Result) -> None:
+        if job is not self._job_b or self._closed.is_set():
+            return
+        self.result_b = res
+        if self.result is not None and self.result.scenario == self._wanted:
+            self.plots.update(self.result, res)
+            self.panel.table.content = compare_markdown(self.result, res)
 
     # ---- worker callbacks (worker thread) -----------------------------------------------
     def _on_queued(self, job: Job, ahead: int) -> None:
@@ -148,8 +213,12 @@ class Session:
             return
         self._last_stream = 0.0
         self.convergence = None
-        self.plots.update(res)
-        self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
+        if self.compare_b is not None:
+            self.plots.update(res, self.result_b)
+            self.panel.table.content = compare_markdown(res, self.result_b)
+        else:
+            self.plots.update(res)
+            self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
         self.scene.trails(res)
         self.panel.progress.value = 100.0
         self._status(status_line(res))
@@ -170,10 +239,11 @@ class Session:
             self.convergence = [{k: False for k in m} for m in res.metrics]
         else:
             self.convergence = compare(res.metrics, fine.metrics, res.scenario.dt)
-        self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
+        if self.compare_b is None:  # in compare mode the table compares A with B
+            self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
 
     def _on_error(self, job: Job, text: str) -> None:
-        if job is not self._job and job is not self._check:
+        if job is not self._job and job is not self._check and job is not self._job_b:
             return
         self._status("error inside the simulation; see the notification")
         self._notify("Simulation error", text.strip().splitlines()[-1], "red")
@@ -201,7 +271,9 @@ class Session:
         if res.scenario.robot != self.scene.robot:
             return
         k = min(int(round(t / res.scenario.dt)), len(res.t) - 1)
-        self.scene.pose(res.q[k], res.q_ref[k])
+        b = self.result_b
+        q_b = b.q[min(k, len(b.t) - 1)] if b is not None and len(b.t) and b.scenario.robot == res.scenario.robot else None
+        self.scene.pose(res.q[k], res.q_ref[k], q_b)
         self.frames_sent += 1
 
     def _scrub(self) -> None:

@@ -5,6 +5,7 @@ import dataclasses
 import math
 
 from ..core import Result, paper_scenario, robot_spec
+from ..core.compare import better
 
 COLUMNS = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm"), ("t_sigma", "t_σ (s)"), ("t_e", "t_e (s)"), ("max_tau", "peak τ (N·m)"))
 
@@ -63,3 +64,39 @@ def dt_line(res: Result, convergence: list[dict[str, bool]] | None, checking: bo
     if not bad:
         return f"dt check: every metric within 2 % at dt/2 = {res.scenario.dt / 2:g} s ✓"
     return "**not dt-converged** (⚠, > 2 % change at dt/2): " + ", ".join(bad)
+
+
+def compare_markdown(a: Result, b: Result | None) -> str:
+    """Metrics of A and B side by side: each cell "A / B", the better one in bold (lower wins)."""
+    sa = a.scenario
+    lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, P = {sa.noise_power:g}"]
+    lines.append(f"- **A**: {describe(sa)}")
+    if b is None:
+        return "\n".join(lines + ["- **B**: running…"])
+    lines += [f"- **B**: {describe(b.scenario)}", "", "Each cell: A / B, the better (lower) in **bold**.", ""]
+    lines.append("| joint | " + " | ".join(h for _, h in COLUMNS) + " |")
+    lines.append("|---" * (len(COLUMNS) + 1) + "|")
+    wins = {"A": 0, "B": 0}
+    for j, (ma, mb) in enumerate(zip(a.metrics, b.metrics)):
+        cells = []
+        for k, _ in COLUMNS:
+            win = better(ma[k], mb[k])
+            wins[win] = wins.get(win, 0) + 1
+            fa, fb = fmt(ma[k]), fmt(mb[k])
+            cells.append(f"**{fa}** / {fb}" if win == "A" else f"{fa} / **{fb}**" if win == "B" else f"{fa} / {fb}")
+        lines.append(f"| {j + 1} | " + " | ".join(cells) + " |")
+    lines += ["", f"Better values: A {wins['A']}, B {wins['B']}. Status A: {status_line(a)}; B: {status_line(b)}."]
+    return "\n".join(lines)
+
+
+def describe(sc) -> str:
+    """The controller side of a scenario in a few words."""
+    control = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
+    gains = {
+        "tsm": f"β = {list(sc.beta)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, γ = {sc.gamma:.3g}, ρ = {sc.rho:.3g}",
+        "tsm_discontinuous": f"β = {list(sc.beta)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, {sc.switching}, Δ = {sc.boundary:g}",
+        "smc": f"λ = {list(sc.lam)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, {sc.switching}, Δ = {sc.boundary:g}",
+        "ctc": f"kp = {list(sc.kp)}, kd = {list(sc.kd)}",
+    }[sc.controller]
+    surface = f", {sc.surface} β" if sc.controller.startswith("tsm") else ""
+    return f"{sc.controller}{surface}, {control}: {gains}"
