@@ -113,7 +113,8 @@ def test_closing_the_tab_releases_its_session(browser):
         session.panel.duration.value = 20.0  # a run is going when the tab closes
         page.close()
         wait_for(lambda: not app.sessions, what="the session to be released")
-        assert session._closed.is_set() and not session._animator.is_alive()
+        assert session._closed.is_set()
+        wait_for(lambda: not session._animator.is_alive(), timeout=10, what="the animation thread to end")
         assert not app.scheduler.busy(session)
         other = browser.new_page()  # the server keeps serving
         other.goto(app.url)

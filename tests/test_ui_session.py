@@ -152,3 +152,33 @@ def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
     assert session.result_b.scenario.uncertainty == 0.5 and session.result_b.scenario.controller == "ctc"
     p.compare_off.value = True
     assert session.compare_b is None and not session.plots.compare and "**Compare**" not in p.table.content
+
+
+def test_gain_map_runs_in_the_background_and_a_cell_loads_its_gains(session):
+    gm_view = session.gainmap
+    gm_view.size.value = 3
+    session.panel.duration.value = 1.0
+    assert session.wait_idle(30)
+    gm_view.run.value = True  # a click
+    deadline = time.monotonic() + 120
+    while gm_view.map is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    gm = gm_view.map
+    assert gm is not None and gm.maps["iae"].shape == (3, 3)
+    assert "Best Σ IAE" in gm_view.status.content and gm_view.images["iae"].visible
+    assert len([t for t in gm_view._tiles]) == 9 + 3  # tiles and three labels
+    gm_view.best.value = True  # load the best cell
+    assert session.wait_idle(30)
+    i, j = gm.best("iae")
+    assert session.result.scenario == gm.scenario(i, j)
+    assert session.panel.k2[0].value == pytest.approx(gm.x[j])
+
+
+def test_gain_map_can_be_cancelled(session):
+    gm_view = session.gainmap
+    gm_view.size.value = 16
+    gm_view.run.value = True
+    time.sleep(0.5)
+    gm_view.cancel.value = True
+    assert "cancelled" in gm_view.status.content and gm_view.run.visible
+    assert not session.scheduler.busy(session, "sweep")

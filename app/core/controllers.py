@@ -19,7 +19,10 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; NOTES.md, print error 3).
 
 The hot loop calls :meth:`law` with plain Python floats: for 2-3 joints this is several times
-faster than NumPy on tiny arrays, and it is the only implementation of each formula.
+faster than NumPy on tiny arrays. Each formula is written once as a ``*_accel`` function that
+works on floats and on NumPy arrays (the batch engine of :mod:`app.core.batch`); only the
+continuous TSM's :meth:`law` inlines its expressions, for speed, and a test checks that it equals
+:func:`tsm_accel`.
 """
 from __future__ import annotations
 
@@ -49,6 +52,48 @@ class Controller(Protocol):
         ...
 
 
+# ---- the laws, written once -----------------------------------------------------------------
+# Each ``*_accel`` works on Python floats (one joint, the single-run hot loop) and on NumPy arrays
+# (many runs at once, app.core.batch): pass math.copysign / sign / sat or their NumPy versions.
+
+
+def tsm_accel(e, ed, add, b, c, k1, k2, gamma, rho, copysign=copysign):
+    """Continuous TSM: σ = e + b·sig(ė)^γ (8); a = q̈d − k1σ − k2·sig(σ)^ρ − c·sig(ė)^(2−γ),
+    c = 1/(bγ) ((12)-(13) corrected). Returns (a, σ)."""
+    m = abs(ed)
+    s = e + b * copysign(m**gamma, ed)
+    return add - k1 * s - k2 * copysign(abs(s) ** rho, s) - c * copysign(m ** (2.0 - gamma), ed), s
+
+
+def tsm_switching_accel(e, ed, add, b, c, k1, k2, gamma, w, copysign=copysign):
+    """Discontinuous TSM: same σ (8); a = q̈d − k1σ − k2·w(σ) − c·sig(ė)^(2−γ) ((10)-(11) corrected),
+    w = sign or sat(σ/Δ) (a function of σ). Returns (a, σ)."""
+    m = abs(ed)
+    s = e + b * copysign(m**gamma, ed)
+    return add - k1 * s - k2 * w(s) - c * copysign(m ** (2.0 - gamma), ed), s
+
+
+def smc_accel(e, ed, add, lam, k1, k2, w):
+    """Conventional SMC: s = ė + λe; a = q̈d − λė − k1·s − k2·w(s). Returns (a, s)."""
+    s = ed + lam * e
+    return add - lam * ed - k1 * s - k2 * w(s), s
+
+
+def ctc_accel(e, ed, add, kp, kd):
+    """Computed torque PD: a = q̈d − kd·ė − kp·e; "σ" = ė + (kp/kd)·e. Returns (a, σ)."""
+    return add - kd * ed - kp * e, ed + (kp / kd) * e
+
+
+def _per_joint(accel, q, v, qd, vd, ad, *gains):
+    """Evaluate ``accel`` joint by joint on floats: ([a_i], [σ_i])."""
+    acc, sigma = [], []
+    for qi, vi, qdi, vdi, adi, *g in zip(q, v, qd, vd, ad, *gains):
+        a, s = accel(qi - qdi, vi - vdi, adi, *g)
+        acc.append(a)
+        sigma.append(s)
+    return acc, sigma
+
+
 class ContinuousTSM:
     """Continuous terminal sliding mode control, eqs. (8), (12), (13) (corrected)."""
 
@@ -57,6 +102,7 @@ class ContinuousTSM:
         self.c = tuple(1.0 / (bi * gamma) for bi in b)  # β⁻¹γ⁻¹ of (13) for the printed convention
 
     def law(self, q, v, qd, vd, ad):
+        # the hot loop: tsm_accel inlined (same expressions), a function call per joint costs 30 %
         g, g2, rho = self.gamma, 2.0 - self.gamma, self.rho
         acc, sigma = [], []
         for qi, vi, qdi, vdi, adi, bi, ci, k1i, k2i in zip(q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2):
@@ -74,20 +120,12 @@ class DiscontinuousTSM:
     def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, switching: str, boundary: float):
         self.b, self.gamma, self.k1, self.k2 = tuple(b), gamma, tuple(k1), tuple(k2)
         self.c = tuple(1.0 / (bi * gamma) for bi in b)
-        self.inv_boundary = 1.0 / boundary
-        self.switch = sign if switching == "sign" else None
+        inv = 1.0 / boundary
+        self.w = sign if switching == "sign" else (lambda s: sat(s * inv))
 
     def law(self, q, v, qd, vd, ad):
-        g, g2, inv = self.gamma, 2.0 - self.gamma, self.inv_boundary
-        acc, sigma = [], []
-        for qi, vi, qdi, vdi, adi, bi, ci, k1i, k2i in zip(q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2):
-            e, ed = qi - qdi, vi - vdi
-            m = abs(ed)
-            s = e + bi * copysign(m**g, ed)  # (8)
-            w = sign(s) if self.switch else sat(s * inv)
-            acc.append(adi - k1i * s - k2i * w - ci * copysign(m**g2, ed))  # (11)
-            sigma.append(s)
-        return acc, sigma
+        n = len(self.b)
+        return _per_joint(tsm_switching_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n)
 
 
 class ConventionalSMC:
@@ -95,19 +133,11 @@ class ConventionalSMC:
 
     def __init__(self, lam: Vec, k1: Vec, k2: Vec, switching: str, boundary: float):
         self.lam, self.k1, self.k2 = tuple(lam), tuple(k1), tuple(k2)
-        self.inv_boundary = 1.0 / boundary
-        self.switch = sign if switching == "sign" else None
+        inv = 1.0 / boundary
+        self.w = sign if switching == "sign" else (lambda s: sat(s * inv))
 
     def law(self, q, v, qd, vd, ad):
-        inv = self.inv_boundary
-        acc, sigma = [], []
-        for qi, vi, qdi, vdi, adi, li, k1i, k2i in zip(q, v, qd, vd, ad, self.lam, self.k1, self.k2):
-            e, ed = qi - qdi, vi - vdi
-            s = ed + li * e
-            w = sign(s) if self.switch else sat(s * inv)
-            acc.append(adi - li * ed - k1i * s - k2i * w)
-            sigma.append(s)
-        return acc, sigma
+        return _per_joint(smc_accel, q, v, qd, vd, ad, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))
 
 
 class ComputedTorquePD:
@@ -117,12 +147,7 @@ class ComputedTorquePD:
         self.kp, self.kd = tuple(kp), tuple(kd)
 
     def law(self, q, v, qd, vd, ad):
-        acc, sigma = [], []
-        for qi, vi, qdi, vdi, adi, kpi, kdi in zip(q, v, qd, vd, ad, self.kp, self.kd):
-            e, ed = qi - qdi, vi - vdi
-            acc.append(adi - kdi * ed - kpi * e)
-            sigma.append(ed + (kpi / kdi) * e)
-        return acc, sigma
+        return _per_joint(ctc_accel, q, v, qd, vd, ad, self.kp, self.kd)
 
 
 CONTROLLERS: dict[str, str] = {

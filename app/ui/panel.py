@@ -25,6 +25,7 @@ class Panel:
         tabs = gui.add_tab_group()
         self.tune_tab = tabs.add_tab("Tune")
         self.results_tab = tabs.add_tab("Results")
+        self.map_tab = tabs.add_tab("Gain map")
         with self.tune_tab:
             with gui.add_folder("Robot & controller"):
                 self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])

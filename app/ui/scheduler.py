@@ -6,8 +6,9 @@
   pending job (newest parameters win), cancels its running one and joins the back of the queue:
   round-robin across sessions, so a session that keeps dragging a slider cannot starve others
   and none starves (its last request is served once it stops changing).
-* Three kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
-  compare mode) and ``check`` (the background dt/2 re-run of a finished result). Sessions are told their queue position ("queued (k ahead)").
+* Four kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
+  compare mode), ``sweep`` (a gain map) and ``check`` (the background dt/2 re-run of a
+  finished result). A job with ``run`` set runs that instead of :func:`simulate`. Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 """
@@ -22,7 +23,7 @@ from typing import Any, Callable
 
 from ..core import Result, Scenario, simulate
 
-KINDS = ("main", "compare", "check")  # priority order
+KINDS = ("main", "compare", "sweep", "check")  # priority order
 
 @dataclass(eq=False)
 class Job:
@@ -33,6 +34,7 @@ class Job:
     on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
+    run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel)
     cancelled: bool = field(default=False)
     started: bool = field(default=False)
 
@@ -60,11 +62,11 @@ class Scheduler:
             self._cond.notify()
         self._announce()
 
-    def cancel(self, key: Any) -> None:
-        """Forget every pending and running job of ``key`` (a closed session)."""
+    def cancel(self, key: Any, kind: str | None = None) -> None:
+        """Forget the pending and running jobs of ``key`` (of one ``kind``, or all: a closed session)."""
         with self._cond:
-            for kind in self._queues:
-                self._drop(key, kind)
+            for k in KINDS if kind is None else (kind,):
+                self._drop(key, k)
         self._announce()
 
     def busy(self, key: Any, kind: str = "main") -> bool:
@@ -146,8 +148,11 @@ class Scheduler:
                 progress = None
                 if job.on_progress is not None:
                     progress = lambda f, snap, j=job: None if stale() else self._safe(j, j.on_progress, j, f, snap)  # noqa: E731
-                result = simulate(job.scenario, progress=progress, cancel=stale)
-                if result.status == "cancelled" or stale():
+                if job.run is not None:
+                    result = job.run((lambda f, j=job: None if stale() else j.on_progress and self._safe(j, j.on_progress, j, f, None)), stale)
+                else:
+                    result = simulate(job.scenario, progress=progress, cancel=stale)
+                if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                 else:
                     self.finished += 1

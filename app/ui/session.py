@@ -21,6 +21,7 @@ from ..core.convergence import compare, half_dt
 from ..core.export import to_csv, to_json
 from ..core.notes import notes
 from ..core.presets import decode, encode, from_preset_json, to_preset_json
+from .gainmap import GainMapView
 from .links import share_link
 from .panel import CONTROLLER_TITLES, Panel
 from .plots import Plots
@@ -56,6 +57,9 @@ class Session:
         self.panel = Panel(self.gui)
         self.plots = Plots(self.gui)
         self.scene = ArmScene(target)
+        with self.panel.map_tab:
+            self.gainmap = GainMapView(self.gui, target.scene, self.apply)
+        self._job_map: Job | None = None
         self.result: Result | None = None
         self.compare_b: Scenario | None = None  # compare mode: case B's controller side
         self.result_b: Result | None = None
@@ -97,6 +101,8 @@ class Session:
         p.freeze_b.on_click(lambda _event: self._wanted and self.start_compare(self._wanted))
         p.b_controller.on_update(lambda _event: self._pick_b())
         p.compare_off.on_click(lambda _event: self.stop_compare())
+        self.gainmap.run.on_click(lambda _event: self.start_sweep())
+        self.gainmap.cancel.on_click(lambda _event: self.cancel_sweep())
 
     def apply(self, sc: Scenario) -> None:
         """Show ``sc`` in the panel (without one run per control) and run it."""
@@ -105,6 +111,8 @@ class Session:
         if self.scene.robot != sc.robot:
             if self.compare_b is not None:  # B's per-joint gains do not fit another robot
                 self.stop_compare()
+            self.cancel_sweep()
+            self.gainmap.clear()
             self.result = None  # the old arm's motion does not fit the new one
             self.panel.show_notes([n.text for n in notes(sc.robot)])
             self.panel.reset.label = "Reset to paper" if robot_spec(sc.robot).from_paper else "Reset to preset"
@@ -135,6 +143,38 @@ class Session:
         self.scheduler.submit(job)
         if self.compare_b is not None:
             self._submit_b()
+
+    # ---- gain map ---------------------------------------------------------------------------
+    def start_sweep(self) -> None:
+        """Sweep the gain map's two gains around the current scenario, in the background."""
+        if self._wanted is None:
+            return
+        base = self._wanted if self._wanted.control == "continuous" else dataclasses.replace(self._wanted, control="continuous")
+        try:
+            runner = self.gainmap.job_runner(base)
+        except ValueError as exc:
+            self.gainmap.stopped(f"not run: {exc}")
+            return
+        self._job_map = Job(self, "sweep", base, self._on_sweep_done, self._on_sweep_progress, self._on_error, run=runner)
+        self.gainmap.started()
+        self.gainmap.status.content = "queued…"
+        self.scheduler.submit(self._job_map)
+
+    def cancel_sweep(self) -> None:
+        if self._job_map is not None:
+            self.scheduler.cancel(self, "sweep")
+            self._job_map = None
+            self.gainmap.stopped("cancelled")
+
+    def _on_sweep_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
+        if job is self._job_map:
+            self.gainmap.progress.value = 100.0 * fraction
+            self.gainmap.status.content = f"running: {100 * fraction:.0f} %"
+
+    def _on_sweep_done(self, job: Job, gm: Any) -> None:
+        if job is self._job_map and not self._closed.is_set():
+            self._job_map = None
+            self.gainmap.show(gm)
 
     # ---- compare mode ---------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
@@ -243,6 +283,10 @@ class Session:
             self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
 
     def _on_error(self, job: Job, text: str) -> None:
+        if job is self._job_map:
+            self._job_map = None
+            self.gainmap.stopped("error: " + text.strip().splitlines()[-1])
+            return
         if job is not self._job and job is not self._check and job is not self._job_b:
             return
         self._status("error inside the simulation; see the notification")
@@ -355,7 +399,7 @@ class Session:
         self.scheduler.cancel(self)
         if self._own_scheduler:
             self.scheduler.close()
-        self._animator.join(2.0)
+        self._animator.join(5.0)
         try:
             self.scene.clear()
         except Exception:  # the client may already be gone

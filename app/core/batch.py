@@ -1,0 +1,176 @@
+"""Many runs at once: the same situation, different gains (gain maps, :mod:`app.core.sweep`).
+
+State arrays have shape (runs, dof); the controller laws of :mod:`app.core.controllers` are
+evaluated on whole arrays, Pinocchio's ``rneaInParallel`` / ``abaInParallel`` on a
+``ModelPool`` evaluate the nominal inverse dynamics and the plant for every run in one call
+(the planar arm's state-dependent load of eq. 17 needs its parameters per run, so its plant is
+called run by run). Integration, noise and reference are those of :func:`app.core.simulate`:
+RK4, the controller inside every stage (``continuous`` only), noise held over each step.
+
+Every run must share robot, plant, uncertainty, noise, seed, horizon, dt, q0 and v0 (the
+"situation", :data:`app.core.compare.CONDITIONS`) and the controller type; gains may differ.
+A run that diverges is frozen at its last good state and reported ``diverged`` with its time.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .compare import CONDITIONS
+from .controllers import ctc_accel, smc_accel, tsm_accel, tsm_switching_accel
+from .dynamics import ArmDynamics, load_arm
+from .metrics import joint_metrics
+from .noise import band_limited_noise
+from .scenario import Scenario
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT
+from .trajectory import ExpTrajectory
+
+
+@dataclasses.dataclass
+class BatchResult:
+    scenarios: list[Scenario]
+    status: list[str]  # "ok", "diverged" or "cancelled" per run
+    t_end: np.ndarray  # s, per run
+    metrics: list[list[dict]]  # per run, per joint (app.core.metrics)
+    elapsed: float
+
+
+def _law(scenarios: list[Scenario]) -> Callable:
+    """(E, ED, AD) -> (A, S), arrays (runs, dof), for the scenarios' common controller."""
+    sc0 = scenarios[0]
+    col = lambda name: np.array([getattr(s, name) for s in scenarios], dtype=float)  # noqa: E731
+    kind = sc0.controller
+    if kind in ("tsm", "tsm_discontinuous"):
+        b = np.array([s.b for s in scenarios])
+        gamma = col("gamma")[:, None]
+        c = 1.0 / (b * gamma)
+        k1, k2 = col("k1"), col("k2")
+        if kind == "tsm":
+            rho = col("rho")[:, None]
+            return lambda E, ED, AD: tsm_accel(E, ED, AD, b, c, k1, k2, gamma, rho, np.copysign)
+        w = _switch(scenarios)
+        return lambda E, ED, AD: tsm_switching_accel(E, ED, AD, b, c, k1, k2, gamma, w, np.copysign)
+    if kind == "smc":
+        lam, k1, k2, w = col("lam"), col("k1"), col("k2"), _switch(scenarios)
+        return lambda E, ED, AD: smc_accel(E, ED, AD, lam, k1, k2, w)
+    kp, kd = col("kp"), col("kd")
+    return lambda E, ED, AD: ctc_accel(E, ED, AD, kp, kd)
+
+
+def _switch(scenarios: list[Scenario]) -> Callable[[np.ndarray], np.ndarray]:
+    if scenarios[0].switching == "sign":
+        return np.sign
+    inv = 1.0 / np.array([[s.boundary] for s in scenarios])
+    return lambda s: np.clip(s * inv, -1.0, 1.0)
+
+
+def check_batch(scenarios: list[Scenario]) -> None:
+    """Raise ``ValueError`` unless the scenarios can run as one batch."""
+    if not scenarios:
+        raise ValueError("scenarios: at least one is needed")
+    sc0 = scenarios[0]
+    for s in scenarios[1:]:
+        for name in CONDITIONS + ("controller", "switching", "surface", "control"):
+            if getattr(s, name) != getattr(sc0, name):
+                raise ValueError(f"{name}: every scenario of a batch must share it")
+    if sc0.control != "continuous":
+        raise ValueError("control: the batch engine runs continuous control only")
+
+
+def simulate_batch(
+    scenarios: list[Scenario],
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+    threads: int = 1,
+) -> BatchResult:
+    """Run all ``scenarios`` together; metrics per run as :func:`app.core.simulate` gives them."""
+    start = time.perf_counter()
+    check_batch(scenarios)
+    sc0 = scenarios[0]
+    runs, n, h = len(scenarios), sc0.dof, sc0.dt
+    arm = load_arm(sc0.robot)
+    plant = arm.plant(sc0.uncertainty) if sc0.plant == "true" else ArmDynamics(arm.nominal.model.copy())
+    nom_pool = pin.ModelPool(arm.nominal.model, threads)
+    plant_pool = pin.ModelPool(plant.model, threads) if plant.state_hook is None else None
+    law = _law(scenarios)
+    traj = ExpTrajectory.from_spec(arm.spec)
+    steps = int(round(sc0.duration / h))
+    noise = band_limited_noise(sc0.noise_power, sc0.noise_sample_time, sc0.duration, n, sc0.seed)
+    per_noise = sc0.noise_sample_time / h
+
+    def accel(Q, V, A_cmd, w):
+        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy())  # (dof, runs)
+        tau_app = tau + w[:, None]
+        if plant_pool is not None:
+            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), tau_app).T, tau.T
+        tau_rows = np.ascontiguousarray(tau_app.T)
+        hook, model, data, aba = plant.state_hook, plant.model, plant.data, pin.aba
+        out = np.empty((runs, n))
+        for r in range(runs):  # state-dependent plant (eq. 17): its parameters per run
+            hook(Q[r])
+            out[r] = aba(model, data, Q[r], V[r], tau_rows[r])
+        return out, tau.T
+
+    def stage(Q, V, qd, vd, ad, w):
+        A_cmd, S = law(Q - qd, V - vd, ad)
+        acc, tau = accel(Q, V, A_cmd, w)
+        return acc, S, tau
+
+    Q = np.tile(np.array(sc0.q0), (runs, 1))
+    V = np.tile(np.array(sc0.v0), (runs, 1))
+    E = np.zeros((steps + 1, runs, n))
+    SIG = np.zeros_like(E)
+    TAU = np.zeros_like(E)
+    alive = np.ones(runs, dtype=bool)
+    ended = np.full(runs, steps)  # last good sample per run
+    status = ["ok"] * runs
+    h2, h6 = 0.5 * h, h / 6.0
+    k = 0
+    with np.errstate(all="ignore"):
+        while k < steps:
+            stop = min(steps, k + CHUNK)
+            t0 = np.arange(k, stop + 1) * h
+            qd0, vd0, ad0 = traj(t0)
+            qdm, vdm, adm = traj(t0[:-1] + h2)
+            for i in range(stop - k):
+                w = noise[int((k + i) / per_noise + 1e-9)]
+                a1, S, tau = stage(Q, V, qd0[i], vd0[i], ad0[i], w)
+                E[k + i], SIG[k + i], TAU[k + i] = Q - qd0[i], S, tau
+                Q2, V2 = Q + h2 * V, V + h2 * a1
+                a2 = stage(Q2, V2, qdm[i], vdm[i], adm[i], w)[0]
+                Q3, V3 = Q + h2 * V2, V + h2 * a2
+                a3 = stage(Q3, V3, qdm[i], vdm[i], adm[i], w)[0]
+                Q4, V4 = Q + h * V3, V + h * a3
+                a4 = stage(Q4, V4, qd0[i + 1], vd0[i + 1], ad0[i + 1], w)[0]
+                Qn = Q + h6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
+                Vn = V + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                bad = alive & ~(np.all(np.abs(Qn) <= Q_LIMIT, axis=1) & np.all(np.abs(Vn) <= V_LIMIT, axis=1))
+                if bad.any():  # freeze diverged runs at their last good state
+                    for r in np.flatnonzero(bad):
+                        alive[r], ended[r], status[r] = False, k + i, "diverged"
+                Q = np.where(alive[:, None], Qn, Q)
+                V = np.where(alive[:, None], Vn, V)
+            k = stop
+            if cancel is not None and cancel():
+                status = [s if s == "diverged" else "cancelled" for s in status]
+                ended = np.minimum(ended, k)
+                break
+            if progress is not None:
+                progress(k / steps)
+    if k >= steps:  # the final sample t = T
+        qd, vd, ad = (x[0] for x in traj(np.array([steps * h])))
+        A_cmd, S = law(Q - qd, V - vd, ad)
+        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
+        E[steps], SIG[steps], TAU[steps] = Q - qd, S, tau
+    t = np.arange(steps + 1) * h
+    metrics = []
+    for r in range(runs):
+        last = int(ended[r]) + (1 if status[r] == "ok" else 0)
+        last = max(last, 1)
+        metrics.append(joint_metrics(t[:last], E[:last, r], SIG[:last, r], TAU[:last, r], scenarios[r].band))
+    return BatchResult(list(scenarios), status, t[np.minimum(ended, steps)], metrics, time.perf_counter() - start)
+

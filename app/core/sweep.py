@@ -1,0 +1,99 @@
+"""Gain maps: sweep two gains over a grid, all cells in one batch (:mod:`app.core.batch`).
+
+A gain is a scenario field: the per-joint ``beta``, ``k1``, ``k2``, ``lam``, ``kp``, ``kd`` (the
+value is set for every joint) or the scalar ``gamma``, ``rho``, ``boundary``. Axes are spaced
+logarithmically for the positive per-joint gains and linearly for γ, ρ. Each cell is summarised
+over the joints: ``iae`` and ``tv`` summed, ``t_e`` the slowest joint (∞ if any never settles);
+diverged cells are NaN-free: their metrics are ∞.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .batch import simulate_batch
+from .scenario import Scenario
+
+GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default high, log axis)
+    "beta": (0.5, 50.0, True),
+    "k1": (0.5, 100.0, True),
+    "k2": (0.5, 400.0, True),
+    "gamma": (1.05, 1.95, False),
+    "rho": (0.05, 0.95, False),
+    "lam": (0.5, 50.0, True),
+    "kp": (1.0, 1000.0, True),
+    "kd": (1.0, 100.0, True),
+    "boundary": (0.001, 1.0, True),
+}
+SUMMARY = ("iae", "tv", "t_e")
+
+
+def axis(field: str, low: float, high: float, count: int) -> np.ndarray:
+    """``count`` values of ``field`` from ``low`` to ``high`` (log or linear per :data:`GAINS`)."""
+    if field not in GAINS:
+        raise ValueError(f"gain: must be one of {', '.join(GAINS)}; got {field!r}")
+    if not (2 <= count <= 40):
+        raise ValueError(f"grid: must have 2 to 40 cells per axis, got {count}")
+    if GAINS[field][2]:
+        if not 0 < low < high:
+            raise ValueError(f"{field}: the range must satisfy 0 < low < high, got {low:g}, {high:g}")
+        return np.geomspace(low, high, count)
+    if not low < high:
+        raise ValueError(f"{field}: the range must satisfy low < high, got {low:g}, {high:g}")
+    return np.linspace(low, high, count)
+
+
+@dataclass
+class GainMap:
+    x_field: str
+    y_field: str
+    x: np.ndarray  # (nx,)
+    y: np.ndarray  # (ny,)
+    maps: dict[str, np.ndarray]  # SUMMARY key -> (ny, nx)
+    status: np.ndarray  # (ny, nx) of "ok" / "diverged" / "cancelled"
+    base: Scenario
+    elapsed: float
+
+    def scenario(self, i: int, j: int) -> Scenario:
+        """The scenario of row ``i`` (y) and column ``j`` (x)."""
+        return with_gains(self.base, self.x_field, float(self.x[j]), self.y_field, float(self.y[i]))
+
+    def best(self, key: str = "iae") -> tuple[int, int]:
+        """(row, column) of the lowest value of ``key``."""
+        values = np.where(np.isfinite(self.maps[key]), self.maps[key], np.inf)
+        i, j = np.unravel_index(int(np.argmin(values)), values.shape)
+        return int(i), int(j)
+
+
+def with_gains(sc: Scenario, x_field: str, x: float, y_field: str, y: float) -> Scenario:
+    return dataclasses.replace(sc, **{x_field: x, y_field: y})
+
+
+def gain_map(
+    base: Scenario,
+    x_field: str,
+    x_values: np.ndarray,
+    y_field: str,
+    y_values: np.ndarray,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> GainMap:
+    """Run the grid (rows: y values, columns: x values) as one batch."""
+    if x_field == y_field:
+        raise ValueError("gain: the two axes must be different gains")
+    scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
+    res = simulate_batch(scenarios, progress=progress, cancel=cancel)
+    shape = (len(y_values), len(x_values))
+    maps = {key: np.empty(shape) for key in SUMMARY}
+    for cell, (metrics, status) in enumerate(zip(res.metrics, res.status)):
+        i, j = divmod(cell, len(x_values))
+        ok = status == "ok"
+        maps["iae"][i, j] = sum(m["iae"] for m in metrics) if ok else math.inf
+        maps["tv"][i, j] = sum(m["tv"] for m in metrics) if ok else math.inf
+        maps["t_e"][i, j] = max(m["t_e"] for m in metrics) if ok else math.inf
+    return GainMap(x_field, y_field, np.asarray(x_values), np.asarray(y_values), maps,
+                   np.array(res.status).reshape(shape), base, res.elapsed)

@@ -1,0 +1,77 @@
+"""The batch engine equals the single-run simulator; gain maps are built from it."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from app.core import paper_scenario, simulate
+from app.core.batch import check_batch, simulate_batch
+from app.core.controllers import ContinuousTSM, tsm_accel
+from app.core.sweep import axis, gain_map
+
+
+@pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
+@pytest.mark.parametrize("controller", ["tsm", "tsm_discontinuous", "smc", "ctc"])
+def test_batch_runs_equal_single_runs(robot, controller):
+    base = dataclasses.replace(paper_scenario(robot), duration=1.0, controller=controller)
+    scs = [dataclasses.replace(base, beta=b, k1=k, lam=b, kp=10 * k) for b, k in ((5.0, 2.0), (15.0, 10.0), (0.5, 30.0))]
+    batch = simulate_batch(scs)
+    for sc, metrics, status in zip(scs, batch.metrics, batch.status):
+        single = simulate(sc)
+        assert status == single.status == "ok"
+        for mb, ms in zip(metrics, single.metrics):
+            assert mb["iae"] == pytest.approx(ms["iae"], rel=1e-6)
+            assert mb["l2"] == pytest.approx(ms["l2"], rel=1e-4)
+            # TV is the metric that is not dt-converged either: rounding differences of the
+            # batched Pinocchio calls grow in its fast torque oscillation (tests/test_simulate.py)
+            assert mb["tv"] == pytest.approx(ms["tv"], rel=1e-2)
+            assert mb["max_tau"] == pytest.approx(ms["max_tau"], rel=1e-6)
+
+
+def test_batch_marks_diverged_runs_and_keeps_the_others():
+    base = dataclasses.replace(paper_scenario("planar_rr"), controller="ctc", duration=2.0, dt=1e-2)
+    batch = simulate_batch([dataclasses.replace(base, kd=1e3, kp=1e6), dataclasses.replace(base, kd=20.0, kp=100.0)])
+    assert batch.status == ["diverged", "ok"] and batch.t_end[0] < 2.0
+    assert all(math.isfinite(m["iae"]) for m in batch.metrics[0])
+
+
+def test_batch_refuses_mixed_situations():
+    a = paper_scenario("planar_rr")
+    with pytest.raises(ValueError, match="uncertainty: every scenario of a batch must share it"):
+        check_batch([a, dataclasses.replace(a, uncertainty=0.5)])
+    with pytest.raises(ValueError, match="control: the batch engine runs continuous control only"):
+        check_batch([dataclasses.replace(a, control=200.0)])
+
+
+def test_the_inlined_hot_loop_law_equals_tsm_accel():
+    rng = np.random.default_rng(3)
+    ctrl = ContinuousTSM([15.0, 0.2], 1.3, [5.0, 7.0], [4.0, 9.0], 0.45)
+    for _ in range(50):
+        q, v, qd, vd, ad = (rng.normal(size=2).tolist() for _ in range(5))
+        acc, sigma = ctrl.law(q, v, qd, vd, ad)
+        for j in range(2):
+            a, s = tsm_accel(q[j] - qd[j], v[j] - vd[j], ad[j], ctrl.b[j], ctrl.c[j], ctrl.k1[j], ctrl.k2[j], 1.3, 0.45)
+            assert acc[j] == a and sigma[j] == s
+
+
+def test_gain_map_grid_and_best_cell():
+    base = dataclasses.replace(paper_scenario("planar_rr"), duration=1.0, surface="inverse", noise_power=0.0)
+    x, y = axis("k2", 1.0, 50.0, 3), axis("beta", 2.0, 30.0, 2)
+    gm = gain_map(base, "k2", x, "beta", y)
+    assert gm.maps["iae"].shape == (2, 3) and np.all(gm.status == "ok")
+    i, j = gm.best("iae")
+    best = gm.scenario(i, j)
+    assert best.k2 == (x[j],) * 2 and best.beta == (y[i],) * 2
+    single = simulate(best)
+    assert gm.maps["iae"][i, j] == pytest.approx(sum(m["iae"] for m in single.metrics), rel=1e-6)
+    assert gm.maps["iae"][i, j] == np.min(gm.maps["iae"])
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(("k9", 1, 2, 3), "gain: must be one of"), (("k1", 2, 1, 3), "0 < low < high"), (("rho", 0.5, 0.5, 3), "low < high"), (("k1", 1, 2, 1), "2 to 40")],
+)
+def test_bad_axes(args, message):
+    with pytest.raises(ValueError, match=message):
+        axis(*args)
