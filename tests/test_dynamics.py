@@ -99,3 +99,15 @@ def test_unknown_robot_and_bad_uncertainty():
         load_arm("kuka")
     with pytest.raises(ValueError, match="uncertainty: must be a finite number >= 0"):
         load_arm("planar_rr").plant(uncertainty=-0.1)
+
+
+def test_uncertainty_mix_selects_which_bounds_are_hit():
+    """Eq. (17) with only Δl2 at its bound (mix = (0, 1, 0)): the mass stays 1.5 kg, no ΔI2."""
+    arm = load_arm("planar_rr")
+    plant = arm.plant(uncertainty=1.0, mix=(0.0, 1.0, 0.0))
+    for q, v in random_states(2, 5, 9):
+        M, Cv, Gv = planar_closed_form(q, v, m1=0.5, m2=1.5, l2=0.85 + 0.25)
+        np.testing.assert_allclose(plant.mass_matrix(q), M, atol=1e-10)
+        np.testing.assert_allclose(plant.gravity(q), Gv, atol=1e-10)
+    with pytest.raises(ValueError, match=r"uncertainty_mix: must have 3 entries \(Δm2, Δl2, ΔI2\)"):
+        arm.plant(1.0, mix=(1.0, 1.0))

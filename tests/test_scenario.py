@@ -82,3 +82,12 @@ def test_unknown_field_in_dict():
 def test_unknown_robot_preset():
     with pytest.raises(ValueError, match="robot: unknown robot"):
         paper_scenario("kuka")
+
+
+def test_uncertainty_mix_is_validated():
+    sc = dataclasses.replace(paper_scenario("puma560"), uncertainty_mix=[1, 0, 0.5])
+    assert sc.uncertainty_mix == (1.0, 0.0, 0.5)
+    with pytest.raises(ValueError, match=r"uncertainty_mix: every entry must be in \[0, 1\]"):
+        dataclasses.replace(sc, uncertainty_mix=[1, 2, 0])
+    with pytest.raises(ValueError, match=r"uncertainty_mix: must have 3 entries"):
+        dataclasses.replace(sc, uncertainty_mix=[1, 1])

@@ -182,3 +182,18 @@ def test_gain_map_can_be_cancelled(session):
     gm_view.cancel.value = True
     assert "cancelled" in gm_view.status.content and gm_view.run.visible
     assert not session.scheduler.busy(session, "sweep")
+
+
+def test_robustness_study_shows_distributions_per_controller(session):
+    view = session.robust
+    view.count.value = 10
+    session.panel.duration.value = 1.0
+    assert session.wait_idle(30)
+    view.run.value = True  # a click; this session runs the study in-process (no dask client)
+    deadline = time.monotonic() + 120
+    while view.study is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    st = view.study
+    assert st is not None and st.labels == ["continuous TSM (eq. 12-13)", "conventional SMC (linear surface)"]
+    assert "settled" in view.table.content and len(view.plots) == 2
+    assert "10 cases × 2 controllers done" in view.status.content

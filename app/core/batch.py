@@ -93,7 +93,7 @@ def simulate_batch(
     sc0 = scenarios[0]
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
     arm = load_arm(sc0.robot)
-    plant = arm.plant(sc0.uncertainty) if sc0.plant == "true" else ArmDynamics(arm.nominal.model.copy())
+    plant = arm.plant(sc0.uncertainty, sc0.uncertainty_mix) if sc0.plant == "true" else ArmDynamics(arm.nominal.model.copy())
     nom_pool = pin.ModelPool(arm.nominal.model, threads)
     plant_pool = pin.ModelPool(plant.model, threads) if plant.state_hook is None else None
     law = _law(scenarios)

@@ -11,7 +11,7 @@ import math
 
 from .scenario import Scenario
 
-CONDITIONS = ("robot", "uncertainty", "plant", "noise_power", "noise_sample_time", "seed", "duration", "dt", "q0", "v0", "band")
+CONDITIONS = ("robot", "uncertainty", "uncertainty_mix", "plant", "noise_power", "noise_sample_time", "seed", "duration", "dt", "q0", "v0", "band")
 
 
 def same_conditions(b: Scenario, a: Scenario) -> Scenario:

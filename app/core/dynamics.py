@@ -108,18 +108,30 @@ class ArmDynamics:
         return pin.aba(self.model, self.data, q, np.asarray(v, float), np.asarray(tau, float))
 
 
-def _planar_load(model: pin.Model, spec: RobotSpec, u: float) -> Callable[[np.ndarray], None]:
-    """Apply eq. (17) scaled by ``u`` to ``model``; return the hook that sets Δm2(q)."""
+UNCERTAIN = {  # the parameters each uncertainty kind scales (uncertainty_mix has one entry each)
+    "planar_load": ("Δm2", "Δl2", "ΔI2"),
+    "diagonal_inertia": ("Δa11", "Δa22", "Δa33"),
+    "payload": ("payload", "scaling"),
+}
+
+
+def uncertain_parameters(spec: RobotSpec) -> tuple[str, ...]:
+    return UNCERTAIN[spec.uncertainty["kind"]]
+
+
+def _planar_load(model: pin.Model, spec: RobotSpec, u: tuple[float, float, float]) -> Callable[[np.ndarray], None]:
+    """Apply eq. (17), each bound scaled by its entry of ``u``; return the hook that sets Δm2(q)."""
     unc = spec.uncertainty
+    u_m, u_l, u_i = u
     jid = _joint_of_link(model, unc["link"])
     base = model.inertias[jid]
     lever = np.array(base.lever)
     length = float(np.linalg.norm(lever))
     m_true = float(base.mass)
-    new_lever = lever * (length + u * float(unc["dl"])) / length
-    model.inertias[jid] = pin.Inertia(m_true, new_lever, np.array(base.inertia) + u * float(unc["dI"]) * np.eye(3))
+    new_lever = lever * (length + u_l * float(unc["dl"])) / length
+    model.inertias[jid] = pin.Inertia(m_true, new_lever, np.array(base.inertia) + u_i * float(unc["dI"]) * np.eye(3))
     inertia = model.inertias[jid]  # a reference into the model: set its mass in place
-    amplitude = u * float(unc["dm_amplitude"])
+    amplitude = u_m * float(unc["dm_amplitude"])
     index = int(unc["sin_joint"])
     sin = math.sin
 
@@ -130,17 +142,18 @@ def _planar_load(model: pin.Model, spec: RobotSpec, u: float) -> Callable[[np.nd
     return hook
 
 
-def _payload(model: pin.Model, spec: RobotSpec, u: float) -> None:
-    """Plant of the example-robot-data arms: a point payload of u·mass kg at ``link`` (offset in
-    its frame, m) and every body's mass and rotational inertia scaled by (1 + scale·u)."""
+def _payload(model: pin.Model, spec: RobotSpec, u: tuple[float, float]) -> None:
+    """Plant of the example-robot-data arms: a point payload of u0·mass kg at ``link`` (offset in
+    its frame, m) and every body's mass and rotational inertia scaled by (1 + scale·u1)."""
     unc = spec.uncertainty
-    grow = 1.0 + u * float(unc["scale"])
+    u_load, u_scale = u
+    grow = 1.0 + u_scale * float(unc["scale"])
     for i in range(1, model.njoints):
         body = model.inertias[i]
         model.inertias[i] = pin.Inertia(body.mass * grow, np.array(body.lever), np.array(body.inertia) * grow)
     frame = model.frames[model.getFrameId(unc["link"], pin.FrameType.BODY)]
     lever = frame.placement.act(np.array(unc["offset"], dtype=float))
-    load = pin.Inertia(u * float(unc["mass"]), lever, np.zeros((3, 3)))
+    load = pin.Inertia(u_load * float(unc["mass"]), lever, np.zeros((3, 3)))
     model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + load
 
 
@@ -166,21 +179,28 @@ class Arm:
             out[k] = data.oMf[fid].translation
         return out
 
-    def plant(self, uncertainty: float = 1.0) -> ArmDynamics:
-        """The true arm with the paper's uncertainty scaled by ``uncertainty`` (≥ 0)."""
+    def plant(self, uncertainty: float = 1.0, mix: tuple[float, ...] | None = None) -> ArmDynamics:
+        """The true arm with the paper's uncertainty scaled by ``uncertainty`` (≥ 0); ``mix``
+        (one factor in [0, 1] per :func:`uncertain_parameters`, default all 1) says how far
+        towards its bound each uncertain parameter goes (Monte Carlo: which bounds are hit)."""
         u = float(uncertainty)
         if not (u >= 0.0 and math.isfinite(u)):
             raise ValueError(f"uncertainty: must be a finite number >= 0, got {uncertainty!r}")
+        names = uncertain_parameters(self.spec)
+        mix = (1.0,) * len(names) if mix is None else tuple(float(x) for x in mix)
+        if len(mix) != len(names):
+            raise ValueError(f"uncertainty_mix: must have {len(names)} entries ({', '.join(names)}), got {len(mix)}")
+        us = tuple(u * x for x in mix)
         model = _urdf_model(self.spec.name).copy()
         model.armature = np.array(self.spec.armature)
         kind = self.spec.uncertainty["kind"]
         if kind == "planar_load":
-            return ArmDynamics(model, _planar_load(model, self.spec, u))
+            return ArmDynamics(model, _planar_load(model, self.spec, us))
         if kind == "payload":
-            _payload(model, self.spec, u)
+            _payload(model, self.spec, us)
             return ArmDynamics(model)
         if kind == "diagonal_inertia":
-            model.armature = model.armature + u * np.array(self.spec.uncertainty["add"], dtype=float)
+            model.armature = model.armature + np.array(us) * np.array(self.spec.uncertainty["add"], dtype=float)
             return ArmDynamics(model)
         raise RuntimeError(f"{self.spec.name}: unknown uncertainty kind {kind!r}")
 

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from .controllers import CONTROLLERS
+from .dynamics import UNCERTAIN
 from .robots import check_robot_name, robot_spec
 
 SURFACES = ("printed", "inverse")
@@ -44,6 +45,7 @@ class Scenario:
     kd: Vector | float | None = 20.0
     uncertainty: float = 1.0  # u: 0 = true parameters, 1 = the paper's bounds (17)/(19)
     plant: str = "true"  # "true": true parameters + uncertainty; "nominal": no model mismatch
+    uncertainty_mix: Vector | None = None  # per uncertain parameter, in [0, 1]: how far to its bound
     noise_power: float = 0.1  # P; 0 = off
     noise_sample_time: float = 0.1  # Ts
     seed: int = 0
@@ -74,6 +76,12 @@ class Scenario:
         set_("rho", _open("rho", paper["rho"] if self.rho is None else self.rho, 0.0, 1.0))
         set_("boundary", _positive("boundary", self.boundary))
         set_("uncertainty", _nonneg("uncertainty", self.uncertainty))
+        if self.uncertainty_mix is not None:
+            names = UNCERTAIN[spec.uncertainty["kind"]]
+            mix = _vector("uncertainty_mix", self.uncertainty_mix, len(names), low=0.0)
+            if any(x > 1.0 for x in mix):
+                raise ValueError(f"uncertainty_mix: every entry must be in [0, 1] ({', '.join(names)}), got {list(mix)}")
+            set_("uncertainty_mix", mix)
         set_("noise_power", _nonneg("noise_power", self.noise_power))
         set_("noise_sample_time", _positive("noise_sample_time", self.noise_sample_time))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:

@@ -135,7 +135,7 @@ def simulate(
     start = time.perf_counter()
     arm = load_arm(sc.robot)
     nominal = arm.nominal
-    plant = arm.plant(sc.uncertainty) if sc.plant == "true" else ArmDynamics(nominal.model.copy())
+    plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(nominal.model.copy())
     traj = ExpTrajectory.from_spec(arm.spec)
     law = make_controller(sc).law
     n, h = sc.dof, sc.dt

@@ -26,6 +26,7 @@ class Panel:
         self.tune_tab = tabs.add_tab("Tune")
         self.results_tab = tabs.add_tab("Results")
         self.map_tab = tabs.add_tab("Gain map")
+        self.robust_tab = tabs.add_tab("Robustness")
         with self.tune_tab:
             with gui.add_folder("Robot & controller"):
                 self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])

@@ -23,6 +23,7 @@ from ..core.notes import notes
 from ..core.presets import decode, encode, from_preset_json, to_preset_json
 from .gainmap import GainMapView
 from .links import share_link
+from .robustness import RobustnessView
 from .panel import CONTROLLER_TITLES, Panel
 from .plots import Plots
 from .scene import ArmScene
@@ -41,9 +42,12 @@ class Session:
         scheduler: Scheduler | None = None,
         host: str = "127.0.0.1:8080",
         preset_code: str | None = None,
+        study_client: Callable[[], Any] | None = None,
     ):
         """``host`` is how the browser reached us (for share links); ``preset_code`` a code from
-        the tab's link (see :mod:`app.ui.links`), applied instead of the paper preset."""
+        the tab's link (see :mod:`app.ui.links`), applied instead of the paper preset;
+        ``study_client()`` gives the dask client of robustness studies (None: run in-process)."""
+        self.study_client = study_client or (lambda: None)
         self.target = target
         self.host = host
         self._own_scheduler = scheduler is None
@@ -60,6 +64,9 @@ class Session:
         with self.panel.map_tab:
             self.gainmap = GainMapView(self.gui, target.scene, self.apply)
         self._job_map: Job | None = None
+        with self.panel.robust_tab:
+            self.robust = RobustnessView(self.gui)
+        self._job_study: Job | None = None
         self.result: Result | None = None
         self.compare_b: Scenario | None = None  # compare mode: case B's controller side
         self.result_b: Result | None = None
@@ -103,6 +110,8 @@ class Session:
         p.compare_off.on_click(lambda _event: self.stop_compare())
         self.gainmap.run.on_click(lambda _event: self.start_sweep())
         self.gainmap.cancel.on_click(lambda _event: self.cancel_sweep())
+        self.robust.run.on_click(lambda _event: self.start_study())
+        self.robust.cancel.on_click(lambda _event: self.cancel_study())
 
     def apply(self, sc: Scenario) -> None:
         """Show ``sc`` in the panel (without one run per control) and run it."""
@@ -155,6 +164,7 @@ class Session:
         except ValueError as exc:
             self.gainmap.stopped(f"not run: {exc}")
             return
+        self.cancel_study()  # one long job per tab: a gain map replaces a running study
         self._job_map = Job(self, "sweep", base, self._on_sweep_done, self._on_sweep_progress, self._on_error, run=runner)
         self.gainmap.started()
         self.gainmap.status.content = "queued…"
@@ -175,6 +185,37 @@ class Session:
         if job is self._job_map and not self._closed.is_set():
             self._job_map = None
             self.gainmap.show(gm)
+
+    # ---- robustness study -----------------------------------------------------------------
+    def start_study(self) -> None:
+        if self._wanted is None:
+            return
+        try:
+            runner = self.robust.runner(self._wanted, self.study_client)
+        except ValueError as exc:
+            self.robust.stopped(f"not run: {exc}")
+            return
+        self.cancel_sweep()  # one long job per tab: a study replaces a running gain map
+        self._job_study = Job(self, "sweep", self._wanted, self._on_study_done, self._on_study_progress, self._on_error, run=runner)
+        self.robust.started()
+        self.robust.status.content = "queued… (the first study starts the dask cluster)"
+        self.scheduler.submit(self._job_study)
+
+    def cancel_study(self) -> None:
+        if self._job_study is not None:
+            self.scheduler.cancel(self, "sweep")
+            self._job_study = None
+            self.robust.stopped("cancelled")
+
+    def _on_study_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
+        if job is self._job_study:
+            self.robust.progress.value = 100.0 * fraction
+            self.robust.status.content = f"running: {100 * fraction:.0f} %"
+
+    def _on_study_done(self, job: Job, st: Any) -> None:
+        if job is self._job_study and not self._closed.is_set():
+            self._job_study = None
+            self.robust.show(st)
 
     # ---- compare mode ---------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
@@ -283,9 +324,10 @@ class Session:
             self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
 
     def _on_error(self, job: Job, text: str) -> None:
-        if job is self._job_map:
-            self._job_map = None
-            self.gainmap.stopped("error: " + text.strip().splitlines()[-1])
+        if job is self._job_map or job is self._job_study:
+            view = self.gainmap if job is self._job_map else self.robust
+            self._job_map = self._job_study = None
+            view.stopped("error: " + text.strip().splitlines()[-1])
             return
         if job is not self._job and job is not self._check and job is not self._job_b:
             return

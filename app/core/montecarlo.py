@@ -1,0 +1,148 @@
+"""Robustness studies: Monte Carlo over the uncertainty and the noise, per controller.
+
+Each case draws, from one seeded generator: the uncertainty factor u ~ U(0, u_max), which bounds
+are hit (each uncertain parameter of :func:`app.core.dynamics.uncertain_parameters` at 0 or at its
+bound, with probability ½ each: the vertices of the box of eq. 17 / 19), and the noise seed.
+Every controller is run on *the same* cases, so their distributions compare like with like.
+
+Runs go through ``dask.distributed``: a ``LocalCluster`` by default, or the scheduler whose
+address the user gives (``python -m app --scheduler tcp://host:8786``, or
+:func:`connect`), so a lab can use its own cluster; its workers need tsmc-lab installed.
+Without a client (``client=None``) the cases run in this process, for small studies and tests.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from .compare import same_conditions
+from .dynamics import UNCERTAIN
+from .robots import robot_spec
+from .scenario import Scenario
+from .simulate import simulate
+
+SUMMARY = ("iae", "t_e")
+MAX_CASES = 20_000
+
+
+def draw_cases(base: Scenario, count: int, seed: int = 0, u_max: float = 2.0) -> list[Scenario]:
+    """``count`` situations around ``base``: u, which bounds are hit, noise seed."""
+    if not 1 <= count <= MAX_CASES:
+        raise ValueError(f"count: must be 1 to {MAX_CASES}, got {count}")
+    if not 0.0 <= u_max <= 10.0:
+        raise ValueError(f"u_max: must be in [0, 10], got {u_max}")
+    rng = np.random.default_rng(seed)
+    n_par = len(UNCERTAIN[robot_spec(base.robot).uncertainty["kind"]])
+    out = []
+    for _ in range(count):
+        mix = tuple(float(x) for x in rng.integers(0, 2, n_par))
+        out.append(dataclasses.replace(base, uncertainty=float(rng.uniform(0.0, u_max)), uncertainty_mix=mix,
+                                       seed=int(rng.integers(0, 2**31 - 1))))
+    return out
+
+
+def with_controller(case: Scenario, controller: Scenario) -> Scenario:
+    """``controller``'s controller side in ``case``'s situation."""
+    return same_conditions(controller, case)
+
+
+def run_case(sc: Scenario) -> dict[str, Any]:
+    """One run, summarised (picklable; what a dask worker returns): IAE summed over the joints,
+    t_e of the slowest joint (∞ if one never settles or the run diverged)."""
+    res = simulate(sc)
+    ok = res.status == "ok"
+    return {
+        "status": res.status,
+        "iae": sum(m["iae"] for m in res.metrics) if ok else math.inf,
+        "t_e": max(m["t_e"] for m in res.metrics) if ok else math.inf,
+        "uncertainty": sc.uncertainty,
+        "mix": sc.uncertainty_mix,
+        "seed": sc.seed,
+    }
+
+
+@dataclass
+class Study:
+    labels: list[str]  # one per controller
+    cases: list[Scenario]  # the situations (controller side of the first controller)
+    rows: dict[str, list[dict[str, Any]]]  # label -> one summary per case, in case order
+
+    def values(self, label: str, key: str) -> np.ndarray:
+        return np.array([r[key] for r in self.rows[label]], dtype=float)
+
+    def stats(self, label: str, key: str) -> dict[str, float]:
+        """Median, quartiles, 95th percentile, max and the share of finite values."""
+        x = self.values(label, key)
+        fin = x[np.isfinite(x)]
+        if fin.size == 0:
+            return {"median": math.inf, "q1": math.inf, "q3": math.inf, "p95": math.inf, "max": math.inf, "finite": 0.0}
+        xs = np.where(np.isfinite(x), x, np.inf)
+        q = lambda p: float(np.quantile(xs, p)) if np.isfinite(np.quantile(xs, p)) else math.inf  # noqa: E731
+        return {"median": q(0.5), "q1": q(0.25), "q3": q(0.75), "p95": q(0.95), "max": float(np.max(xs)),
+                "finite": float(fin.size / x.size)}
+
+
+def study(
+    base: Scenario,
+    controllers: dict[str, Scenario],
+    count: int,
+    seed: int = 0,
+    u_max: float = 2.0,
+    client: Any = None,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> Study:
+    """Run every controller on the same ``count`` cases (through ``client`` if given)."""
+    cases = draw_cases(base, count, seed, u_max)
+    jobs = [(label, i, with_controller(case, ctrl)) for label, ctrl in controllers.items() for i, case in enumerate(cases)]
+    rows: dict[str, list] = {label: [None] * count for label in controllers}
+    for done, (label, i, row) in enumerate(_run(jobs, client, cancel), start=1):
+        rows[label][i] = row
+        if progress is not None and (done % 10 == 0 or done == len(jobs)):
+            progress(done / len(jobs))
+    if any(r is None for rs in rows.values() for r in rs):
+        raise RuntimeError("study: cancelled")
+    return Study(list(controllers), cases, rows)
+
+
+def _run(jobs: list[tuple[str, int, Scenario]], client: Any, cancel) -> Iterable[tuple[str, int, dict]]:
+    if client is None:
+        for label, i, sc in jobs:
+            if cancel is not None and cancel():
+                return
+            yield label, i, run_case(sc)
+        return
+    from distributed import as_completed
+
+    futures = client.map(run_case, [sc for _, _, sc in jobs], pure=False)
+    where = {f.key: (label, i) for f, (label, i, _) in zip(futures, jobs)}
+    try:
+        for future in as_completed(futures):
+            if cancel is not None and cancel():
+                return
+            label, i = where[future.key]
+            yield label, i, future.result()
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+def local_client(workers: int = 2) -> Any:
+    """A dask client on a LocalCluster of ``workers`` single-threaded processes (loopback only)."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    return Client(cluster)
+
+
+def connect(address: str) -> Any:
+    """A dask client for the scheduler at ``address`` (e.g. ``tcp://10.0.0.5:8786``)."""
+    from distributed import Client
+
+    if not address.startswith(("tcp://", "tls://", "inproc://")):
+        raise ValueError(f"scheduler: expected an address like tcp://host:8786, got {address!r}")
+    return Client(address, timeout=10)

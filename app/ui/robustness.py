@@ -1,0 +1,95 @@
+"""The robustness tab: Monte Carlo over the uncertainty and noise seeds, per controller.
+
+Shows, per chosen controller, the distribution of Σ IAE and of the slowest t_e over the same
+random cases (:mod:`app.core.montecarlo`) as a table (median, quartiles, 95th percentile, max,
+share of runs that settle) and as histograms (frequency polygons on log-spaced bins). The runs
+go to dask (a LocalCluster, or the ``--scheduler`` the server was started with).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+import numpy as np
+import viser.uplot as uplot
+
+from ..core import CONTROLLERS, Scenario
+from ..core.montecarlo import Study, study
+from .plots import COLORS
+
+BINS = 24
+
+
+def histogram(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Counts of the finite ``values`` in ``edges`` (a frequency polygon's heights)."""
+    return np.histogram(values[np.isfinite(values)], bins=edges)[0].astype(float)
+
+
+def log_edges(studies: Study, key: str) -> np.ndarray:
+    allv = np.concatenate([studies.values(label, key) for label in studies.labels])
+    fin = allv[np.isfinite(allv) & (allv > 0)]
+    if fin.size == 0:
+        return np.geomspace(1e-3, 1.0, BINS + 1)
+    lo, hi = fin.min(), fin.max()
+    return np.geomspace(lo, hi * 1.0001 if hi > lo else lo * 10, BINS + 1)
+
+
+def _fmt(x: float) -> str:
+    return "∞" if not math.isfinite(x) else f"{x:.3g}"
+
+
+class RobustnessView:
+    def __init__(self, gui: Any):
+        self.gui = gui
+        self.study: Study | None = None
+        self.pick = {key: gui.add_checkbox(title, key in ("tsm", "smc")) for key, title in CONTROLLERS.items()}
+        self.count = gui.add_slider("Cases", 10, 2000, 10, 100)
+        self.u_max = gui.add_slider("u up to", 0.0, 2.0, 0.1, 2.0)
+        self.seed = gui.add_number("Study seed", 0, min=0, max=2**31 - 1, step=1)
+        self.run = gui.add_button("Run study")
+        self.cancel = gui.add_button("Cancel", visible=False, color="red")
+        self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.status = gui.add_markdown(
+            "Each case draws u in [0, u_max], which bounds of eq. (17)/(19) are hit and a noise seed; "
+            "every chosen controller runs on the same cases (its gains from the panel). Runs go to dask."
+        )
+        self.table = gui.add_markdown("")
+        self.plots: list[Any] = []
+
+    def runner(self, base: Scenario, client: Callable[[], Any]) -> Callable:
+        chosen = {CONTROLLERS[k]: dataclasses.replace(base, controller=k) for k, box in self.pick.items() if box.value}
+        if not chosen:
+            raise ValueError("controllers: tick at least one")
+        count, u_max, seed = int(self.count.value), float(self.u_max.value), int(self.seed.value)
+        return lambda progress, cancel: study(base, chosen, count, seed, u_max, client=client(), progress=progress, cancel=cancel)
+
+    def started(self) -> None:
+        self.run.visible, self.cancel.visible = False, True
+        self.progress.visible, self.progress.value = True, 0.0
+
+    def stopped(self, text: str) -> None:
+        self.run.visible, self.cancel.visible, self.progress.visible = True, False, False
+        self.status.content = text
+
+    def show(self, st: Study) -> None:
+        self.study = st
+        lines = ["| controller | Σ IAE median [q1, q3] | IAE p95 | IAE max | t_e median | settled |", "|---|---|---|---|---|---|"]
+        for label in st.labels:
+            a, t = st.stats(label, "iae"), st.stats(label, "t_e")
+            lines.append(f"| {label} | {_fmt(a['median'])} [{_fmt(a['q1'])}, {_fmt(a['q3'])}] | {_fmt(a['p95'])} | "
+                         f"{_fmt(a['max'])} | {_fmt(t['median'])} | {100 * t['finite']:.0f} % |")
+        self.table.content = "\n".join(lines)
+        for p in self.plots:
+            p.remove()
+        self.plots = []
+        for key, title in (("iae", "Σ IAE (rad·s), log bins: how many cases"), ("t_e", "slowest t_e (s), log bins (∞ not shown)")):
+            edges = log_edges(st, key)
+            centers = np.sqrt(edges[:-1] * edges[1:])
+            series = [uplot.Series(label=key)] + [
+                uplot.Series(label=label, stroke=COLORS[i % len(COLORS)], width=2) for i, label in enumerate(st.labels)
+            ]
+            data = (centers, *(histogram(st.values(label, key), edges) for label in st.labels))
+            self.plots.append(self.gui.add_uplot(data, tuple(series), title=title, aspect=1.5,
+                                                 scales={"x": uplot.Scale(time=False, distr=3)}))
+        self.stopped(f"{len(st.cases)} cases × {len(st.labels)} controllers done.")
