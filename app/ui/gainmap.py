@@ -14,6 +14,7 @@ import numpy as np
 
 from ..core import Scenario, robot_spec
 from ..core.sweep import GAINS, SUMMARY, GainMap, axis, gain_map
+from .background import BackgroundView
 
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
 # a perceptual ramp (dark blue → teal → yellow), low = good
@@ -51,7 +52,7 @@ def _fmt(x: float) -> str:
     return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
-class GainMapView:
+class GainMapView(BackgroundView):
     """Controls, images and 3D tiles of the gain map; ``load`` applies a cell's scenario."""
 
     def __init__(self, gui: Any, scene: Any, load: Callable[[Scenario], None]):
@@ -67,13 +68,12 @@ class GainMapView:
         self.y_high = gui.add_number("Y to", GAINS["beta"][1])
         self.size = gui.add_slider("Cells per axis", 3, 16, 1, 12)
         self.shown = gui.add_dropdown("Shown in 3D", tuple(TITLES.values()), initial_value=TITLES["iae"])
-        self.run = gui.add_button("Run gain map")
-        self.cancel = gui.add_button("Cancel", visible=False, color="red")
-        self.progress = gui.add_progress_bar(0.0, visible=False)
-        self.status = gui.add_markdown(
+        self._controls(
+            gui,
+            "Run gain map",
             "Sweeps two gains of the current scenario on a grid, all cells in one batch. "
             "Colours: log scale, dark = low (better); grey = ∞ (never settled, or diverged). "
-            "Click a tile in the 3D view to load its gains."
+            "Click a tile in the 3D view to load its gains.",
         )
         self.best = gui.add_button("Load the best cell (lowest Σ IAE)", visible=False)
         self.images = {key: gui.add_image(np.zeros((2, 2, 3), np.uint8), label=TITLES[key], visible=False) for key in SUMMARY}
@@ -94,15 +94,6 @@ class GainMapView:
         if xf == yf:
             raise ValueError("gain: the two axes must be different gains")
         return lambda progress, cancel: gain_map(base, xf, x, yf, y, progress=progress, cancel=cancel)
-
-    def started(self) -> None:
-        self.run.visible, self.cancel.visible = False, True
-        self.progress.visible, self.progress.value = True, 0.0
-
-    def stopped(self, text: str) -> None:
-        self.run.visible, self.cancel.visible = True, False
-        self.progress.visible = False
-        self.status.content = text
 
     def show(self, gm: GainMap) -> None:
         self.map = gm

@@ -16,6 +16,7 @@ import viser.uplot as uplot
 
 from ..core import CONTROLLERS, Scenario
 from ..core.montecarlo import Study, study
+from .background import BackgroundView
 from .plots import COLORS
 
 BINS = 24
@@ -39,7 +40,7 @@ def _fmt(x: float) -> str:
     return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
-class RobustnessView:
+class RobustnessView(BackgroundView):
     def __init__(self, gui: Any):
         self.gui = gui
         self.study: Study | None = None
@@ -47,12 +48,11 @@ class RobustnessView:
         self.count = gui.add_slider("Cases", 10, 2000, 10, 100)
         self.u_max = gui.add_slider("u up to", 0.0, 2.0, 0.1, 2.0)
         self.seed = gui.add_number("Study seed", 0, min=0, max=2**31 - 1, step=1)
-        self.run = gui.add_button("Run study")
-        self.cancel = gui.add_button("Cancel", visible=False, color="red")
-        self.progress = gui.add_progress_bar(0.0, visible=False)
-        self.status = gui.add_markdown(
+        self._controls(
+            gui,
+            "Run study",
             "Each case draws u in [0, u_max], which bounds of eq. (17)/(19) are hit and a noise seed; "
-            "every chosen controller runs on the same cases (its gains from the panel). Runs go to dask."
+            "every chosen controller runs on the same cases (its gains from the panel). Runs go to dask.",
         )
         self.table = gui.add_markdown("")
         self.plots: list[Any] = []
@@ -63,14 +63,6 @@ class RobustnessView:
             raise ValueError("controllers: tick at least one")
         count, u_max, seed = int(self.count.value), float(self.u_max.value), int(self.seed.value)
         return lambda progress, cancel: study(base, chosen, count, seed, u_max, client=client(), progress=progress, cancel=cancel)
-
-    def started(self) -> None:
-        self.run.visible, self.cancel.visible = False, True
-        self.progress.visible, self.progress.value = True, 0.0
-
-    def stopped(self, text: str) -> None:
-        self.run.visible, self.cancel.visible, self.progress.visible = True, False, False
-        self.status.content = text
 
     def show(self, st: Study) -> None:
         self.study = st

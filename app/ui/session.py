@@ -63,10 +63,10 @@ class Session:
         self.scene = ArmScene(target)
         with self.panel.map_tab:
             self.gainmap = GainMapView(self.gui, target.scene, self.apply)
-        self._job_map: Job | None = None
         with self.panel.robust_tab:
             self.robust = RobustnessView(self.gui)
-        self._job_study: Job | None = None
+        self._long: Job | None = None  # the running gain map or study
+        self._long_view: Any = None
         self.result: Result | None = None
         self.compare_b: Scenario | None = None  # compare mode: case B's controller side
         self.result_b: Result | None = None
@@ -109,9 +109,9 @@ class Session:
         p.b_controller.on_update(lambda _event: self._pick_b())
         p.compare_off.on_click(lambda _event: self.stop_compare())
         self.gainmap.run.on_click(lambda _event: self.start_sweep())
-        self.gainmap.cancel.on_click(lambda _event: self.cancel_sweep())
+        self.gainmap.cancel.on_click(lambda _event: self.cancel_long())
         self.robust.run.on_click(lambda _event: self.start_study())
-        self.robust.cancel.on_click(lambda _event: self.cancel_study())
+        self.robust.cancel.on_click(lambda _event: self.cancel_long())
 
     def apply(self, sc: Scenario) -> None:
         """Show ``sc`` in the panel (without one run per control) and run it."""
@@ -120,7 +120,7 @@ class Session:
         if self.scene.robot != sc.robot:
             if self.compare_b is not None:  # B's per-joint gains do not fit another robot
                 self.stop_compare()
-            self.cancel_sweep()
+            self.cancel_long()
             self.gainmap.clear()
             self.result = None  # the old arm's motion does not fit the new one
             self.panel.show_notes([n.text for n in notes(sc.robot)])
@@ -153,69 +153,44 @@ class Session:
         if self.compare_b is not None:
             self._submit_b()
 
-    # ---- gain map ---------------------------------------------------------------------------
+    # ---- long jobs: gain map, robustness study (one at a time per tab) --------------------
     def start_sweep(self) -> None:
-        """Sweep the gain map's two gains around the current scenario, in the background."""
-        if self._wanted is None:
-            return
-        base = self._wanted if self._wanted.control == "continuous" else dataclasses.replace(self._wanted, control="continuous")
-        try:
-            runner = self.gainmap.job_runner(base)
-        except ValueError as exc:
-            self.gainmap.stopped(f"not run: {exc}")
-            return
-        self.cancel_study()  # one long job per tab: a gain map replaces a running study
-        self._job_map = Job(self, "sweep", base, self._on_sweep_done, self._on_sweep_progress, self._on_error, run=runner)
-        self.gainmap.started()
-        self.gainmap.status.content = "queued…"
-        self.scheduler.submit(self._job_map)
+        """Sweep the gain map's two gains around the current scenario (continuous control)."""
+        if self._wanted is not None:
+            base = dataclasses.replace(self._wanted, control="continuous")
+            self._start_long(self.gainmap, lambda: self.gainmap.job_runner(base), base)
 
-    def cancel_sweep(self) -> None:
-        if self._job_map is not None:
-            self.scheduler.cancel(self, "sweep")
-            self._job_map = None
-            self.gainmap.stopped("cancelled")
-
-    def _on_sweep_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
-        if job is self._job_map:
-            self.gainmap.progress.value = 100.0 * fraction
-            self.gainmap.status.content = f"running: {100 * fraction:.0f} %"
-
-    def _on_sweep_done(self, job: Job, gm: Any) -> None:
-        if job is self._job_map and not self._closed.is_set():
-            self._job_map = None
-            self.gainmap.show(gm)
-
-    # ---- robustness study -----------------------------------------------------------------
     def start_study(self) -> None:
-        if self._wanted is None:
-            return
+        """Monte Carlo of the chosen controllers around the current scenario, through dask."""
+        if self._wanted is not None:
+            self._start_long(self.robust, lambda: self.robust.runner(self._wanted, self.study_client), self._wanted)
+
+    def _start_long(self, view: Any, make_runner: Callable[[], Callable], base: Scenario) -> None:
         try:
-            runner = self.robust.runner(self._wanted, self.study_client)
+            runner = make_runner()
         except ValueError as exc:
-            self.robust.stopped(f"not run: {exc}")
+            view.stopped(f"not run: {exc}")
             return
-        self.cancel_sweep()  # one long job per tab: a study replaces a running gain map
-        self._job_study = Job(self, "sweep", self._wanted, self._on_study_done, self._on_study_progress, self._on_error, run=runner)
-        self.robust.started()
-        self.robust.status.content = "queued… (the first study starts the dask cluster)"
-        self.scheduler.submit(self._job_study)
+        self.cancel_long()  # a new long job replaces the running one
+        job = Job(self, "sweep", base, self._on_long_done, self._on_long_progress, self._on_error, run=runner)
+        self._long, self._long_view = job, view
+        view.started()
+        self.scheduler.submit(job)
 
-    def cancel_study(self) -> None:
-        if self._job_study is not None:
+    def cancel_long(self) -> None:
+        if self._long is not None:
             self.scheduler.cancel(self, "sweep")
-            self._job_study = None
-            self.robust.stopped("cancelled")
+            self._long_view.stopped("cancelled")
+            self._long = None
 
-    def _on_study_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
-        if job is self._job_study:
-            self.robust.progress.value = 100.0 * fraction
-            self.robust.status.content = f"running: {100 * fraction:.0f} %"
+    def _on_long_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
+        if job is self._long:
+            self._long_view.progressed(fraction)
 
-    def _on_study_done(self, job: Job, st: Any) -> None:
-        if job is self._job_study and not self._closed.is_set():
-            self._job_study = None
-            self.robust.show(st)
+    def _on_long_done(self, job: Job, result: Any) -> None:
+        if job is self._long and not self._closed.is_set():
+            self._long = None
+            self._long_view.show(result)
 
     # ---- compare mode ---------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
@@ -324,10 +299,9 @@ class Session:
             self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
 
     def _on_error(self, job: Job, text: str) -> None:
-        if job is self._job_map or job is self._job_study:
-            view = self.gainmap if job is self._job_map else self.robust
-            self._job_map = self._job_study = None
-            view.stopped("error: " + text.strip().splitlines()[-1])
+        if job is self._long:
+            self._long = None
+            self._long_view.stopped("error: " + text.strip().splitlines()[-1])
             return
         if job is not self._job and job is not self._check and job is not self._job_b:
             return
