@@ -1,6 +1,6 @@
 """The README's commands, .ci/run and the package metadata agree."""
 import pathlib
-import tomllib
+import re
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TEST_CMD = 'pip install -e ".[test]" && python -m pytest'
@@ -15,9 +15,10 @@ def test_readme_has_the_two_commands_and_ci_runs_the_test_one():
 
 
 def test_dependencies_are_declared():
-    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    deps = " ".join(meta["dependencies"])
-    for name in ("viser", "numpy", "scipy", "pin", "example-robot-data"):
-        assert name in deps
-    assert meta["requires-python"] == ">=3.10"
-    assert {"pytest", "hypothesis", "playwright"} <= {d.split(">")[0] for d in meta["optional-dependencies"]["test"]}
+    text = (ROOT / "pyproject.toml").read_text()  # no tomllib: it needs Python 3.11
+    deps = re.search(r"^dependencies = \[\n(.*?)\n\]", text, re.S | re.M).group(1)
+    for name in ("viser[urdf]", "numpy", "scipy", '"pin', "example-robot-data", "dask[distributed]"):
+        assert name in deps, name
+    assert 'requires-python = ">=3.10"' in text
+    test = re.search(r"^test = \[(.*?)\]", text, re.M).group(1)
+    assert all(name in test for name in ("pytest", "hypothesis", "playwright"))

@@ -42,6 +42,7 @@ def test_soak_five_sessions_two_hundred_changes_each():
         assert app.scheduler.failed == 0
         gc.collect()
         growth = rss_mb() - before
+        print(f"\nsoak: 5 sessions x 200 changes, memory growth {growth:.1f} MB, runs started {app.scheduler.started}, cancelled {app.scheduler.cancelled}")
         assert growth < 50.0, f"memory grew by {growth:.1f} MB"
         for s in sessions:
             s.close()
