@@ -175,3 +175,39 @@ def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
     time.sleep(2.0)
     OUT.mkdir(exist_ok=True)
     page.screenshot(path=str(OUT / "app_ur5.png"))
+
+
+def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
+    app, page, session = app_page
+    session.panel.duration.value = 1.0
+    assert session.wait_idle(30)
+    page.get_by_text("Gain map", exact=True).click()
+    box = number_box(page, "Cells per axis")
+    box.fill("3")
+    box.press("Enter")
+    wait_for(lambda: session.gainmap.size.value == 3, what="the grid size")
+    page.get_by_text("Run gain map", exact=True).click()
+    wait_for(lambda: "Best Σ IAE" in page.inner_text("body"), timeout=120, what="the gain map")
+    gm = session.gainmap.map
+    assert gm is not None and gm.maps["iae"].shape == (3, 3)
+    page.get_by_text("Load the best cell (lowest Σ IAE)", exact=True).click()
+    i, j = gm.best("iae")
+    wait_for(lambda: session.result is not None and session.result.scenario == gm.scenario(i, j), what="the best cell's run")
+    OUT.mkdir(exist_ok=True)
+    page.screenshot(path=str(OUT / "app_gainmap.png"))
+
+
+def test_robustness_tab_runs_a_study_through_dask(app_page):
+    app, page, session = app_page
+    session.panel.duration.value = 1.0
+    assert session.wait_idle(30)
+    page.get_by_text("Robustness", exact=True).click()
+    box = number_box(page, "Cases")
+    box.fill("10")
+    box.press("Enter")
+    wait_for(lambda: session.robust.count.value == 10, what="the case count")
+    page.get_by_text("Run study", exact=True).click()
+    wait_for(lambda: "controllers done" in page.inner_text("body"), timeout=180, what="the study")
+    assert "settled" in page.inner_text("body") and app._dask is not None
+    OUT.mkdir(exist_ok=True)
+    page.screenshot(path=str(OUT / "app_robustness.png"))
