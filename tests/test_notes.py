@@ -1,15 +1,14 @@
 """Every teaching note shows what it says (notes live in robots/*/robot.json)."""
 import pytest
 
-from app.core import simulate
-from app.core.robots import PAPER_ROBOTS
+from app.core import ROBOT_NAMES, simulate
 from app.core.notes import holds, notes
 
-CASES = [(robot, i) for robot in PAPER_ROBOTS for i in range(len(notes(robot)))]
+CASES = [(robot, i) for robot in ROBOT_NAMES for i in range(len(notes(robot)))]
 
 
-def test_every_paper_preset_has_notes():
-    assert all(len(notes(robot)) >= 3 for robot in PAPER_ROBOTS)
+def test_every_preset_has_notes():
+    assert all(len(notes(robot)) >= 3 for robot in ROBOT_NAMES)
 
 
 @pytest.mark.parametrize("robot, index", CASES)
