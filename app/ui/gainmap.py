@@ -96,7 +96,7 @@ class GainMapView(BackgroundView):
         return lambda progress, cancel: gain_map(base, xf, x, yf, y, progress=progress, cancel=cancel)
 
     def show(self, gm: GainMap) -> None:
-        self.map = gm
+        """Images, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""
         for key, image in self.images.items():
             image.image = heat_image(gm.maps[key])
             image.visible = True
@@ -109,14 +109,15 @@ class GainMapView(BackgroundView):
             f"{int((gm.status != 'ok').sum())} cells diverged."
         )
         self.best.visible = True
-        self.draw_tiles()
+        self.draw_tiles(gm)
+        self.map = gm
 
-    def draw_tiles(self) -> None:
+    def draw_tiles(self, gm: GainMap | None = None) -> None:
         """Lay the chosen map out as clickable tiles in the x-z plane, left of the robot."""
         for tile in self._tiles:
             tile.remove()
         self._tiles = []
-        gm = self.map
+        gm = gm if gm is not None else self.map
         if gm is None:
             return
         key = {v: k for k, v in TITLES.items()}[self.shown.value]
@@ -137,7 +138,9 @@ class GainMapView(BackgroundView):
 
     def clear(self) -> None:
         self.map = None
-        self.draw_tiles()
+        for tile in self._tiles:
+            tile.remove()
+        self._tiles = []
         for image in self.images.values():
             image.visible = False
         self.best.visible = False

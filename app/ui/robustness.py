@@ -65,7 +65,7 @@ class RobustnessView(BackgroundView):
         return lambda progress, cancel: study(base, chosen, count, seed, u_max, client=client(), progress=progress, cancel=cancel)
 
     def show(self, st: Study) -> None:
-        self.study = st
+        """Table and histograms of ``st``; ``self.study`` is set last (tests wait for it)."""
         lines = ["| controller | Σ IAE median [q1, q3] | IAE p95 | IAE max | t_e median | settled |", "|---|---|---|---|---|---|"]
         for label in st.labels:
             a, t = st.stats(label, "iae"), st.stats(label, "t_e")
@@ -85,3 +85,4 @@ class RobustnessView(BackgroundView):
             self.plots.append(self.gui.add_uplot(data, tuple(series), title=title, aspect=1.5,
                                                  scales={"x": uplot.Scale(time=False, distr=3)}))
         self.stopped(f"{len(st.cases)} cases × {len(st.labels)} controllers done.")
+        self.study = st

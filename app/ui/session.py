@@ -240,10 +240,12 @@ class Session:
     def _on_done_b(self, job: Job, res: Result) -> None:
         if job is not self._job_b or self._closed.is_set():
             return
-        self.result_b = res
-        if self.result is not None and self.result.scenario == self._wanted:
-            self.plots.update(self.result, res)
-            self.panel.table.content = compare_markdown(self.result, res)
+        try:
+            if self.result is not None and self.result.scenario == self._wanted:
+                self.plots.update(self.result, res)
+                self.panel.table.content = compare_markdown(self.result, res)
+        finally:  # set last: who waits for result_b then finds the table written
+            self.result_b = res
 
     # ---- worker callbacks (worker thread) -----------------------------------------------
     def _on_queued(self, job: Job, ahead: int) -> None:
@@ -269,16 +271,18 @@ class Session:
             return
         self._last_stream = 0.0
         self.convergence = None
-        if self.compare_b is not None:
-            self.plots.update(res, self.result_b)
-            self.panel.table.content = compare_markdown(res, self.result_b)
-        else:
-            self.plots.update(res)
-            self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
-        self.scene.trails(res)
-        self.panel.progress.value = 100.0
-        self._status(status_line(res))
-        self.result, self._play_t = res, 0.0
+        try:
+            if self.compare_b is not None:
+                self.plots.update(res, self.result_b)
+                self.panel.table.content = compare_markdown(res, self.result_b)
+            else:
+                self.plots.update(res)
+                self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
+            self.scene.trails(res)
+            self.panel.progress.value = 100.0
+            self._status(status_line(res))
+        finally:  # shown last (tests wait for it), kept even if a display update failed
+            self.result, self._play_t = res, 0.0
         if res.status != "ok":
             self._notify(f"Run {res.status}", res.message, "yellow")
             return
