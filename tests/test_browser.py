@@ -53,10 +53,34 @@ def app_page(browser):
     app.stop()
 
 
+def row(page, label):
+    """The Flex-root row that holds a viser control's label and its inputs."""
+    return page.get_by_text(label, exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
+
+
 def number_box(page, label):
-    """The number input of a viser slider: the non-hidden input in the label's Flex-root row."""
-    row = page.get_by_text(label, exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
-    return row.locator("input:not([type=hidden])").last
+    """The number input of a viser slider: the non-hidden input in the label's row."""
+    return row(page, label).locator("input:not([type=hidden])").last
+
+
+def type_number(page, label, text):
+    """Type ``text`` into a control's number box and confirm it, as a user would."""
+    box = number_box(page, label)
+    box.fill(text)
+    box.press("Enter")
+
+
+def choose(page, label, option):
+    """Pick ``option`` in a viser dropdown (a Mantine combobox)."""
+    row(page, label).get_by_role("combobox").click()
+    page.get_by_role("option", name=option).click()
+
+
+def shot(page, name, settle=1.0):
+    """Save a screenshot under test-output/ for a person to look at."""
+    OUT.mkdir(exist_ok=True)
+    time.sleep(settle)
+    page.screenshot(path=str(OUT / name))
 
 
 def test_page_loads_with_canvas_and_panel(app_page):
@@ -65,13 +89,10 @@ def test_page_loads_with_canvas_and_panel(app_page):
     body = page.inner_text("body")
     for text in ("Robot & controller", "Gains", "Uncertainty & noise", "Reset to paper", "Status:"):
         assert text in body
-    OUT.mkdir(exist_ok=True)
-    time.sleep(1.5)
-    page.screenshot(path=str(OUT / "app_tune.png"))
+    shot(page, "app_tune.png", settle=1.5)
     page.get_by_text("Results", exact=True).click()
     wait_for(lambda: "IAE" in page.inner_text("body"), what="the metrics table")
-    time.sleep(1.0)
-    page.screenshot(path=str(OUT / "app_results.png"))
+    shot(page, "app_results.png")
 
 
 def test_beta_number_box_updates_the_metrics_table(app_page):
@@ -79,9 +100,7 @@ def test_beta_number_box_updates_the_metrics_table(app_page):
     page.get_by_text("Results", exact=True).click()
     wait_for(lambda: "Table I" in page.inner_text("body"), what="the paper rows")
     page.get_by_text("Tune", exact=True).click()
-    box = number_box(page, "β1")
-    box.fill("3")
-    box.press("Enter")
+    type_number(page, "β1", "3")
     wait_for(lambda: session.result is not None and session.result.scenario.beta[0] == 3.0, what="a run with β1 = 3")
     iae = f"{session.result.metrics[0]['iae']:.4g}"
     page.get_by_text("Results", exact=True).click()
@@ -90,15 +109,11 @@ def test_beta_number_box_updates_the_metrics_table(app_page):
 
 def test_switching_to_the_puma_loads_its_preset(app_page):
     app, page, session = app_page
-    robot = page.get_by_text("Robot", exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
-    robot.get_by_role("combobox").click()
-    page.get_by_role("option", name="PUMA 560 joints 1–3 (paper §4.2)").click()
+    choose(page, "Robot", "PUMA 560 joints 1–3 (paper §4.2)")
     wait_for(lambda: session.result is not None and session.result.scenario.robot == "puma560", what="the PUMA run")
     wait_for(lambda: "β3" in page.inner_text("body"), what="the third joint's sliders")
     assert number_box(page, "β1").input_value() == "21"
-    time.sleep(1.5)
-    OUT.mkdir(exist_ok=True)
-    page.screenshot(path=str(OUT / "app_puma.png"))
+    shot(page, "app_puma.png", settle=1.5)
 
 
 def test_closing_the_tab_releases_its_session(browser):
@@ -148,12 +163,6 @@ def test_a_share_link_opens_the_prepared_case(browser):
         app.stop()
 
 
-def choose(page, label, option):
-    row = page.get_by_text(label, exact=True).locator("xpath=ancestor::*[contains(@class, 'Flex-root')][1]")
-    row.get_by_role("combobox").click()
-    page.get_by_role("option", name=option).click()
-
-
 def test_compare_mode_in_the_page(app_page):
     app, page, session = app_page
     page.get_by_text("Compare A vs B", exact=True).click()
@@ -162,9 +171,7 @@ def test_compare_mode_in_the_page(app_page):
     page.get_by_text("Results", exact=True).click()
     wait_for(lambda: "Better values: A" in page.inner_text("body"), what="the A/B table")
     assert "B: smc" in page.inner_text("body")
-    OUT.mkdir(exist_ok=True)
-    time.sleep(1.0)
-    page.screenshot(path=str(OUT / "app_compare.png"))
+    shot(page, "app_compare.png")
 
 
 def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
@@ -172,9 +179,7 @@ def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
     choose(page, "Robot", "UR5 (example-robot-data)")
     wait_for(lambda: session.result is not None and session.result.scenario.robot == "ur5", what="the UR5 run")
     wait_for(lambda: "β6" in page.inner_text("body") and "Reset to preset" in page.inner_text("body"), what="six joints")
-    time.sleep(2.0)
-    OUT.mkdir(exist_ok=True)
-    page.screenshot(path=str(OUT / "app_ur5.png"))
+    shot(page, "app_ur5.png", settle=2.0)
 
 
 def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
@@ -182,9 +187,7 @@ def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
     session.panel.duration.value = 1.0
     assert session.wait_idle(30)
     page.get_by_text("Gain map", exact=True).click()
-    box = number_box(page, "Cells per axis")
-    box.fill("3")
-    box.press("Enter")
+    type_number(page, "Cells per axis", "3")
     wait_for(lambda: session.gainmap.size.value == 3, what="the grid size")
     page.get_by_text("Run gain map", exact=True).click()
     wait_for(lambda: "Best Σ IAE" in page.inner_text("body"), timeout=120, what="the gain map")
@@ -193,8 +196,7 @@ def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
     page.get_by_text("Load the best cell (lowest Σ IAE)", exact=True).click()
     i, j = gm.best("iae")
     wait_for(lambda: session.result is not None and session.result.scenario == gm.scenario(i, j), what="the best cell's run")
-    OUT.mkdir(exist_ok=True)
-    page.screenshot(path=str(OUT / "app_gainmap.png"))
+    shot(page, "app_gainmap.png", settle=0.0)
 
 
 def test_robustness_tab_runs_a_study_through_dask(app_page):
@@ -202,12 +204,9 @@ def test_robustness_tab_runs_a_study_through_dask(app_page):
     session.panel.duration.value = 1.0
     assert session.wait_idle(30)
     page.get_by_text("Robustness", exact=True).click()
-    box = number_box(page, "Cases")
-    box.fill("10")
-    box.press("Enter")
+    type_number(page, "Cases", "10")
     wait_for(lambda: session.robust.count.value == 10, what="the case count")
     page.get_by_text("Run study", exact=True).click()
     wait_for(lambda: "controllers done" in page.inner_text("body"), timeout=180, what="the study")
     assert "settled" in page.inner_text("body") and app._dask is not None
-    OUT.mkdir(exist_ok=True)
-    page.screenshot(path=str(OUT / "app_robustness.png"))
+    shot(page, "app_robustness.png", settle=0.0)
