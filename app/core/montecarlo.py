@@ -81,7 +81,10 @@ class Study:
         if fin.size == 0:
             return {"median": math.inf, "q1": math.inf, "q3": math.inf, "p95": math.inf, "max": math.inf, "finite": 0.0}
         xs = np.where(np.isfinite(x), x, np.inf)
-        q = lambda p: float(np.quantile(xs, p)) if np.isfinite(np.quantile(xs, p)) else math.inf  # noqa: E731
+        def q(p: float) -> float:  # between two ∞ values NumPy interpolates to NaN: that is ∞ too
+            v = float(np.quantile(xs, p))
+            return v if math.isfinite(v) else math.inf
+
         return {"median": q(0.5), "q1": q(0.25), "q3": q(0.75), "p95": q(0.95), "max": float(np.max(xs)),
                 "finite": float(fin.size / x.size)}
 

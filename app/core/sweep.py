@@ -69,6 +69,12 @@ class GainMap:
         return int(i), int(j)
 
 
+def check_axes(x_field: str, y_field: str) -> None:
+    """A map needs two different gains."""
+    if x_field == y_field:
+        raise ValueError("gain: the two axes must be different gains")
+
+
 def with_gains(sc: Scenario, x_field: str, x: float, y_field: str, y: float) -> Scenario:
     return dataclasses.replace(sc, **{x_field: x, y_field: y})
 
@@ -83,8 +89,7 @@ def gain_map(
     cancel: Callable[[], bool] | None = None,
 ) -> GainMap:
     """Run the grid (rows: y values, columns: x values) as one batch."""
-    if x_field == y_field:
-        raise ValueError("gain: the two axes must be different gains")
+    check_axes(x_field, y_field)
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
     res = simulate_batch(scenarios, progress=progress, cancel=cancel)
     shape = (len(y_values), len(x_values))

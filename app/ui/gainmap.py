@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..core import Scenario, robot_spec
-from ..core.sweep import GAINS, SUMMARY, GainMap, axis, gain_map
+from ..core.sweep import GAINS, SUMMARY, GainMap, axis, check_axes, gain_map
 from .background import BackgroundView
 
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
@@ -89,10 +89,9 @@ class GainMapView(BackgroundView):
         """What the scheduler runs: the grid of the current settings around ``base``."""
         n = int(self.size.value)
         xf, yf = self.x_field.value, self.y_field.value
+        check_axes(xf, yf)  # before queueing: the user hears at once
         x = axis(xf, float(self.x_low.value), float(self.x_high.value), n)
         y = axis(yf, float(self.y_low.value), float(self.y_high.value), n)
-        if xf == yf:
-            raise ValueError("gain: the two axes must be different gains")
         return lambda progress, cancel: gain_map(base, xf, x, yf, y, progress=progress, cancel=cancel)
 
     def show(self, gm: GainMap) -> None:
