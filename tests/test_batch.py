@@ -7,7 +7,6 @@ import pytest
 
 from app.core import paper_scenario, simulate
 from app.core.batch import check_batch, simulate_batch
-from app.core.controllers import ContinuousTSM, tsm_accel
 from app.core.sweep import axis, gain_map
 
 
@@ -42,17 +41,6 @@ def test_batch_refuses_mixed_situations():
         check_batch([a, dataclasses.replace(a, uncertainty=0.5)])
     with pytest.raises(ValueError, match="control: the batch engine runs continuous control only"):
         check_batch([dataclasses.replace(a, control=200.0)])
-
-
-def test_the_inlined_hot_loop_law_equals_tsm_accel():
-    rng = np.random.default_rng(3)
-    ctrl = ContinuousTSM([15.0, 0.2], 1.3, [5.0, 7.0], [4.0, 9.0], 0.45)
-    for _ in range(50):
-        q, v, qd, vd, ad = (rng.normal(size=2).tolist() for _ in range(5))
-        acc, sigma = ctrl.law(q, v, qd, vd, ad)
-        for j in range(2):
-            a, s = tsm_accel(q[j] - qd[j], v[j] - vd[j], ad[j], ctrl.b[j], ctrl.c[j], ctrl.k1[j], ctrl.k2[j], 1.3, 0.45)
-            assert acc[j] == a and sigma[j] == s
 
 
 def test_gain_map_grid_and_best_cell():

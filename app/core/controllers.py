@@ -18,16 +18,18 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 ``b`` is β for the ``printed`` convention σ = e + β·sig(ė)^γ and β⁻¹ for the ``inverse`` one,
 σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; NOTES.md, print error 3).
 
-The hot loop calls :meth:`law` with plain Python floats: for 2-3 joints this is several times
-faster than NumPy on tiny arrays. Each formula is written once as a ``*_accel`` function that
-works on floats and on NumPy arrays (the batch engine of :mod:`app.core.batch`); only the
-continuous TSM's :meth:`law` inlines its expressions, for speed, and a test checks that it equals
-:func:`tsm_accel`.
+Each formula is written once as a ``*_accel`` function that works on Python floats (one joint;
+:meth:`law` evaluates it joint by joint) and on NumPy arrays (the batch engine of
+:mod:`app.core.batch`). The single-run hot loop (:mod:`app.core.kernel`) is generated code; each
+controller hands it an :class:`Inline`: per-joint statements that call its ``*_accel``, except the
+continuous TSM, whose statements spell out :func:`tsm_accel` (a function call per joint costs as
+much as a Pinocchio call); a test checks that they give exactly the same numbers.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from math import copysign
-from typing import Protocol, Sequence
+from typing import Any, Protocol, Sequence
 
 Vec = Sequence[float]
 
@@ -46,9 +48,33 @@ def sat(x: float) -> float:
     return x if -1.0 <= x <= 1.0 else sign(x)
 
 
+@dataclass(frozen=True)
+class Inline:
+    """A control law as per-joint statements for the generated loop of :mod:`app.core.kernel`.
+
+    ``code`` is formatted with ``j`` = 0 … dof−1; it reads ``e_{j}`` = e, ``d_{j}`` = ė and ``A_{j}``
+    = q̈_d and must set ``a_{j}`` (a_cmd, rad/s²) and ``s_{j}`` (σ). Its other names are the
+    constants: ``joint`` maps a name to its per-joint values (bound as ``name_{j}``), ``shared``
+    maps a name to one value for all joints.
+    """
+
+    code: str
+    joint: dict[str, Sequence[Any]] = field(default_factory=dict)
+    shared: dict[str, Any] = field(default_factory=dict)
+
+
+def _calls(accel, *gains: Sequence[Any]) -> Inline:
+    """The generic :class:`Inline`: ``a, s = accel(e, ė, q̈d, *gains of the joint)``."""
+    return Inline("a_{j}, s_{j} = accel(e_{j}, d_{j}, A_{j}, *G_{j})\n", {"G": list(zip(*gains))}, {"accel": accel})
+
+
 class Controller(Protocol):
     def law(self, q: Vec, v: Vec, qd: Vec, vd: Vec, ad: Vec) -> tuple[list[float], list[float]]:
         """(a_cmd in rad/s², σ) per joint for state (q, q̇) and reference (q_d, q̇_d, q̈_d)."""
+        ...
+
+    def inline(self) -> Inline:
+        """The same law as statements for the generated hot loop."""
         ...
 
 
@@ -102,16 +128,18 @@ class ContinuousTSM:
         self.c = tuple(1.0 / (bi * gamma) for bi in b)  # β⁻¹γ⁻¹ of (13) for the printed convention
 
     def law(self, q, v, qd, vd, ad):
-        # the hot loop: tsm_accel inlined (same expressions), a function call per joint costs 30 %
-        g, g2, rho = self.gamma, 2.0 - self.gamma, self.rho
-        acc, sigma = [], []
-        for qi, vi, qdi, vdi, adi, bi, ci, k1i, k2i in zip(q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2):
-            e, ed = qi - qdi, vi - vdi
-            m = abs(ed)
-            s = e + bi * copysign(m**g, ed)  # (8)
-            acc.append(adi - k1i * s - k2i * copysign(abs(s) ** rho, s) - ci * copysign(m**g2, ed))  # (13)
-            sigma.append(s)
-        return acc, sigma
+        n = len(self.b)
+        return _per_joint(tsm_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.rho,) * n)
+
+    def inline(self) -> Inline:
+        # tsm_accel spelled out (same expressions, same order: bit-identical results)
+        code = (
+            "m_{j} = abs(d_{j})\n"
+            "s_{j} = e_{j} + b_{j} * copysign(m_{j} ** gamma, d_{j})\n"  # (8)
+            "a_{j} = A_{j} - k1_{j} * s_{j} - k2_{j} * copysign(abs(s_{j}) ** rho, s_{j}) - c_{j} * copysign(m_{j} ** g2, d_{j})\n"  # (13)
+        )
+        joint = {"b": self.b, "c": self.c, "k1": self.k1, "k2": self.k2}
+        return Inline(code, joint, {"gamma": self.gamma, "g2": 2.0 - self.gamma, "rho": self.rho, "copysign": copysign})
 
 
 class DiscontinuousTSM:
@@ -127,6 +155,10 @@ class DiscontinuousTSM:
         n = len(self.b)
         return _per_joint(tsm_switching_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n)
 
+    def inline(self) -> Inline:
+        n = len(self.b)
+        return _calls(tsm_switching_accel, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n)
+
 
 class ConventionalSMC:
     """Conventional SMC: s = ė + λe, ṡ = −k1·s − k2·sw(s) (sw = sat(s/Δ) or sign)."""
@@ -139,6 +171,9 @@ class ConventionalSMC:
     def law(self, q, v, qd, vd, ad):
         return _per_joint(smc_accel, q, v, qd, vd, ad, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))
 
+    def inline(self) -> Inline:
+        return _calls(smc_accel, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))
+
 
 class ComputedTorquePD:
     """Computed-torque PD: a_cmd = q̈_d − kd·ė − kp·e (linear, exponential error decay)."""
@@ -148,6 +183,9 @@ class ComputedTorquePD:
 
     def law(self, q, v, qd, vd, ad):
         return _per_joint(ctc_accel, q, v, qd, vd, ad, self.kp, self.kd)
+
+    def inline(self) -> Inline:
+        return _calls(ctc_accel, self.kp, self.kd)
 
 
 CONTROLLERS: dict[str, str] = {

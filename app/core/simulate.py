@@ -6,8 +6,9 @@ w the band-limited noise (held over each step). ``control = "continuous"`` evalu
 controller at every RK4 stage (the paper's Simulink setting); a rate f in Hz evaluates it at
 t = m/f only and holds τ in between (zero-order hold, what a real robot runs).
 
-The loop works on Python floats for the 2-3 joints (NumPy's per-call overhead on tiny arrays
-would dominate) and hands NumPy arrays to Pinocchio only; see ``bench/bench_sim.py``.
+The steps themselves run in the generated loop of :mod:`app.core.kernel` (Python floats,
+unrolled per joint; see ``bench/bench_sim.py``); this module cuts the run into chunks of
+``CHUNK`` steps, checks divergence and ``cancel`` and reports progress between them.
 
 A run stops early, cleanly, when the state leaves |q| ≤ 1e3 rad, |q̇| ≤ 1e4 rad/s or becomes
 non-finite ("diverged"), when ``cancel()`` returns True ("cancelled") or when Pinocchio raises
@@ -25,6 +26,7 @@ import pinocchio as pin
 
 from .controllers import ComputedTorquePD, ContinuousTSM, Controller, ConventionalSMC, DiscontinuousTSM
 from .dynamics import ArmDynamics, load_arm
+from .kernel import make_loop
 from .metrics import joint_metrics, theory
 from .noise import band_limited_noise
 from .scenario import Scenario
@@ -137,89 +139,29 @@ def simulate(
     nominal = arm.nominal
     plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(nominal.model.copy())
     traj = ExpTrajectory.from_spec(arm.spec)
-    law = make_controller(sc).law
+    controller = make_controller(sc)
     n, h = sc.dof, sc.dt
     steps = int(round(sc.duration / h))
-    noise = list(band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed))  # rows
+    noise = band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed).tolist()  # rows
     steps_per_noise = sc.noise_sample_time / h
     hold = sc.hold_steps
     rec = _Recorder(sc, traj)
 
-    nm, ndata, pm, pdata = nominal.model, nominal.data, plant.model, plant.data
-    hook = plant.state_hook
-    rnea, aba, arr = pin.rnea, pin.aba, np.array
-
-    def accel(q: list[float], v: list[float], tau_app: np.ndarray) -> list[float]:
-        if hook is not None:
-            hook(q)
-        return aba(pm, pdata, arr(q), arr(v), tau_app).tolist()
-
-    def closed_loop(q, v, qd, vd, ad, w, law=law, rnea=rnea, aba=aba, arr=arr, hook=hook):
-        """One continuous-mode evaluation: (q̈, σ, τ_cmd)."""
-        a_cmd, sigma = law(q, v, qd, vd, ad)
-        qa, va = arr(q), arr(v)
-        tau = rnea(nm, ndata, qa, va, arr(a_cmd))
-        if hook is not None:
-            hook(q)
-        return aba(pm, pdata, qa, va, tau + w).tolist(), sigma, tau
-
-    def stage(q, v, qd, vd, ad, w, law=law, rnea=rnea, aba=aba, arr=arr, hook=hook):
-        """RK4 stages 2-4 of the continuous mode: q̈ only (same law as ``closed_loop``)."""
-        qa, va = arr(q), arr(v)
-        tau = rnea(nm, ndata, qa, va, arr(law(q, v, qd, vd, ad)[0]))
-        if hook is not None:
-            hook(q)
-        return aba(pm, pdata, qa, va, tau + w).tolist()
-
-    q, v = list(sc.q0), list(sc.v0)
-    h2, h6 = 0.5 * h, h / 6.0
+    sampled = sc.control != "continuous"
+    run = make_loop(controller.inline(), n, sampled, nominal, plant, h)
+    x = tuple(sc.q0) + tuple(sc.v0)
+    tau: tuple = (0.0,) * n  # the held τ_cmd (sampled mode); the first step computes it
     status, message = "ok", ""
-    tau_hold = None
     k = 0
     try:
         while k < steps:
             stop = min(steps, k + CHUNK)
             t0 = np.arange(k, stop + 1) * h
-            qd0, vd0, ad0 = (x.tolist() for x in traj(t0))
-            qdm, vdm, adm = (x.tolist() for x in traj(t0[:-1] + h2))
-            for i in range(stop - k):
-                w = noise[int((k + i) / steps_per_noise + 1e-9)]
-                if hold == 1:  # controller inside every RK4 stage
-                    a1, sigma, tau = closed_loop(q, v, qd0[i], vd0[i], ad0[i], w)
-                    q2 = [x + h2 * y for x, y in zip(q, v)]
-                    v2 = [x + h2 * y for x, y in zip(v, a1)]
-                    a2 = stage(q2, v2, qdm[i], vdm[i], adm[i], w)
-                    q3 = [x + h2 * y for x, y in zip(q, v2)]
-                    v3 = [x + h2 * y for x, y in zip(v, a2)]
-                    a3 = stage(q3, v3, qdm[i], vdm[i], adm[i], w)
-                    q4 = [x + h * y for x, y in zip(q, v3)]
-                    v4 = [x + h * y for x, y in zip(v, a3)]
-                    a4 = stage(q4, v4, qd0[i + 1], vd0[i + 1], ad0[i + 1], w)
-                else:  # sampled controller, zero-order hold
-                    a_cmd, sigma = law(q, v, qd0[i], vd0[i], ad0[i])
-                    if (k + i) % hold == 0 or tau_hold is None:
-                        tau_hold = rnea(nm, ndata, arr(q), arr(v), arr(a_cmd))
-                    tau = tau_hold
-                    tau_app = tau + w
-                    a1 = accel(q, v, tau_app)
-                    q2 = [x + h2 * y for x, y in zip(q, v)]
-                    v2 = [x + h2 * y for x, y in zip(v, a1)]
-                    a2 = accel(q2, v2, tau_app)
-                    q3 = [x + h2 * y for x, y in zip(q, v2)]
-                    v3 = [x + h2 * y for x, y in zip(v, a2)]
-                    a3 = accel(q3, v3, tau_app)
-                    q4 = [x + h * y for x, y in zip(q, v3)]
-                    v4 = [x + h * y for x, y in zip(v, a3)]
-                    a4 = accel(q4, v4, tau_app)
-                rec.q.append(q)
-                rec.v.append(v)
-                rec.sigma.append(sigma)
-                rec.tau.append(tau)
-                rec.w.append(w)
-                q = [x + h6 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(q, v, v2, v3, v4)]
-                v = [x + h6 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(v, a1, a2, a3, a4)]
+            ref = tuple(r.tolist() for r in traj(t0))
+            mid = tuple(r.tolist() for r in traj(t0[:-1] + 0.5 * h))
+            x, tau = run(k, stop - k, x, ref, mid, noise, steps_per_noise, hold, tau, rec.q, rec.v, rec.sigma, rec.tau, rec.w)
             k = stop
-            why = _bad_state(q, v)
+            why = _bad_state(x[:n], x[n:])
             if why:
                 status, message = "diverged", why
                 break
@@ -234,9 +176,11 @@ def simulate(
         status, message = "error", f"{type(exc).__name__}: {exc}"
 
     if status == "ok":  # the final sample t = T, with the controller's values there
-        qd, vd, ad = (x[0].tolist() for x in traj(np.array([steps * h])))
-        a_cmd, sigma = law(q, v, qd, vd, ad)
-        tau = rnea(nm, ndata, arr(q), arr(v), arr(a_cmd)) if hold == 1 else tau_hold
+        q, v = x[:n], x[n:]
+        qd, vd, ad = (r[0].tolist() for r in traj(np.array([steps * h])))
+        a_cmd, sigma = controller.law(q, v, qd, vd, ad)
+        if not sampled or steps % hold == 0:
+            tau = tuple(pin.rnea(nominal.model, nominal.data, np.array(q), np.array(v), np.array(a_cmd)).tolist())
         rec.q.append(q)
         rec.v.append(v)
         rec.sigma.append(sigma)
