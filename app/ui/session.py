@@ -314,8 +314,14 @@ class Session:
 
     # ---- playback (animation thread) ----------------------------------------------------
     def _animate(self) -> None:
+        """Send a pose every 1/FPS s of wall time: waits until the next frame's deadline, so the
+        time a frame takes to send does not lower the rate (a late frame is not made up)."""
         last = time.perf_counter()
-        while not self._closed.wait(1.0 / FPS):
+        deadline = last
+        while True:
+            deadline = max(deadline + 1.0 / FPS, time.perf_counter())
+            if self._closed.wait(max(0.0, deadline - time.perf_counter())):
+                return
             now = time.perf_counter()
             res, wall_dt, last = self.result, now - last, now
             if res is None or len(res.t) == 0 or not self.panel.playing.value:
