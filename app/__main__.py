@@ -3,4 +3,5 @@ import sys
 
 from .ui.server import main
 
-sys.exit(main())
+if __name__ == "__main__":  # simulation worker processes (spawn) import this module too
+    sys.exit(main())

@@ -4,6 +4,8 @@ One App (shared scheduler, one simulation per core) with N browserless sessions;
 changes k1 ``--changes`` times from its own thread, all at once. Reports: whether every session
 got the result of its last change, the time until the last one did, the peak number of
 simulations running at once, and the latency of page loads (HTTP GET /) made throughout.
+``--in-thread`` runs the simulations in the worker threads instead of child processes (the
+scheduler's ``isolate=False``), for comparison.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import urllib.request
 import warnings
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from app.ui.scheduler import Scheduler  # noqa: E402
 from app.ui.server import App  # noqa: E402
 from app.ui.session import Session  # noqa: E402
 
@@ -25,9 +28,13 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--sessions", type=int, default=20)
     parser.add_argument("--changes", type=int, default=10)
+    parser.add_argument("--in-thread", action="store_true", help="simulate in the worker threads, not in child processes")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     app = App(port=0)
+    if args.in_thread:
+        app.scheduler.close()
+        app.scheduler = Scheduler(isolate=False)
     sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(args.sessions)]
     for s in sessions:
         s.wait_idle(120)
@@ -59,7 +66,8 @@ def main() -> None:
     stop.set()
     poller.join()
     last_ok = all(s.result.scenario.k1[0] == 2.0 + j * 0.1 + (args.changes - 1) * 0.01 for j, s in enumerate(sessions))
-    print(f"sessions: {args.sessions}, changes each: {args.changes}, workers: {app.scheduler.workers}")
+    mode = "threads" if args.in_thread else "child processes"
+    print(f"sessions: {args.sessions}, changes each: {args.changes}, workers: {app.scheduler.workers} ({mode})")
     print(f"every session got its final result: {all(done) and last_ok} (after {total:.1f} s)")
     print(f"runs started {app.scheduler.started}, finished {app.scheduler.finished}, cancelled {app.scheduler.cancelled}, peak running {app.scheduler.peak_running}")
     print(f"page loads: {len(latencies)}, median {1e3 * statistics.median(latencies):.0f} ms, max {1e3 * max(latencies):.0f} ms")

@@ -1,5 +1,8 @@
 """The shared scheduler: capacity, fairness, queue positions, faults, cancellation."""
 import dataclasses
+import multiprocessing
+import os
+import signal
 import threading
 import time
 
@@ -92,7 +95,8 @@ def test_cancel_mid_run_frees_the_worker(sched):
     assert sched.running() == 0 and sched.cancelled == 1 and not a.done  # the worker is free
 
 
-def test_a_simulation_that_raises_does_not_hurt_others(sched, monkeypatch):
+def test_a_simulation_that_raises_does_not_hurt_others(monkeypatch):
+    sched = Scheduler(workers=2, isolate=False)  # in-thread, so that the patched simulate is used
     real = scheduler_mod.simulate
 
     def flaky(sc, **kw):
@@ -109,6 +113,38 @@ def test_a_simulation_that_raises_does_not_hurt_others(sched, monkeypatch):
     bad.ask(SHORT)  # the affected session can start a new run
     assert bad.event.wait(30) and bad.done[-1].scenario == SHORT
     assert all(t.is_alive() for t in sched._threads)
+    sched.close()
+
+
+def test_runs_go_to_child_processes_and_a_killed_one_costs_one_run(sched):
+    """Isolation: a simulation's process dies mid-run (SIGKILL); its session gets an error, the
+    other session its result, and the next run works (the child was restarted)."""
+    long = dataclasses.replace(paper_scenario("puma560"), duration=60.0)
+    victim, other = Client(sched, "victim"), Client(sched, "other")
+    started = threading.Event()
+    sched.submit(Job(victim, "main", long, victim.on_done, on_progress=lambda *a: started.set(), on_error=victim.on_error))
+    assert started.wait(30)
+    children = {c.pid for c in multiprocessing.active_children() if c.name == "tsmc-sim"}
+    assert len(children) == 2 and os.getpid() not in children  # one per worker, not this process
+    killed = _busy_child(children)
+    os.kill(killed, signal.SIGKILL)
+    other.ask(SHORT)
+    assert victim.event.wait(30) and other.event.wait(30)
+    assert "simulation process ended mid-run (exit code -9)" in victim.errors[0] and other.done
+    victim.ask(SHORT)
+    assert victim.event.wait(30) and victim.done[-1].scenario == SHORT and victim.done[-1].status == "ok"
+    assert killed not in {c.pid for c in multiprocessing.active_children()}
+
+
+def _busy_child(pids):
+    """The child whose CPU time grows (the one running the long simulation)."""
+    def cpu(pid):
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])
+    before = {p: cpu(p) for p in pids}
+    time.sleep(0.5)
+    return max(pids, key=lambda p: cpu(p) - before[p])
 
 
 def test_a_callback_that_raises_is_reported_and_the_worker_survives(sched):

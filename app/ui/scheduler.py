@@ -8,9 +8,14 @@
   and none starves (its last request is served once it stops changing).
 * Four kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
   compare mode), ``sweep`` (a gain map) and ``check`` (the background dt/2 re-run of a
-  finished result). A job with ``run`` set runs that instead of :func:`simulate`. Sessions are told their queue position ("queued (k ahead)").
+  finished result). A job with ``run`` set runs that instead of :func:`simulate`. Sessions are told their
+  queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
+* With ``isolate`` (the default) each worker thread runs its simulations in a child process of
+  its own (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of
+  sharing the GIL with each other and with the server, and a crashed child costs one run (it is
+  restarted). Jobs with ``run`` set (gain maps, robustness studies) run in the worker thread.
 """
 from __future__ import annotations
 
@@ -22,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ..core import Result, Scenario, simulate
+from ..core.isolated import IsolatedSimulator
 
 KINDS = ("main", "compare", "sweep", "check")  # priority order
 
@@ -40,8 +46,9 @@ class Job:
 
 
 class Scheduler:
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, isolate: bool = True):
         self.workers = max(1, workers or os.cpu_count() or 1)
+        self.isolate = isolate
         self._cond = threading.Condition()
         self._queues: dict[str, OrderedDict[Any, Job]] = {kind: OrderedDict() for kind in KINDS}
         self._running: dict[tuple[Any, str], Job] = {}
@@ -137,6 +144,16 @@ class Scheduler:
             return False
 
     def _loop(self) -> None:
+        runner = IsolatedSimulator() if self.isolate else None
+        if runner is not None:
+            runner.start()  # import in the child now, not at the first change
+        try:
+            self._serve(runner)
+        finally:
+            if runner is not None:
+                runner.close()
+
+    def _serve(self, runner: IsolatedSimulator | None) -> None:
         while True:
             job = self._next()
             if job is None:
@@ -151,7 +168,8 @@ class Scheduler:
                 if job.run is not None:
                     result = job.run((lambda f, j=job: None if stale() else j.on_progress and self._safe(j, j.on_progress, j, f, None)), stale)
                 else:
-                    result = simulate(job.scenario, progress=progress, cancel=stale)
+                    run = runner.run if runner is not None else simulate
+                    result = run(job.scenario, progress=progress, cancel=stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                 else:

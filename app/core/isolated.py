@@ -1,0 +1,195 @@
+"""Simulations in a child process: :meth:`IsolatedSimulator.run` has the signature of
+:func:`app.core.simulate` and runs it in a process of its own.
+
+Why: the simulator is CPU-bound Python holding the GIL (Pinocchio's Python calls do not release
+it), so worker *threads* share one core and slow the server's own threads (websocket, animation).
+One child process per worker uses every core, and a crash inside the child (even a segfault in
+C++) costs one run, not the server.
+
+Protocol on a duplex pipe (pickled tuples):
+parent → child: ``("run", scenario)``, ``("cancel",)``, ``("stop",)``;
+child → parent: ``("progress", fraction, partial Result or None)``, ``("done", Result)``,
+``("error", traceback text)``.
+The child sends a partial result with the first progress report of a run and then at most every
+:data:`SNAPSHOT_PERIOD` seconds; ``progress``'s ``snapshot()`` in the parent returns the latest one.
+The child polls for ``cancel`` between chunks of steps (every ``CHUNK`` steps, a few ms).
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import threading
+import time
+import traceback
+from typing import Any, Callable
+
+from .scenario import Scenario
+from .simulate import Result, simulate
+
+SNAPSHOT_PERIOD = 0.1  # s between partial results sent by the child
+POLL = 0.05  # s between the parent's checks of cancel() and of the child's health
+
+
+class SimulationProcessDied(RuntimeError):
+    """The child process ended in the middle of a run (killed, out of memory, crashed)."""
+
+
+def _child(conn: Any) -> None:
+    """The child's loop: run scenarios until told to stop or the parent goes away."""
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            return
+        if msg[0] == "stop":
+            return
+        if msg[0] != "run":  # a late "cancel" of a run that already ended
+            continue
+        stop = _serve(conn, msg[1])
+        if stop:
+            return
+
+
+def _serve(conn: Any, sc: Scenario) -> bool:
+    """Run ``sc``, reporting to the parent; True if the parent asked the child to stop."""
+    flags = {"cancel": False, "stop": False}
+    last = [0.0]
+
+    def cancel() -> bool:
+        while conn.poll():
+            kind = conn.recv()[0]
+            flags["cancel"] = True
+            flags["stop"] = flags["stop"] or kind == "stop"
+        return flags["cancel"]
+
+    def progress(fraction: float, snapshot: Callable[[], Result]) -> None:
+        now = time.perf_counter()
+        part = None
+        if now - last[0] >= SNAPSHOT_PERIOD:
+            last[0] = now
+            part = snapshot()
+        conn.send(("progress", fraction, part))
+
+    try:
+        conn.send(("done", simulate(sc, progress=progress, cancel=cancel)))
+    except (EOFError, OSError, BrokenPipeError):
+        return True
+    except Exception:
+        conn.send(("error", traceback.format_exc(limit=5)))
+    return flags["stop"]
+
+
+class IsolatedSimulator:
+    """One child process that runs one simulation at a time (not shared between threads).
+
+    The child is started on first use (≈ 0.5 s: it imports NumPy and Pinocchio) and restarted
+    after it dies. :meth:`close` stops it.
+    """
+
+    def __init__(self) -> None:
+        self._ctx = mp.get_context("spawn")  # fork is unsafe in a process with threads
+        self._proc: Any = None
+        self._conn: Any = None
+        self._lock = threading.Lock()
+
+    def start(self) -> None:
+        """Start the child now (else the first :meth:`run` does)."""
+        with self._lock:
+            self._ensure()
+
+    def _ensure(self) -> None:
+        if self._proc is not None and self._proc.is_alive():
+            return
+        self._discard()
+        parent, child = self._ctx.Pipe(duplex=True)
+        self._proc = self._ctx.Process(target=_child, args=(child,), name="tsmc-sim", daemon=True)
+        self._proc.start()
+        child.close()
+        self._conn = parent
+
+    def _discard(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+        if self._proc is not None:
+            self._proc.join(0.1)
+        self._proc = self._conn = None
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    def run(
+        self,
+        sc: Scenario,
+        progress: Callable[[float, Callable[[], Result]], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+    ) -> Result:
+        """:func:`app.core.simulate` ``(sc, progress, cancel)`` in the child; raises
+        :class:`SimulationProcessDied` if the child ends mid-run, ``RuntimeError`` with the
+        child's traceback if ``simulate`` raised there."""
+        with self._lock:
+            self._ensure()
+            self._conn.send(("run", sc))
+            try:
+                return self._follow(progress, cancel)
+            except SimulationProcessDied:
+                raise
+            except BaseException:  # e.g. progress() raised: end the child's run before the next one
+                self._abandon()
+                raise
+
+    def _follow(self, progress, cancel) -> Result:
+        conn, proc = self._conn, self._proc
+        latest: list[Result | None] = [None]
+        told = False
+        while True:
+            if not told and cancel is not None and cancel():
+                conn.send(("cancel",))
+                told = True
+            try:
+                msg = conn.recv() if conn.poll(POLL) else None
+            except (EOFError, OSError):
+                msg = ("died",)
+            if msg is None and proc.is_alive():
+                continue
+            if msg is None or msg[0] == "died":
+                proc.join(1.0)
+                code = proc.exitcode
+                self._discard()
+                raise SimulationProcessDied(f"the simulation process ended mid-run (exit code {code}); it is restarted for the next run")
+            if msg[0] == "progress":
+                if msg[2] is not None:
+                    latest[0] = msg[2]
+                if progress is not None and latest[0] is not None:
+                    progress(msg[1], lambda: latest[0])  # type: ignore[arg-type, return-value]
+            elif msg[0] == "done":
+                return msg[1]
+            else:
+                raise RuntimeError("simulation failed in the child process:\n" + msg[1])
+
+    def _abandon(self) -> None:
+        """Cancel the child's current run and wait for its end (or restart the child)."""
+        try:
+            self._conn.send(("cancel",))
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                if self._conn.poll(POLL) and self._conn.recv()[0] in ("done", "error"):
+                    return
+        except (EOFError, OSError):
+            pass
+        self._proc.terminate()
+        self._discard()
+
+    def close(self) -> None:
+        """Stop the child (politely, then by force)."""
+        with self._lock:
+            if self._proc is None:
+                return
+            try:
+                self._conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+            self._proc.join(2.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(2.0)
+            self._discard()
