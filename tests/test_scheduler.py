@@ -136,6 +136,23 @@ def test_runs_go_to_child_processes_and_a_killed_one_costs_one_run(sched):
     assert killed not in {c.pid for c in multiprocessing.active_children()}
 
 
+def whose_process(tag, progress=None, cancel=None):
+    """A remote job's function: reports progress, returns where it ran."""
+    progress(0.5)
+    return tag, os.getpid()
+
+
+def test_remote_jobs_run_in_a_child_with_their_arguments(sched):
+    got, fractions = [], []
+    done = threading.Event()
+    job = Job("gm", "sweep", SHORT, lambda j, r: (got.append(r), done.set()), on_progress=lambda j, f, s: fractions.append(f), remote=(whose_process, ("grid",)))
+    sched.submit(job)
+    assert done.wait(30)
+    tag, pid = got[0]
+    assert tag == "grid" and pid != os.getpid() and pid in {c.pid for c in multiprocessing.active_children()}
+    assert fractions == [0.5]
+
+
 def _busy_child(pids):
     """The child whose CPU time grows (the one running the long simulation)."""
     def cpu(pid):

@@ -1,5 +1,6 @@
 """Simulations in a child process: :meth:`IsolatedSimulator.run` has the signature of
-:func:`app.core.simulate` and runs it in a process of its own.
+:func:`app.core.simulate` and runs it in a process of its own; :meth:`IsolatedSimulator.call`
+does the same for any module-level ``fn(*args, progress=, cancel=)`` (e.g. a gain map).
 
 Why: the simulator is CPU-bound Python holding the GIL (Pinocchio's Python calls do not release
 it), so worker *threads* share one core and slow the server's own threads (websocket, animation).
@@ -7,11 +8,13 @@ One child process per worker uses every core, and a crash inside the child (even
 C++) costs one run, not the server.
 
 Protocol on a duplex pipe (pickled tuples):
-parent → child: ``("run", scenario)``, ``("cancel",)``, ``("stop",)``;
-child → parent: ``("progress", fraction, partial Result or None)``, ``("done", Result)``,
+parent → child: ``("run", fn, args)``, ``("cancel",)``, ``("stop",)``;
+child → parent: ``("progress", fraction, partial result or None)``, ``("done", value)``,
 ``("error", traceback text)``.
-The child sends a partial result with the first progress report of a run and then at most every
-:data:`SNAPSHOT_PERIOD` seconds; ``progress``'s ``snapshot()`` in the parent returns the latest one.
+When ``fn`` reports progress with a snapshot function (as :func:`~app.core.simulate` does), the
+child sends a partial result with the first report and then at most every
+:data:`SNAPSHOT_PERIOD` seconds; ``progress``'s ``snapshot()`` in the parent returns the latest
+one (``progress(fraction, None)`` for functions that report a fraction only).
 The child polls for ``cancel`` between chunks of steps (every ``CHUNK`` steps, a few ms).
 """
 from __future__ import annotations
@@ -44,13 +47,13 @@ def _child(conn: Any) -> None:
             return
         if msg[0] != "run":  # a late "cancel" of a run that already ended
             continue
-        stop = _serve(conn, msg[1])
+        stop = _serve(conn, msg[1], msg[2])
         if stop:
             return
 
 
-def _serve(conn: Any, sc: Scenario) -> bool:
-    """Run ``sc``, reporting to the parent; True if the parent asked the child to stop."""
+def _serve(conn: Any, fn: Callable, args: tuple) -> bool:
+    """Run ``fn(*args)``, reporting to the parent; True if the parent asked the child to stop."""
     flags = {"cancel": False, "stop": False}
     last = [0.0]
 
@@ -61,16 +64,16 @@ def _serve(conn: Any, sc: Scenario) -> bool:
             flags["stop"] = flags["stop"] or kind == "stop"
         return flags["cancel"]
 
-    def progress(fraction: float, snapshot: Callable[[], Result]) -> None:
+    def progress(fraction: float, snapshot: Callable[[], Any] | None = None) -> None:
         now = time.perf_counter()
         part = None
-        if now - last[0] >= SNAPSHOT_PERIOD:
+        if snapshot is not None and now - last[0] >= SNAPSHOT_PERIOD:
             last[0] = now
             part = snapshot()
         conn.send(("progress", fraction, part))
 
     try:
-        conn.send(("done", simulate(sc, progress=progress, cancel=cancel)))
+        conn.send(("done", fn(*args, progress=progress, cancel=cancel)))
     except (EOFError, OSError, BrokenPipeError):
         return True
     except Exception:
@@ -123,12 +126,16 @@ class IsolatedSimulator:
         progress: Callable[[float, Callable[[], Result]], None] | None = None,
         cancel: Callable[[], bool] | None = None,
     ) -> Result:
-        """:func:`app.core.simulate` ``(sc, progress, cancel)`` in the child; raises
-        :class:`SimulationProcessDied` if the child ends mid-run, ``RuntimeError`` with the
-        child's traceback if ``simulate`` raised there."""
+        """:func:`app.core.simulate` ``(sc, progress, cancel)`` in the child (see :meth:`call`)."""
+        return self.call(simulate, sc, progress=progress, cancel=cancel)
+
+    def call(self, fn: Callable, *args: Any, progress: Callable | None = None, cancel: Callable[[], bool] | None = None) -> Any:
+        """``fn(*args, progress=…, cancel=…)`` in the child (``fn`` and ``args`` must pickle:
+        a module-level function). Raises :class:`SimulationProcessDied` if the child ends
+        mid-run, ``RuntimeError`` with the child's traceback if ``fn`` raised there."""
         with self._lock:
             self._ensure()
-            self._conn.send(("run", sc))
+            self._conn.send(("run", fn, args))
             try:
                 return self._follow(progress, cancel)
             except SimulationProcessDied:
@@ -137,9 +144,9 @@ class IsolatedSimulator:
                 self._abandon()
                 raise
 
-    def _follow(self, progress, cancel) -> Result:
+    def _follow(self, progress: Callable | None, cancel: Callable[[], bool] | None) -> Any:
         conn, proc = self._conn, self._proc
-        latest: list[Result | None] = [None]
+        latest: list[Any] = [None]
         told = False
         while True:
             if not told and cancel is not None and cancel():
@@ -159,8 +166,8 @@ class IsolatedSimulator:
             if msg[0] == "progress":
                 if msg[2] is not None:
                     latest[0] = msg[2]
-                if progress is not None and latest[0] is not None:
-                    progress(msg[1], lambda: latest[0])  # type: ignore[arg-type, return-value]
+                if progress is not None:
+                    progress(msg[1], None if latest[0] is None else (lambda: latest[0]))
             elif msg[0] == "done":
                 return msg[1]
             else:

@@ -85,14 +85,15 @@ class GainMapView(BackgroundView):
     def _defaults(self, field: Any, low: Any, high: Any) -> None:
         low.value, high.value = GAINS[field.value][0], GAINS[field.value][1]
 
-    def job_runner(self, base: Scenario) -> Callable:
-        """What the scheduler runs: the grid of the current settings around ``base``."""
+    def job_call(self, base: Scenario) -> tuple[Callable, tuple]:
+        """What the scheduler runs (in a worker's child process): :func:`gain_map` of the
+        current settings around ``base``, as (function, arguments)."""
         n = int(self.size.value)
         xf, yf = self.x_field.value, self.y_field.value
         check_axes(xf, yf)  # before queueing: the user hears at once
         x = axis(xf, float(self.x_low.value), float(self.x_high.value), n)
         y = axis(yf, float(self.y_low.value), float(self.y_high.value), n)
-        return lambda progress, cancel: gain_map(base, xf, x, yf, y, progress=progress, cancel=cancel)
+        return gain_map, (base, xf, x, yf, y)
 
     def show(self, gm: GainMap) -> None:
         """Images, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""

@@ -8,14 +8,16 @@
   and none starves (its last request is served once it stops changing).
 * Four kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
   compare mode), ``sweep`` (a gain map) and ``check`` (the background dt/2 re-run of a
-  finished result). A job with ``run`` set runs that instead of :func:`simulate`. Sessions are told their
-  queue position ("queued (k ahead)").
+  finished result). A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
+  module-level ``fn(*args, progress=, cancel=)``, or ``run(progress, cancel)``, a closure run in
+  the worker thread. Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 * With ``isolate`` (the default) each worker thread runs its simulations in a child process of
   its own (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of
   sharing the GIL with each other and with the server, and a crashed child costs one run (it is
-  restarted). Jobs with ``run`` set (gain maps, robustness studies) run in the worker thread.
+  restarted); so do ``remote`` jobs (gain maps). ``run`` jobs (robustness studies, which drive
+  dask from this process) run in the worker thread.
 """
 from __future__ import annotations
 
@@ -40,7 +42,8 @@ class Job:
     on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
-    run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel)
+    run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
+    remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
     cancelled: bool = field(default=False)
     started: bool = field(default=False)
 
@@ -162,14 +165,18 @@ class Scheduler:
             self.started += 1
             stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
             try:
-                progress = None
-                if job.on_progress is not None:
-                    progress = lambda f, snap, j=job: None if stale() else self._safe(j, j.on_progress, j, f, snap)  # noqa: E731
+                def progress(f: float, snap: Callable[[], Result] | None = None, j: Job = job) -> None:
+                    if j.on_progress is not None and not stale():
+                        self._safe(j, j.on_progress, j, f, snap)
+
                 if job.run is not None:
-                    result = job.run((lambda f, j=job: None if stale() else j.on_progress and self._safe(j, j.on_progress, j, f, None)), stale)
+                    result = job.run(progress, stale)
                 else:
-                    run = runner.run if runner is not None else simulate
-                    result = run(job.scenario, progress=progress, cancel=stale)
+                    fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
+                    if runner is not None:
+                        result = runner.call(fn, *args, progress=progress, cancel=stale)
+                    else:
+                        result = fn(*args, progress=progress, cancel=stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                 else:

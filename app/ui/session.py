@@ -158,21 +158,22 @@ class Session:
         """Sweep the gain map's two gains around the current scenario (continuous control)."""
         if self._wanted is not None:
             base = dataclasses.replace(self._wanted, control="continuous")
-            self._start_long(self.gainmap, lambda: self.gainmap.job_runner(base), base)
+            self._start_long(self.gainmap, lambda: {"remote": self.gainmap.job_call(base)}, base)
 
     def start_study(self) -> None:
         """Monte Carlo of the chosen controllers around the current scenario, through dask."""
         if self._wanted is not None:
-            self._start_long(self.robust, lambda: self.robust.runner(self._wanted, self.study_client), self._wanted)
+            self._start_long(self.robust, lambda: {"run": self.robust.runner(self._wanted, self.study_client)}, self._wanted)
 
-    def _start_long(self, view: Any, make_runner: Callable[[], Callable], base: Scenario) -> None:
+    def _start_long(self, view: Any, make_work: Callable[[], dict[str, Any]], base: Scenario) -> None:
+        """Queue a long job; ``make_work()`` gives its ``remote`` or ``run`` (see :class:`Job`)."""
         try:
-            runner = make_runner()
+            work = make_work()
         except ValueError as exc:
             view.stopped(f"not run: {exc}")
             return
         self.cancel_long()  # a new long job replaces the running one
-        job = Job(self, "sweep", base, self._on_long_done, self._on_long_progress, self._on_error, run=runner)
+        job = Job(self, "sweep", base, self._on_long_done, self._on_long_progress, self._on_error, **work)
         self._long, self._long_view = job, view
         view.started()
         self.scheduler.submit(job)
