@@ -172,6 +172,11 @@ def test_compare_mode_in_the_page(app_page):
     wait_for(lambda: "Better values: A" in page.inner_text("body"), what="the A/B table")
     assert "B: smc" in page.inner_text("body")
     shot(page, "app_compare.png")
+    title = page.get_by_text("Phase portrait joint 1", exact=False)
+    title.scroll_into_view_if_needed()
+    legend = page.locator(".uplot", has=title).inner_text()
+    assert "σ = 0 (A)" in legend and "σ = 0 (B)" in legend  # the compare-mode phase portrait
+    shot(page, "app_compare_phase.png")
 
 
 def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):

@@ -3,9 +3,11 @@ import json
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from app.core import paper_scenario
+from app.ui.plots import thin
 from app.ui.server import App
 from app.ui.session import Session
 
@@ -143,6 +145,15 @@ def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
     table = p.table.content
     assert "**Compare**" in table and "**B**: ctc" in table and "Better values: A" in table
     assert session.plots.compare and len(session.plots.handles["e"].data) == 1 + 2 * 2
+    # phase portrait: A and B on one x array, each NaN where the other is, y range set by hand
+    a, ph = session.result, session.plots.handles["phase0"]
+    x, ed_a, ed_b, surf_a, surf_b = ph.data
+    na = len(thin(len(a.t)))
+    assert np.array_equal(ed_a[:na], a.ed[thin(len(a.t)), 0]) and np.all(np.isnan(ed_a[na:]))
+    assert np.array_equal(ed_b[na:], b.ed[thin(len(b.t)), 0]) and np.all(np.isnan(ed_b[:na]))
+    assert np.isnan(surf_a[na]) and np.isnan(surf_b[na])  # no chord between the two halves
+    lo, hi = ph.scales["y"]["range"]
+    assert lo < min(np.nanmin(ed_a), np.nanmin(ed_b)) and hi > max(np.nanmax(ed_a), np.nanmax(ed_b))
     # a change of A's situation re-runs B in it
     p.uncertainty.value = 0.5
     assert session.wait_idle(30)

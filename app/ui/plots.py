@@ -1,4 +1,5 @@
-"""The plots of one session (uPlot): q vs q_d, e, σ, τ and a phase portrait e–ė per joint.
+"""The plots of one session (uPlot): q vs q_d, e, σ, τ and a phase portrait e–ė per joint
+(in compare mode with B dashed, and each case's surface σ = 0).
 
 Every series is thinned to at most :data:`MAX_POINTS` samples (min/max-preserving would be
 nicer for chattering; a uniform stride keeps the payload ≈ 8 B × points × series).
@@ -74,13 +75,15 @@ class Plots:
             data = (zero,) + (zero,) * len(labels)
             self.handles[key] = self.gui.add_uplot(data, _series(labels, dash), title=title, scales=x, axes=axes, aspect=1.6)
         for j in range(dof):
-            series = (
-                uplot.Series(label=f"e{j + 1} (rad)"),
-                uplot.Series(label="run", stroke=COLORS[j], width=1.5, points={"show": False}),
-                uplot.Series(label="σ = 0", stroke="#888", dash=[6, 4], width=1.0, points={"show": False}),
-            )
+            line = lambda label, color, dash=None, width=1.5: uplot.Series(  # noqa: E731
+                label=label, stroke=color, width=width, points={"show": False}, **({"dash": dash} if dash else {}))
+            if compare:  # A and B share the x array: concatenated, each NaN where the other is
+                series = (uplot.Series(label=f"e{j + 1} (rad)"), line("A", COLORS[j]), line("B", COLORS[j], [6, 4]),
+                          line("σ = 0 (A)", "#888", [2, 3], 1.0), line("σ = 0 (B)", "#bbb", [8, 4], 1.0))
+            else:
+                series = (uplot.Series(label=f"e{j + 1} (rad)"), line("run", COLORS[j]), line("σ = 0", "#888", [6, 4], 1.0))
             self.handles[f"phase{j}"] = self.gui.add_uplot(
-                (zero, zero, zero), series, title=f"Phase portrait joint {j + 1}: ė vs e (rad/s)", scales=x,
+                (zero,) * len(series), series, title=f"Phase portrait joint {j + 1}: ė vs e (rad/s)", scales=x,
                 axes=axes, aspect=1.3, cursor={"show": False},
             )
 
@@ -105,4 +108,40 @@ class Plots:
             self.handles[key].data = (t, *series)
         for j in range(self.dof):
             e, ed = res.e[idx, j], res.ed[idx, j]
-            self.handles[f"phase{j}"].data = (e, ed, manifold_for(res.scenario, j, e))
+            handle = self.handles[f"phase{j}"]
+            if not self.compare:
+                handle.data = (e, ed, manifold_for(res.scenario, j, e))
+                continue
+            data = phase_pair(res, other, j, idx)
+            handle.scales = {"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=False, range=y_range(data[1:]))}
+            handle.data = data
+
+
+def phase_pair(a: Result, b: Result | None, j: int, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Phase-portrait data of joint ``j`` for A and B on one x array: x = (e_A, e_B), series A =
+    (ė_A, NaN…), B = (NaN…, ė_B) and each surface σ = 0 over x, NaN at the junction (no chord).
+    B (thinned to ≤ MAX_POINTS samples) may be None: then only A is shown."""
+    e_a, ed_a = a.e[idx, j], a.ed[idx, j]
+    if b is not None and len(b.t) >= 2:
+        k = thin(len(b.t))
+        e_b, ed_b = b.e[k, j], b.ed[k, j]
+    else:
+        e_b = ed_b = np.zeros(0)
+    x = np.concatenate([e_a, e_b])
+    gap_a, gap_b = np.full(len(e_a), np.nan), np.full(len(e_b), np.nan)
+    surf_a = manifold_for(a.scenario, j, x)
+    surf_b = manifold_for(b.scenario, j, x) if len(e_b) else np.full(len(x), np.nan)
+    if len(e_b):
+        surf_a[len(e_a)] = surf_b[len(e_a)] = np.nan
+    return x, np.concatenate([ed_a, gap_b]), np.concatenate([gap_a, ed_b]), surf_a, surf_b
+
+
+def y_range(series: tuple[np.ndarray, ...], pad: float = 0.05) -> tuple[float, float]:
+    """(low, high) over the finite values of ``series``, padded by ``pad`` of the span: uPlot's
+    automatic range fails on NaN, which the compare-mode phase portraits use as gaps."""
+    values = np.concatenate([v[np.isfinite(v)] for v in series])
+    if values.size == 0:
+        return -1.0, 1.0
+    lo, hi = float(values.min()), float(values.max())
+    span = hi - lo if hi > lo else max(abs(hi), 1.0)
+    return lo - pad * span, hi + pad * span
