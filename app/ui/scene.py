@@ -1,7 +1,9 @@
 """The 3D view of one session: the arm, a translucent ghost on q_d(t), end-effector trails."""
 from __future__ import annotations
 
+import threading
 import warnings
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -19,17 +21,44 @@ TRAIL_POINTS = 400
 PACKAGE = "package://example-robot-data/robots/"
 
 
-def _urdf(spec: RobotSpec) -> Any:
-    """The URDF to display: a path for ours (primitives), a yourdfpy.URDF with meshes resolved
-    for the example-robot-data arms (their ``package://`` paths point into the package)."""
+def _parse(spec: RobotSpec) -> Any:
+    """The URDF to display, as a yourdfpy.URDF with its visual meshes. Ours (primitives) resolve
+    paths beside the file; the example-robot-data arms' ``package://`` paths point into the package."""
     if spec.mesh_root is None:
-        return spec.urdf
+        return yourdfpy.URDF.load(str(spec.urdf), filename_handler=partial(yourdfpy.filename_handler_magic, dir=spec.urdf.parent),
+                                  load_collision_meshes=False)
     root = spec.mesh_root
 
     def resolve(fname: str) -> str:
         return str(root / fname[len(PACKAGE):]) if fname.startswith(PACKAGE) else fname
 
     return yourdfpy.URDF.load(str(spec.urdf), filename_handler=resolve, load_collision_meshes=False)
+
+
+class _Shared:
+    """A robot's parsed URDF (set once, under ``parsing``) and the lock of its configuration."""
+
+    def __init__(self) -> None:
+        self.urdf: Any = None
+        self.parsing = threading.Lock()
+        self.posing = threading.Lock()
+
+
+_SHARED: dict[str, _Shared] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_urdf(spec: RobotSpec) -> tuple[Any, threading.Lock]:
+    """One parsed URDF per robot for every scene of the process (parsing the meshed arms takes
+    0.3-0.8 s; the arm, its ghost and compare mode's B of every tab reuse it), with the lock that
+    must be held around ``ViserUrdf.update_cfg``: yourdfpy keeps the configuration in the object.
+    Robots parse independently (one robot's parse does not wait for another's)."""
+    with _SHARED_LOCK:
+        entry = _SHARED.setdefault(spec.name, _Shared())
+    with entry.parsing:
+        if entry.urdf is None:
+            entry.urdf = _parse(spec)
+    return entry.urdf, entry.posing
 
 
 def _segments(points: np.ndarray) -> np.ndarray:
@@ -47,6 +76,7 @@ class ArmScene:
         self._index: list[int] = []
         self._trails: list[Any] = []
         self._grid: Any = None
+        self._urdf_lock = threading.Lock()
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -55,8 +85,10 @@ class ArmScene:
         arm = load_arm(robot)
         spec = arm.spec
         self._kin = arm
-        self._arm = ViserUrdf(self.target, _urdf(spec), root_node_name="/arm")
-        self._ghost = ViserUrdf(self.target, _urdf(spec), root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
+        urdf, self._urdf_lock = shared_urdf(spec)
+        with self._urdf_lock:
+            self._arm = ViserUrdf(self.target, urdf, root_node_name="/arm")
+            self._ghost = ViserUrdf(self.target, urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
         # display configuration = the model's joints plus the locked ones (at 0)
         shown = self._arm.get_actuated_joint_names()
         self._index = [spec.joints.index(j) if j in spec.joints else -1 for j in shown]
@@ -89,7 +121,9 @@ class ArmScene:
     def show_b(self, on: bool) -> None:
         """Add (or remove) the green arm of compare mode's case B."""
         if on and self._b is None and self.robot is not None:
-            self._b = ViserUrdf(self.target, _urdf(self._kin.spec), root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
+            urdf, _ = shared_urdf(self._kin.spec)
+            with self._urdf_lock:
+                self._b = ViserUrdf(self.target, urdf, root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
         elif not on and self._b is not None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
@@ -98,7 +132,9 @@ class ArmScene:
 
     def pose(self, q: np.ndarray, q_ref: np.ndarray, q_b: np.ndarray | None = None) -> None:
         """Show the arm at q, the ghost at q_ref and, in compare mode, arm B at q_b (rad)."""
-        if self._arm is not None:
+        if self._arm is None:
+            return
+        with self._urdf_lock:  # the URDF object is shared (see shared_urdf)
             self._arm.update_cfg(self._display(q))
             self._ghost.update_cfg(self._display(q_ref))
             if self._b is not None and q_b is not None:

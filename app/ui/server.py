@@ -11,7 +11,9 @@ import time
 import viser
 
 from ..core.montecarlo import connect, local_client
+from ..core.robots import ROBOT_NAMES, robot_spec
 from .links import code_from_path, request_of
+from .scene import shared_urdf
 from .scheduler import Scheduler
 from .session import Session
 
@@ -48,6 +50,9 @@ class App:
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        # parse every robot's display URDF now, in the background: the first switch to a meshed
+        # arm then costs ≈ 0.1 s instead of up to 0.8 s
+        threading.Thread(target=lambda: [shared_urdf(robot_spec(r)) for r in ROBOT_NAMES], name="urdf-warmup", daemon=True).start()
 
     @property
     def url(self) -> str:
