@@ -136,6 +136,20 @@ def test_runs_go_to_child_processes_and_a_killed_one_costs_one_run(sched):
     assert killed not in {c.pid for c in multiprocessing.active_children()}
 
 
+def test_a_worker_whose_child_cannot_start_warns_and_simulates_in_thread(monkeypatch):
+    def cannot(self):
+        raise scheduler_mod.ChildStartError("the simulation process did not start (exit code 1)")
+
+    monkeypatch.setattr(scheduler_mod.IsolatedSimulator, "start", cannot)
+    with pytest.warns(RuntimeWarning, match="simulates in-thread"):
+        sched = Scheduler(workers=1)
+        c = Client(sched, "c")
+        c.ask(SHORT)
+        assert c.event.wait(30)
+    assert sched.degraded and c.done[-1].status == "ok" and not c.errors
+    sched.close()
+
+
 def whose_process(tag, progress=None, cancel=None):
     """A remote job's function: reports progress, returns where it ran."""
     progress(0.5)

@@ -30,6 +30,11 @@ from .simulate import Result, simulate
 
 SNAPSHOT_PERIOD = 0.1  # s between partial results sent by the child
 POLL = 0.05  # s between the parent's checks of cancel() and of the child's health
+START_TIMEOUT = 60.0  # s for a new child to import its modules and say it is ready
+
+
+class ChildStartError(RuntimeError):
+    """The child process could not be started (or did not say it was ready in time)."""
 
 
 class SimulationProcessDied(RuntimeError):
@@ -37,7 +42,8 @@ class SimulationProcessDied(RuntimeError):
 
 
 def _child(conn: Any) -> None:
-    """The child's loop: run scenarios until told to stop or the parent goes away."""
+    """The child's loop: say ``ready``, then run scenarios until told to stop or the parent goes away."""
+    conn.send(("ready",))
     while True:
         try:
             msg = conn.recv()
@@ -95,7 +101,8 @@ class IsolatedSimulator:
         self._lock = threading.Lock()
 
     def start(self) -> None:
-        """Start the child now (else the first :meth:`run` does)."""
+        """Start the child now (else the first :meth:`run` does); :class:`ChildStartError` if it
+        cannot start (e.g. the main module cannot be imported again, as with ``python -`` < file)."""
         with self._lock:
             self._ensure()
 
@@ -108,6 +115,17 @@ class IsolatedSimulator:
         self._proc.start()
         child.close()
         self._conn = parent
+        # the child says "ready" once it has imported NumPy and Pinocchio
+        try:
+            ok = parent.poll(START_TIMEOUT) and parent.recv() == ("ready",)
+        except (EOFError, OSError):
+            ok = False
+        if not ok:
+            self._proc.terminate()
+            self._proc.join(1.0)
+            code = self._proc.exitcode
+            self._discard()
+            raise ChildStartError(f"the simulation process did not start (exit code {code})")
 
     def _discard(self) -> None:
         if self._conn is not None:

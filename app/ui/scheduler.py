@@ -16,7 +16,8 @@
 * With ``isolate`` (the default) each worker thread runs its simulations in a child process of
   its own (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of
   sharing the GIL with each other and with the server, and a crashed child costs one run (it is
-  restarted); so do ``remote`` jobs (gain maps). ``run`` jobs (robustness studies, which drive
+  restarted); so do ``remote`` jobs (gain maps). A worker whose child cannot start warns and
+  simulates in its thread (``degraded``). ``run`` jobs (robustness studies, which drive
   dask from this process) run in the worker thread.
 """
 from __future__ import annotations
@@ -24,12 +25,13 @@ from __future__ import annotations
 import os
 import threading
 import traceback
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ..core import Result, Scenario, simulate
-from ..core.isolated import IsolatedSimulator
+from ..core.isolated import ChildStartError, IsolatedSimulator
 
 KINDS = ("main", "compare", "sweep", "check")  # priority order
 
@@ -52,6 +54,7 @@ class Scheduler:
     def __init__(self, workers: int | None = None, isolate: bool = True):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.isolate = isolate
+        self.degraded = False  # True if a worker could not start its child and simulates in-thread
         self._cond = threading.Condition()
         self._queues: dict[str, OrderedDict[Any, Job]] = {kind: OrderedDict() for kind in KINDS}
         self._running: dict[tuple[Any, str], Job] = {}
@@ -149,7 +152,12 @@ class Scheduler:
     def _loop(self) -> None:
         runner = IsolatedSimulator() if self.isolate else None
         if runner is not None:
-            runner.start()  # import in the child now, not at the first change
+            try:
+                runner.start()  # import in the child now, not at the first change
+            except ChildStartError as exc:  # degrade, loudly: simulate in this thread
+                warnings.warn(f"{exc}; {threading.current_thread().name} simulates in-thread", RuntimeWarning, stacklevel=1)
+                runner = None
+                self.degraded = True
         try:
             self._serve(runner)
         finally:

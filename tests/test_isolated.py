@@ -1,0 +1,60 @@
+"""Simulations in a child process (app.core.isolated) equal in-process ones; cancel; start failure."""
+import dataclasses
+import pathlib
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from app.core import paper_scenario, simulate
+from app.core.isolated import IsolatedSimulator
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def child():
+    r = IsolatedSimulator()
+    r.start()
+    yield r
+    r.close()
+
+
+def test_a_child_run_equals_the_same_run_in_process(child):
+    sc = dataclasses.replace(paper_scenario("puma560"), duration=2.0, control=200.0)
+    fractions, snapshots = [], []
+    res = child.run(sc, progress=lambda f, snap: (fractions.append(f), snapshots.append(snap().t_end)))
+    here = simulate(sc)
+    for name in ("q", "v", "sigma", "tau_cmd", "tau"):
+        assert np.array_equal(getattr(res, name), getattr(here, name)), name
+    assert res.metrics == here.metrics and res.status == "ok" and child.pid is not None
+    assert fractions == sorted(fractions) and 0 < fractions[0] < fractions[-1] < 1
+    assert 0 < snapshots[0] < sc.duration  # a partial result came with the first report
+
+
+def test_cancel_reaches_the_child(child):
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=60.0)
+    polls = []
+    res = child.run(sc, cancel=lambda: polls.append(1) or len(polls) > 3)
+    assert res.status == "cancelled" and res.t_end < 60.0
+    assert child.run(dataclasses.replace(sc, duration=0.5)).status == "ok"  # ready for the next
+
+
+def test_a_child_that_cannot_start_raises_child_start_error(tmp_path):
+    """A main module that fails when the spawned child imports it again (as ``__mp_main__``)."""
+    script = tmp_path / "main.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT)!r})
+        if __name__ == "__mp_main__":
+            raise ImportError("this main module cannot be imported twice")
+        from app.core.isolated import ChildStartError, IsolatedSimulator
+        try:
+            IsolatedSimulator().start()
+        except ChildStartError as exc:
+            print("ChildStartError:", exc)
+    """))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert "ChildStartError: the simulation process did not start (exit code 1)" in out.stdout, out.stderr
