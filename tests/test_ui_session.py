@@ -177,6 +177,9 @@ def test_gain_map_runs_in_the_background_and_a_cell_loads_its_gains(session):
     gm = gm_view.map
     assert gm is not None and gm.maps["iae"].shape == (3, 3)
     assert "Best Σ IAE" in gm_view.status.content and gm_view.images["iae"].visible
+    iae = gm.maps["iae"]
+    assert f"{np.min(iae):.3g} (left of the scale) … {np.max(iae):.3g} (right)" in gm_view.legends["iae"].content
+    assert gm_view.ramp.visible and abs(gm_view.images["iae"].image.shape[1] - 240) <= 3  # a readable size
     assert len([t for t in gm_view._tiles]) == 9 + 3  # tiles and three labels
     gm_view.best.value = True  # load the best cell
     assert session.wait_idle(30)

@@ -20,8 +20,12 @@ TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s
 # a perceptual ramp (dark blue → teal → yellow), low = good
 RAMP = np.array([[48, 18, 59], [70, 107, 227], [40, 187, 236], [50, 241, 152], [164, 252, 60], [251, 185, 56], [240, 93, 30]], float)
 NONE = np.array([170, 170, 170], float)  # ∞: never settled or diverged
-PIXELS = 14  # per cell in the images
+WIDTH = 240  # px, width of a heat-map image whatever the number of cells
 TILE = 0.09  # m, size of a 3D tile
+
+
+def _fmt(x: float) -> str:
+    return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
 def colors(values: np.ndarray) -> np.ndarray:
@@ -40,16 +44,30 @@ def colors(values: np.ndarray) -> np.ndarray:
 
 
 def heat_image(values: np.ndarray) -> np.ndarray:
-    """A (rows·PIXELS, cols·PIXELS, 3) uint8 image, the lowest y row at the bottom, thin grid."""
+    """A uint8 RGB image of square cells (≈ WIDTH px wide), the lowest y row at the bottom, thin grid."""
+    px = max(4, WIDTH // max(values.shape[1], 1))
     rgb = colors(values)[::-1]
-    img = np.repeat(np.repeat(rgb, PIXELS, axis=0), PIXELS, axis=1)
-    img[::PIXELS, :, :] = 255
-    img[:, ::PIXELS, :] = 255
+    img = np.repeat(np.repeat(rgb, px, axis=0), px, axis=1)
+    img[::px, :, :] = 255
+    img[:, ::px, :] = 255
     return img.astype(np.uint8)
 
 
-def _fmt(x: float) -> str:
-    return "∞" if not math.isfinite(x) else f"{x:.3g}"
+def ramp_image(height: int = 12) -> np.ndarray:
+    """The colour scale as a WIDTH × height strip, low (left) → high (right)."""
+    x = np.linspace(0.0, 1.0, WIDTH) * (len(RAMP) - 1)
+    i = np.minimum(x.astype(int), len(RAMP) - 2)
+    f = (x - i)[:, None]
+    row = RAMP[i] * (1 - f) + RAMP[i + 1] * f
+    return np.repeat(row[None], height, axis=0).astype(np.uint8)
+
+
+def legend(values: np.ndarray) -> str:
+    """The ends of a map's colour scale: its lowest and highest finite value, and the ∞ count."""
+    finite = values[np.isfinite(values) & (values > 0)]
+    never = int((~np.isfinite(values)).sum())
+    span = f"{_fmt(finite.min())} (left of the scale) … {_fmt(finite.max())} (right)" if finite.size else "no finite value"
+    return f"{span}, log scale" + (f"; {never} grey cell{'s' * (never != 1)} = ∞" if never else "")
 
 
 class GainMapView(BackgroundView):
@@ -76,7 +94,11 @@ class GainMapView(BackgroundView):
             "Click a tile in the 3D view to load its gains.",
         )
         self.best = gui.add_button("Load the best cell (lowest Σ IAE)", visible=False)
-        self.images = {key: gui.add_image(np.zeros((2, 2, 3), np.uint8), label=TITLES[key], visible=False) for key in SUMMARY}
+        self.ramp = gui.add_image(ramp_image(), label="Colour scale: low → high", visible=False)
+        self.images, self.legends = {}, {}
+        for key in SUMMARY:
+            self.images[key] = gui.add_image(np.zeros((2, 2, 3), np.uint8), label=TITLES[key], visible=False)
+            self.legends[key] = gui.add_markdown("", visible=False)
         for field, low, high in ((self.x_field, self.x_low, self.x_high), (self.y_field, self.y_low, self.y_high)):
             field.on_update(lambda _e, f=field, lo=low, hi=high: self._defaults(f, lo, hi))
         self.shown.on_update(lambda _e: self.draw_tiles())
@@ -99,7 +121,9 @@ class GainMapView(BackgroundView):
         """Images, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""
         for key, image in self.images.items():
             image.image = heat_image(gm.maps[key])
-            image.visible = True
+            self.legends[key].content = legend(gm.maps[key])
+            image.visible = self.legends[key].visible = True
+        self.ramp.visible = True
         i, j = gm.best("iae")
         best = gm.maps["iae"][i, j]
         self.stopped(
@@ -141,6 +165,7 @@ class GainMapView(BackgroundView):
         for tile in self._tiles:
             tile.remove()
         self._tiles = []
-        for image in self.images.values():
-            image.visible = False
+        for key, image in self.images.items():
+            image.visible = self.legends[key].visible = False
+        self.ramp.visible = False
         self.best.visible = False
