@@ -211,3 +211,7 @@ def test_robustness_study_shows_distributions_per_controller(session):
     assert st is not None and st.labels == ["continuous TSM (eq. 12-13)", "conventional SMC (linear surface)"]
     assert "settled" in view.table.content and len(view.plots) == 2
     assert "10 cases × 2 controllers done" in view.status.content
+    x, *outlines = view.plots[0].data  # Σ IAE histograms: stepped outlines that count every case
+    assert np.all(np.diff(x) >= 0) and len(outlines) == 2
+    for y in outlines:
+        assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10  # each bin's count once per step

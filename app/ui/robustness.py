@@ -2,7 +2,7 @@
 
 Shows, per chosen controller, the distribution of Σ IAE and of the slowest t_e over the same
 random cases (:mod:`app.core.montecarlo`) as a table (median, quartiles, 95th percentile, max,
-share of runs that settle) and as histograms (frequency polygons on log-spaced bins). The runs
+share of runs that settle) and as histograms (stepped outlines, lightly filled, on log-spaced bins). The runs
 go to dask (a LocalCluster, or the ``--scheduler`` the server was started with).
 """
 from __future__ import annotations
@@ -23,8 +23,14 @@ BINS = 24
 
 
 def histogram(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Counts of the finite ``values`` in ``edges`` (a frequency polygon's heights)."""
+    """Counts of the finite ``values`` in the bins between ``edges``."""
     return np.histogram(values[np.isfinite(values)], bins=edges)[0].astype(float)
+
+
+def steps(edges: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The outline of a histogram as a line: x = e0, e0, e1, e1, …, eN, eN and y = 0, c0, c0, c1,
+    …, c_{N−1}, 0 (x never decreases, so every controller's outline shares one x array)."""
+    return np.repeat(edges, 2), np.concatenate([[0.0], np.repeat(counts, 2), [0.0]])
 
 
 def log_edges(studies: Study, key: str) -> np.ndarray:
@@ -77,11 +83,13 @@ class RobustnessView(BackgroundView):
         self.plots = []
         for key, title in (("iae", "Σ IAE (rad·s), log bins: how many cases"), ("t_e", "slowest t_e (s), log bins (∞ not shown)")):
             edges = log_edges(st, key)
-            centers = np.sqrt(edges[:-1] * edges[1:])
             series = [uplot.Series(label=key)] + [
-                uplot.Series(label=label, stroke=COLORS[i % len(COLORS)], width=2) for i, label in enumerate(st.labels)
+                uplot.Series(label=label, stroke=COLORS[i % len(COLORS)], fill=COLORS[i % len(COLORS)] + "26", width=2,
+                             points={"show": False})
+                for i, label in enumerate(st.labels)
             ]
-            data = (centers, *(histogram(st.values(label, key), edges) for label in st.labels))
+            outlines = [steps(edges, histogram(st.values(label, key), edges)) for label in st.labels]
+            data = (outlines[0][0], *(y for _, y in outlines))
             self.plots.append(self.gui.add_uplot(data, tuple(series), title=title, aspect=1.5,
                                                  scales={"x": uplot.Scale(time=False, distr=3)}))
         self.stopped(f"{len(st.cases)} cases × {len(st.labels)} controllers done.")
