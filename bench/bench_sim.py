@@ -1,6 +1,7 @@
 """Simulation speed: ``python bench/bench_sim.py [--repeat N] [--json PATH]``.
 
-For a 10 s paper run of each robot, in continuous mode and sampled at 1 kHz and 200 Hz, it
+For a 10 s paper run of each paper robot, in continuous mode and sampled at 1 kHz and 200 Hz
+(and of the UR5 and the Panda preset, continuous), it
 reports the real-time factor, µs per RK4 step, and the ratio of the whole run to the minimal
 Pinocchio calls it needs, timed in the same process right after it (same models, same call
 count, a tight loop): per RK4 step, continuous mode needs 4 ``rnea`` (controller, nominal
@@ -63,6 +64,7 @@ def main() -> None:
     parser.add_argument("--json")
     args = parser.parse_args()
     rows = [bench(r, c, args.repeat) for r in ("planar_rr", "puma560") for c in ("continuous", 1000.0, 200.0)]
+    rows += [bench(r, "continuous", args.repeat) for r in ("ur5", "panda")]  # 6 and 7 joints
     print("| robot | control | real-time factor | µs/step | Pinocchio floor µs/step | ratio |")
     print("|---|---|---|---|---|---|")
     for r in rows:
