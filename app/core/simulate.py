@@ -4,7 +4,9 @@ State x = (q, q̇); q̈ = ABA_plant(q, q̇, τ + w) (eq. 7 with the true paramet
 τ = RNEA_nominal(q, q̇, a_cmd) is the inverse-dynamics torque of the controller (eq. 11/13) and
 w the band-limited noise (held over each step). ``control = "continuous"`` evaluates the
 controller at every RK4 stage (the paper's Simulink setting); a rate f in Hz evaluates it at
-t = m/f only and holds τ in between (zero-order hold, what a real robot runs).
+t = m/f only and holds τ in between (zero-order hold, what a real robot runs), through all four
+RK4 stages even when f = 1/dt. The last record, at t = T, carries the controller's σ there and
+τ_cmd = a fresh sample (continuous, or sampled with T on the sampling grid) or the held τ.
 
 The steps themselves run in the generated loop of :mod:`app.core.kernel` (Python floats,
 unrolled per joint; see ``bench/bench_sim.py``); this module cuts the run into chunks of
