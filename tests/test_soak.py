@@ -27,6 +27,8 @@ def test_soak_five_sessions_two_hundred_changes_each():
         sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(5)]
         for s in sessions:
             assert s.wait_idle(60)
+        app.warmup.join(60)  # the one-time parse of every robot's display URDF is not growth
+        assert not app.warmup.is_alive()
         gc.collect()
         before = rss_mb()
         for i in range(200):

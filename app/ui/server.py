@@ -52,7 +52,8 @@ class App:
         self.server.on_client_disconnect(self._disconnect)
         # parse every robot's display URDF now, in the background: the first switch to a meshed
         # arm then costs ≈ 0.1 s instead of up to 0.8 s
-        threading.Thread(target=lambda: [shared_urdf(robot_spec(r)) for r in ROBOT_NAMES], name="urdf-warmup", daemon=True).start()
+        self.warmup = threading.Thread(target=lambda: [shared_urdf(robot_spec(r)) for r in ROBOT_NAMES], name="urdf-warmup", daemon=True)
+        self.warmup.start()
 
     @property
     def url(self) -> str:
