@@ -45,8 +45,17 @@ class Client:
 @pytest.fixture()
 def sched():
     s = Scheduler(workers=2)
+    assert s.wait_ready(60)
     yield s
     s.close()
+
+
+def wait_running(sched, n=1):
+    """Until ``n`` jobs run (a worker picks a job within milliseconds once its child is ready)."""
+    deadline = time.monotonic() + 30
+    while sched.running() < n and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sched.running() >= n
 
 
 def test_twenty_sessions_share_two_workers_fairly(sched):
@@ -68,7 +77,7 @@ def test_queue_positions():
         long = dataclasses.replace(SHORT, duration=30.0)
         a, b, c = (Client(sched, n) for n in "abc")
         a.ask(long)
-        time.sleep(0.2)  # a is running
+        wait_running(sched)  # a is running
         b.ask(SHORT)
         c.ask(SHORT)
         assert sched.position(b) == 0 and sched.position(c) == 1
@@ -85,7 +94,7 @@ def test_queue_positions():
 def test_cancel_mid_run_frees_the_worker(sched):
     a = Client(sched, "a")
     a.ask(dataclasses.replace(SHORT, duration=60.0))
-    time.sleep(0.3)
+    wait_running(sched)
     assert sched.busy(a)
     sched.cancel(a)
     assert not sched.busy(a)  # nothing of a's will be delivered any more
@@ -200,7 +209,7 @@ def test_main_jobs_go_before_checks_and_replace_them():
     try:
         a, b = Client(sched, "a"), Client(sched, "b")
         a.ask(dataclasses.replace(SHORT, duration=3.0))
-        time.sleep(0.1)
+        wait_running(sched)
         order = []
         sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check")))
         sched.submit(Job(a, "main", SHORT, lambda j, r: order.append("main")))

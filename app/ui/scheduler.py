@@ -55,6 +55,7 @@ class Scheduler:
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.isolate = isolate
         self.degraded = False  # True if a worker could not start its child and simulates in-thread
+        self._ready = 0  # workers that have started their child (or given up on it)
         self._cond = threading.Condition()
         self._queues: dict[str, OrderedDict[Any, Job]] = {kind: OrderedDict() for kind in KINDS}
         self._running: dict[tuple[Any, str], Job] = {}
@@ -87,6 +88,12 @@ class Scheduler:
         with self._cond:
             running = self._running.get((key, kind))
             return key in self._queues[kind] or (running is not None and not running.cancelled)
+
+    def wait_ready(self, timeout: float | None = None) -> bool:
+        """Wait until every worker has started its child process (≈ 0.5 s after construction:
+        the child imports NumPy and Pinocchio); True if they all have."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._ready >= self.workers, timeout)
 
     def running(self) -> int:
         with self._cond:
@@ -158,6 +165,9 @@ class Scheduler:
                 warnings.warn(f"{exc}; {threading.current_thread().name} simulates in-thread", RuntimeWarning, stacklevel=1)
                 runner = None
                 self.degraded = True
+        with self._cond:
+            self._ready += 1
+            self._cond.notify_all()
         try:
             self._serve(runner)
         finally:
