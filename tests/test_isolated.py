@@ -58,3 +58,27 @@ def test_a_child_that_cannot_start_raises_child_start_error(tmp_path):
     """))
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert "ChildStartError: the simulation process did not start (exit code 1)" in out.stdout, out.stderr
+
+
+def test_without_progress_the_child_reports_nothing(child, monkeypatch):
+    """A run nobody follows (the dt/2 check) builds and sends no partial results."""
+
+    class Counting:  # the parent's end of the pipe, counting what it receives
+        def __init__(self, conn):
+            self.conn, self.kinds = conn, []
+
+        def recv(self):
+            msg = self.conn.recv()
+            self.kinds.append(msg[0])
+            return msg
+
+        def __getattr__(self, name):
+            return getattr(self.conn, name)
+
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=2.0)
+    for progress, expect_reports in ((None, False), (lambda f, snap: None, True)):
+        counting = Counting(child._conn)
+        monkeypatch.setattr(child, "_conn", counting)
+        assert child.run(sc, progress=progress).status == "ok"
+        assert counting.kinds[-1] == "done" and ("progress" in counting.kinds) == expect_reports
+        monkeypatch.setattr(child, "_conn", counting.conn)

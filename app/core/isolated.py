@@ -8,7 +8,8 @@ One child process per worker uses every core, and a crash inside the child (even
 C++) costs one run, not the server.
 
 Protocol on a duplex pipe (pickled tuples):
-parent → child: ``("run", fn, args)``, ``("cancel",)``, ``("stop",)``;
+parent → child: ``("run", fn, args, report)``, ``("cancel",)``, ``("stop",)`` (``report``: whether
+the parent wants progress; if not, ``fn`` gets ``progress=None`` and builds no partial results);
 child → parent: ``("progress", fraction, partial result or None)``, ``("done", value)``,
 ``("error", traceback text)``.
 When ``fn`` reports progress with a snapshot function (as :func:`~app.core.simulate` does), the
@@ -53,12 +54,12 @@ def _child(conn: Any) -> None:
             return
         if msg[0] != "run":  # a late "cancel" of a run that already ended
             continue
-        stop = _serve(conn, msg[1], msg[2])
+        stop = _serve(conn, msg[1], msg[2], msg[3])
         if stop:
             return
 
 
-def _serve(conn: Any, fn: Callable, args: tuple) -> bool:
+def _serve(conn: Any, fn: Callable, args: tuple, report: bool) -> bool:
     """Run ``fn(*args)``, reporting to the parent; True if the parent asked the child to stop."""
     flags = {"cancel": False, "stop": False}
     last = [0.0]
@@ -79,7 +80,7 @@ def _serve(conn: Any, fn: Callable, args: tuple) -> bool:
         conn.send(("progress", fraction, part))
 
     try:
-        conn.send(("done", fn(*args, progress=progress, cancel=cancel)))
+        conn.send(("done", fn(*args, progress=progress if report else None, cancel=cancel)))
     except (EOFError, OSError, BrokenPipeError):
         return True
     except Exception:
@@ -153,7 +154,7 @@ class IsolatedSimulator:
         mid-run, ``RuntimeError`` with the child's traceback if ``fn`` raised there."""
         with self._lock:
             self._ensure()
-            self._conn.send(("run", fn, args))
+            self._conn.send(("run", fn, args, progress is not None))
             try:
                 return self._follow(progress, cancel)
             except SimulationProcessDied:

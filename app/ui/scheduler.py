@@ -191,10 +191,11 @@ class Scheduler:
                     result = job.run(progress, stale)
                 else:
                     fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
+                    report = progress if job.on_progress is not None else None  # no partial results for nobody
                     if runner is not None:
-                        result = runner.call(fn, *args, progress=progress, cancel=stale)
+                        result = runner.call(fn, *args, progress=report, cancel=stale)
                     else:
-                        result = fn(*args, progress=progress, cancel=stale)
+                        result = fn(*args, progress=report, cancel=stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                 else:
