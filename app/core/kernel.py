@@ -48,22 +48,17 @@ def _law(code: str, n: int, indent: str) -> list[str]:
     return [indent + line for j in range(n) for line in code.format(j=j).splitlines()]
 
 
-def _stage(code: str, n: int, pos: str, vel: str, ref: str, out: str, hooked: bool, indent: str) -> list[str]:
-    """Continuous mode, one RK4 stage at (pos, vel): σ, τ = RNEA(a_cmd), out = ABA(τ + w)."""
-    lines = [f"{indent}e_{j} = {pos}_{j} - {ref}q_{j}; d_{j} = {vel}_{j} - {ref}v_{j}; A_{j} = {ref}a_{j}" for j in range(n)]
-    lines += _law(code, n, indent)
-    lines += [f"{indent}qa[{j}] = {pos}_{j}; va[{j}] = {vel}_{j}; aa[{j}] = a_{j}" for j in range(n)]
-    lines.append(f"{indent}{_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
-    lines += [f"{indent}ta[{j}] = t_{j} + w_{j}" for j in range(n)]
-    if hooked:
-        lines.append(f"{indent}hook(({_tup(pos, n)}))")
-    lines.append(f"{indent}{_tup(out, n)}= aba(pm, pd, qa, va, ta).tolist()")
-    return lines
-
-
-def _plant(n: int, pos: str, vel: str, out: str, hooked: bool, indent: str) -> list[str]:
-    """Sampled mode, one RK4 stage: out = ABA(pos, vel, held τ + w)."""
-    lines = [f"{indent}qa[{j}] = {pos}_{j}; va[{j}] = {vel}_{j}" for j in range(n)]
+def _stage(code: str, n: int, pos: str, vel: str, ref: str, out: str, hooked: bool, indent: str, law: bool) -> list[str]:
+    """One RK4 stage at (pos, vel): out = ABA(pos, vel, τ + w). With ``law`` (continuous mode) τ =
+    RNEA(a_cmd) of the controller at that stage, reference ``ref``; else ``ta`` holds the held τ + w."""
+    if law:
+        lines = [f"{indent}e_{j} = {pos}_{j} - {ref}q_{j}; d_{j} = {vel}_{j} - {ref}v_{j}; A_{j} = {ref}a_{j}" for j in range(n)]
+        lines += _law(code, n, indent)
+        lines += [f"{indent}qa[{j}] = {pos}_{j}; va[{j}] = {vel}_{j}; aa[{j}] = a_{j}" for j in range(n)]
+        lines.append(f"{indent}{_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
+        lines += [f"{indent}ta[{j}] = t_{j} + w_{j}" for j in range(n)]
+    else:
+        lines = [f"{indent}qa[{j}] = {pos}_{j}; va[{j}] = {vel}_{j}" for j in range(n)]
     if hooked:
         lines.append(f"{indent}hook(({_tup(pos, n)}))")
     lines.append(f"{indent}{_tup(out, n)}= aba(pm, pd, qa, va, ta).tolist()")
@@ -93,18 +88,8 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
     L.append(f"{I}{_tup('w', n)}= w")
     L.append(f"{I}{_tup('Pq', n)}= qd[i]; {_tup('Pv', n)}= vd[i]; {_tup('Pa', n)}= ad[i]")  # at t_k
     L.append(f"{I}Q.append(({_tup('x', n)})); V.append(({_tup('y', n)})); W.append(w)")
-    if not sampled:
-        L += _stage(code, n, "x", "y", "P", "acc1", hooked, I)
-        L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
-        L.append(f"{I}{_tup('Mq', n)}= qm[i]; {_tup('Mv', n)}= vm[i]; {_tup('Ma', n)}= am[i]")  # at t_k + h/2
-        L += [f"{I}p_{j} = x_{j} + h2 * y_{j}; u_{j} = y_{j} + h2 * acc1_{j}" for j in range(n)]
-        L += _stage(code, n, "p", "u", "M", "acc2", hooked, I)
-        L += [f"{I}pp_{j} = x_{j} + h2 * u_{j}; uu_{j} = y_{j} + h2 * acc2_{j}" for j in range(n)]
-        L += _stage(code, n, "pp", "uu", "M", "acc3", hooked, I)
-        L.append(f"{I}{_tup('Nq', n)}= qd[i + 1]; {_tup('Nv', n)}= vd[i + 1]; {_tup('Na', n)}= ad[i + 1]")  # t_k + h
-        L += [f"{I}ppp_{j} = x_{j} + h * uu_{j}; uuu_{j} = y_{j} + h * acc3_{j}" for j in range(n)]
-        L += _stage(code, n, "ppp", "uuu", "N", "acc4", hooked, I)
-    else:
+    stage = lambda pos, vel, ref, out: _stage(code, n, pos, vel, ref, out, hooked, I, not sampled)  # noqa: E731
+    if sampled:  # σ at t_k on every step; τ only every ``hold`` steps, then held
         L += [f"{I}e_{j} = x_{j} - Pq_{j}; d_{j} = y_{j} - Pv_{j}; A_{j} = Pa_{j}" for j in range(n)]
         L += _law(code, n, I)
         L.append(f"{I}if (k0 + i) % hold == 0:")
@@ -112,13 +97,18 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
         L.append(f"{I}    {_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
         L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
         L += [f"{I}ta[{j}] = t_{j} + w_{j}" for j in range(n)]
-        L += _plant(n, "x", "y", "acc1", hooked, I)
-        L += [f"{I}p_{j} = x_{j} + h2 * y_{j}; u_{j} = y_{j} + h2 * acc1_{j}" for j in range(n)]
-        L += _plant(n, "p", "u", "acc2", hooked, I)
-        L += [f"{I}pp_{j} = x_{j} + h2 * u_{j}; uu_{j} = y_{j} + h2 * acc2_{j}" for j in range(n)]
-        L += _plant(n, "pp", "uu", "acc3", hooked, I)
-        L += [f"{I}ppp_{j} = x_{j} + h * uu_{j}; uuu_{j} = y_{j} + h * acc3_{j}" for j in range(n)]
-        L += _plant(n, "ppp", "uuu", "acc4", hooked, I)
+    L += stage("x", "y", "P", "acc1")
+    if not sampled:
+        L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
+        L.append(f"{I}{_tup('Mq', n)}= qm[i]; {_tup('Mv', n)}= vm[i]; {_tup('Ma', n)}= am[i]")  # at t_k + h/2
+    L += [f"{I}p_{j} = x_{j} + h2 * y_{j}; u_{j} = y_{j} + h2 * acc1_{j}" for j in range(n)]
+    L += stage("p", "u", "M", "acc2")
+    L += [f"{I}pp_{j} = x_{j} + h2 * u_{j}; uu_{j} = y_{j} + h2 * acc2_{j}" for j in range(n)]
+    L += stage("pp", "uu", "M", "acc3")
+    if not sampled:
+        L.append(f"{I}{_tup('Nq', n)}= qd[i + 1]; {_tup('Nv', n)}= vd[i + 1]; {_tup('Na', n)}= ad[i + 1]")  # t_k + h
+    L += [f"{I}ppp_{j} = x_{j} + h * uu_{j}; uuu_{j} = y_{j} + h * acc3_{j}" for j in range(n)]
+    L += stage("ppp", "uuu", "N", "acc4")
     L += [f"{I}x_{j} = x_{j} + h6 * (y_{j} + 2.0 * u_{j} + 2.0 * uu_{j} + uuu_{j})" for j in range(n)]
     L += [f"{I}y_{j} = y_{j} + h6 * (acc1_{j} + 2.0 * acc2_{j} + 2.0 * acc3_{j} + acc4_{j})" for j in range(n)]
     I = " " * 8
