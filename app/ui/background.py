@@ -1,7 +1,13 @@
 """A panel section that runs one long background job: Run / Cancel buttons, progress, status."""
 from __future__ import annotations
 
+import math
 from typing import Any
+
+
+def short(x: float) -> str:
+    """A number for the background tabs' summaries: 3 significant digits, or ∞."""
+    return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
 class BackgroundView:

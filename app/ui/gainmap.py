@@ -7,14 +7,13 @@ shared scheduler, so it waits its turn and can be cancelled.
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Callable
 
 import numpy as np
 
 from ..core import Scenario, robot_spec
 from ..core.sweep import GAINS, SUMMARY, GainMap, axis, check_axes, gain_map
-from .background import BackgroundView
+from .background import BackgroundView, short
 
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
 # a perceptual ramp (dark blue → teal → yellow), low = good
@@ -22,10 +21,6 @@ RAMP = np.array([[48, 18, 59], [70, 107, 227], [40, 187, 236], [50, 241, 152], [
 NONE = np.array([170, 170, 170], float)  # ∞: never settled or diverged
 WIDTH = 240  # px, width of a heat-map image whatever the number of cells
 TILE = 0.09  # m, size of a 3D tile
-
-
-def _fmt(x: float) -> str:
-    return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
 def colors(values: np.ndarray) -> np.ndarray:
@@ -66,7 +61,7 @@ def legend(values: np.ndarray) -> str:
     """The ends of a map's colour scale: its lowest and highest finite value, and the ∞ count."""
     finite = values[np.isfinite(values) & (values > 0)]
     never = int((~np.isfinite(values)).sum())
-    span = f"{_fmt(finite.min())} (left of the scale) … {_fmt(finite.max())} (right)" if finite.size else "no finite value"
+    span = f"{short(finite.min())} (left of the scale) … {short(finite.max())} (right)" if finite.size else "no finite value"
     return f"{span}, log scale" + (f"; {never} grey cell{'s' * (never != 1)} = ∞" if never else "")
 
 
@@ -127,9 +122,9 @@ class GainMapView(BackgroundView):
         i, j = gm.best("iae")
         best = gm.maps["iae"][i, j]
         self.stopped(
-            f"**{gm.y_field}** (rows, {_fmt(gm.y[0])} → {_fmt(gm.y[-1])}, bottom → top) × **{gm.x_field}** "
-            f"(columns, {_fmt(gm.x[0])} → {_fmt(gm.x[-1])}, left → right): {gm.maps['iae'].size} runs in "
-            f"{gm.elapsed:.1f} s. Best Σ IAE {_fmt(best)} at {gm.x_field} = {_fmt(gm.x[j])}, {gm.y_field} = {_fmt(gm.y[i])}; "
+            f"**{gm.y_field}** (rows, {short(gm.y[0])} → {short(gm.y[-1])}, bottom → top) × **{gm.x_field}** "
+            f"(columns, {short(gm.x[0])} → {short(gm.x[-1])}, left → right): {gm.maps['iae'].size} runs in "
+            f"{gm.elapsed:.1f} s. Best Σ IAE {short(best)} at {gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}; "
             f"{int((gm.status != 'ok').sum())} cells diverged."
         )
         self.best.visible = True

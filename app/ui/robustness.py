@@ -8,7 +8,6 @@ go to dask (a LocalCluster, or the ``--scheduler`` the server was started with).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Callable
 
 import numpy as np
@@ -16,7 +15,7 @@ import viser.uplot as uplot
 
 from ..core import CONTROLLERS, Scenario
 from ..core.montecarlo import Study, study
-from .background import BackgroundView
+from .background import BackgroundView, short
 from .plots import COLORS
 
 BINS = 24
@@ -40,10 +39,6 @@ def log_edges(studies: Study, key: str) -> np.ndarray:
         return np.geomspace(1e-3, 1.0, BINS + 1)
     lo, hi = fin.min(), fin.max()
     return np.geomspace(lo, hi * 1.0001 if hi > lo else lo * 10, BINS + 1)
-
-
-def _fmt(x: float) -> str:
-    return "∞" if not math.isfinite(x) else f"{x:.3g}"
 
 
 class RobustnessView(BackgroundView):
@@ -75,8 +70,8 @@ class RobustnessView(BackgroundView):
         lines = ["| controller | Σ IAE median [q1, q3] | IAE p95 | IAE max | t_e median | settled |", "|---|---|---|---|---|---|"]
         for label in st.labels:
             a, t = st.stats(label, "iae"), st.stats(label, "t_e")
-            lines.append(f"| {label} | {_fmt(a['median'])} [{_fmt(a['q1'])}, {_fmt(a['q3'])}] | {_fmt(a['p95'])} | "
-                         f"{_fmt(a['max'])} | {_fmt(t['median'])} | {100 * t['finite']:.0f} % |")
+            lines.append(f"| {label} | {short(a['median'])} [{short(a['q1'])}, {short(a['q3'])}] | {short(a['p95'])} | "
+                         f"{short(a['max'])} | {short(t['median'])} | {100 * t['finite']:.0f} % |")
         self.table.content = "\n".join(lines)
         for p in self.plots:
             p.remove()
