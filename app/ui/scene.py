@@ -76,7 +76,8 @@ class ArmScene:
         self._index: list[int] = []
         self._trails: list[Any] = []
         self._grid: Any = None
-        self._urdf_lock = threading.Lock()
+        self._urdf: Any = None  # the robot's shared URDF and its lock, set by load()
+        self._urdf_lock: Any = None
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -85,10 +86,10 @@ class ArmScene:
         arm = load_arm(robot)
         spec = arm.spec
         self._kin = arm
-        urdf, self._urdf_lock = shared_urdf(spec)
+        self._urdf, self._urdf_lock = shared_urdf(spec)
         with self._urdf_lock:
-            self._arm = ViserUrdf(self.target, urdf, root_node_name="/arm")
-            self._ghost = ViserUrdf(self.target, urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
+            self._arm = ViserUrdf(self.target, self._urdf, root_node_name="/arm")
+            self._ghost = ViserUrdf(self.target, self._urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
         # display configuration = the model's joints plus the locked ones (at 0)
         shown = self._arm.get_actuated_joint_names()
         self._index = [spec.joints.index(j) if j in spec.joints else -1 for j in shown]
@@ -121,9 +122,8 @@ class ArmScene:
     def show_b(self, on: bool) -> None:
         """Add (or remove) the green arm of compare mode's case B."""
         if on and self._b is None and self.robot is not None:
-            urdf, _ = shared_urdf(self._kin.spec)
             with self._urdf_lock:
-                self._b = ViserUrdf(self.target, urdf, root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
+                self._b = ViserUrdf(self.target, self._urdf, root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
         elif not on and self._b is not None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
