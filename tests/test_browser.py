@@ -187,15 +187,21 @@ def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
     shot(page, "app_ur5.png", settle=2.0)
 
 
-def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
-    app, page, session = app_page
+def run_background_tab(page, session, tab, field, handle, value, button, done, timeout, what):
+    """On 1 s runs: open ``tab``, type ``value`` into ``field`` (until ``handle`` has it), click
+    ``button`` and wait for the text ``done``."""
     session.panel.duration.value = 1.0
     assert session.wait_idle(30)
-    page.get_by_text("Gain map", exact=True).click()
-    type_number(page, "Cells per axis", "3")
-    wait_for(lambda: session.gainmap.size.value == 3, what="the grid size")
-    page.get_by_text("Run gain map", exact=True).click()
-    wait_for(lambda: "Best Σ IAE" in page.inner_text("body"), timeout=120, what="the gain map")
+    page.get_by_text(tab, exact=True).click()
+    type_number(page, field, str(value))
+    wait_for(lambda: handle.value == value, what=f"{field} = {value}")
+    page.get_by_text(button, exact=True).click()
+    wait_for(lambda: done in page.inner_text("body"), timeout=timeout, what=what)
+
+
+def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
+    app, page, session = app_page
+    run_background_tab(page, session, "Gain map", "Cells per axis", session.gainmap.size, 3, "Run gain map", "Best Σ IAE", 120, "the gain map")
     gm = session.gainmap.map
     assert gm is not None and gm.maps["iae"].shape == (3, 3)
     page.get_by_text("Load the best cell (lowest Σ IAE)", exact=True).click()
@@ -206,12 +212,6 @@ def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
 
 def test_robustness_tab_runs_a_study_through_dask(app_page):
     app, page, session = app_page
-    session.panel.duration.value = 1.0
-    assert session.wait_idle(30)
-    page.get_by_text("Robustness", exact=True).click()
-    type_number(page, "Cases", "10")
-    wait_for(lambda: session.robust.count.value == 10, what="the case count")
-    page.get_by_text("Run study", exact=True).click()
-    wait_for(lambda: "controllers done" in page.inner_text("body"), timeout=180, what="the study")
+    run_background_tab(page, session, "Robustness", "Cases", session.robust.count, 10, "Run study", "controllers done", 180, "the study")
     assert "settled" in page.inner_text("body") and app._dask is not None
     shot(page, "app_robustness.png", settle=0.0)
