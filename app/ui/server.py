@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import os
+import signal
 import socket
 import sys
 import threading
 import time
+import warnings
 
 import viser
 
@@ -18,13 +21,126 @@ from .scheduler import Scheduler
 from .session import Session
 
 
-def port_free(host: str, port: int) -> bool:
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as s:
-        try:
-            s.bind((host, port))
-        except OSError:
+def check_bind(host: str, port: int) -> None:
+    """Raise OSError with a message a user can act on if ``host:port`` cannot be bound.
+
+    Binds a throw-away socket the way asyncio (and so viser) will: every address ``host``
+    resolves to, with SO_REUSEADDR, so a port left in TIME_WAIT by a server stopped a moment
+    ago counts as free (without it a restart within ~60 s was refused as "in use"). Each
+    kind of failure gets its own message: an unknown host name, an address this machine
+    does not have, a privileged port and a port in use are different mistakes.
+    """
+    if not 0 <= port <= 65535:
+        raise ValueError(f"port: must be 0 to 65535, got {port}")
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise OSError(f"cannot bind {host!r}: unknown host ({exc.strerror}); give an address of this machine, e.g. --host 127.0.0.1") from exc
+    for family, kind, proto, _name, address in infos:
+        with socket.socket(family, kind, proto) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if family == socket.AF_INET6:
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)  # as asyncio does
+            try:
+                s.bind(address)
+            except OSError as exc:
+                raise OSError(bind_error(host, port, exc)) from exc
+
+
+def bind_error(host: str, port: int, exc: OSError) -> str:
+    """The message for a failed bind of ``host:port``."""
+    if exc.errno == errno.EADDRINUSE:
+        return f"port {port} on {host} is already in use; pick another with --port"
+    if exc.errno == errno.EADDRNOTAVAIL:
+        return f"cannot bind {host}: not an address of this machine; use 127.0.0.1, 0.0.0.0 or one of its own addresses"
+    if exc.errno == errno.EACCES:
+        return f"cannot bind port {port} on {host}: permission denied (ports below 1024 need privileges); pick another with --port"
+    return f"cannot bind {host}:{port}: {exc.strerror or exc}"
+
+
+def port_number(text: str) -> int:
+    """argparse type of ``--port``: an integer 0 to 65535 (0: any free port)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {port}")
+    return port
+
+
+CLOSED_CONNECTION = r"Queued a \w+ on a closed connection"
+
+
+def quiet_closed_connections() -> None:
+    """Silence viser's "Queued a … on a closed connection" UserWarning (only that one).
+
+    viser warns once per client when a message is queued for a tab that has disconnected.
+    Here that happens in normal use: a tab closes while its Session is being built, while a
+    run of it finishes, or between two animation frames, before ``_disconnect`` has closed
+    the Session. The messages are dropped, which is what we want; the warning would only
+    teach the people watching the console to ignore warnings.
+    """
+    warnings.filterwarnings("ignore", message=CLOSED_CONNECTION, category=UserWarning)
+
+
+class Tabs:
+    """The sessions of the open tabs, safe against any order of connect and disconnect.
+
+    viser runs the connect and disconnect callbacks of a tab on its thread pool, so they may
+    run at the same time or in either order, and building a Session takes 0.1 s to 1 s. A tab
+    that closed while its Session was being built used to keep that Session (and its 30 fps
+    animation thread) for good. Here each tab id is in one of three states: being built
+    (in ``building``, its value True once the disconnect came: the new Session is closed as
+    soon as it is built), open (in ``sessions``), or gone before its connect ran (in
+    ``_gone``: the connect then builds nothing). After :meth:`close_all` nothing is built.
+    """
+
+    def __init__(self) -> None:
+        self.sessions: dict[int, Session] = {}
+        self.building: dict[int, bool] = {}
+        self._gone: set[int] = set()
+        self._closed = False
+        self._lock = threading.Lock()
+
+    def begin(self, tab: int) -> bool:
+        """A connect arrived: True if a Session should be built for ``tab``."""
+        with self._lock:
+            if self._closed or tab in self._gone:
+                self._gone.discard(tab)
+                return False
+            self.building[tab] = False
+            return True
+
+    def built(self, tab: int, session: Session | None) -> bool:
+        """The Session of ``tab`` is built (None: its build failed). True if it is kept;
+        False if the tab closed meanwhile, and the caller must close ``session``."""
+        with self._lock:
+            gone = self.building.pop(tab, True)
+            if session is not None and not gone:
+                self.sessions[tab] = session
+                return True
             return False
-    return True
+
+    def end(self, tab: int) -> Session | None:
+        """A disconnect arrived: the Session to close now, if ``tab`` has one."""
+        with self._lock:
+            session = self.sessions.pop(tab, None)
+            if session is None:
+                if tab in self.building:
+                    self.building[tab] = True
+                else:
+                    self._gone.add(tab)
+            return session
+
+    def close_all(self) -> list[Session]:
+        """Stop building and hand over every open Session (to close)."""
+        with self._lock:
+            self._closed = True
+            for tab in self.building:
+                self.building[tab] = True
+            sessions, self.sessions = list(self.sessions.values()), {}
+            return sessions
 
 
 class App:
@@ -33,20 +149,19 @@ class App:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, scheduler_address: str | None = None):
         """``scheduler_address``: a dask scheduler for robustness studies (default: a
         LocalCluster with one worker per core, started on the first study)."""
-        if port != 0 and not port_free(host, port):
-            raise OSError(f"port {port} on {host} is already in use; pick another with --port")
+        check_bind(host, port)
+        quiet_closed_connections()
         self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
         real = self.server.get_port()
         if port != 0 and real != port:  # viser silently moves on when a port is busy
             self.server.stop()
             raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
         self.host, self.port = host, real
-        self.sessions: dict[int, Session] = {}
+        self.tabs = Tabs()
         self.scheduler = Scheduler()  # one simulation per core, shared by every tab
         self.scheduler_address = scheduler_address
         self._dask = None
         self._dask_lock = threading.Lock()
-        self._lock = threading.Lock()
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -59,13 +174,24 @@ class App:
     def url(self) -> str:
         return f"http://{self.host}:{self.port}"
 
+    @property
+    def sessions(self) -> dict[int, Session]:
+        """The open tabs' sessions by client id (read-only use)."""
+        return self.tabs.sessions
+
     def _connect(self, client: viser.ClientHandle) -> None:
-        request = request_of(self.server, client)
-        path, host = request if request is not None else ("/", f"{self.host}:{self.port}")
-        session = Session(client, scheduler=self.scheduler, host=host or f"{self.host}:{self.port}",
-                          preset_code=code_from_path(path), study_client=self.study_client)
-        with self._lock:
-            self.sessions[client.client_id] = session
+        tab = client.client_id
+        if not self.tabs.begin(tab):
+            return
+        session = None
+        try:
+            request = request_of(self.server, client)
+            path, host = request if request is not None else ("/", f"{self.host}:{self.port}")
+            session = Session(client, scheduler=self.scheduler, host=host or f"{self.host}:{self.port}",
+                              preset_code=code_from_path(path), study_client=self.study_client)
+        finally:
+            if not self.tabs.built(tab, session) and session is not None:
+                session.close()
 
     def study_client(self):
         """The dask client of robustness studies, made on first use (shared by every tab)."""
@@ -75,15 +201,12 @@ class App:
             return self._dask
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
-        with self._lock:
-            session = self.sessions.pop(client.client_id, None)
+        session = self.tabs.end(client.client_id)
         if session is not None:
             session.close()
 
     def stop(self) -> None:
-        with self._lock:
-            sessions, self.sessions = list(self.sessions.values()), {}
-        for s in sessions:
+        for s in self.tabs.close_all():
             s.close()
         self.scheduler.close()
         if self._dask is not None:
@@ -97,7 +220,7 @@ class App:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 in Docker)")
-    parser.add_argument("--port", type=int, default=8080, help="port (default 8080; fails if taken)")
+    parser.add_argument("--port", type=port_number, default=8080, help="port (default 8080; fails if taken)")
     parser.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="dask scheduler for robustness studies (default: a LocalCluster)")
     args = parser.parse_args(argv)
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://")):
@@ -109,9 +232,37 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"tsmc-lab is running: open {app.url} in a browser (Ctrl+C to stop)", flush=True)
+    serve_until_stopped(app)
+    return 0
+
+
+class Stopped(BaseException):
+    """Raised in the main thread by the SIGTERM handler (``docker stop``), like
+    KeyboardInterrupt for Ctrl+C: a BaseException so no ``except Exception`` swallows it."""
+
+
+def _on_sigterm(signum: int, _frame: object) -> None:
+    raise Stopped(signum)
+
+
+def serve_until_stopped(app: App) -> None:
+    """Block until Ctrl+C or SIGTERM, then stop ``app`` (sessions, workers, dask, server).
+
+    Without the SIGTERM handler ``docker stop`` kills the process after its grace period
+    instead of letting the worker processes and the dask cluster shut down.
+    """
+    in_main = threading.current_thread() is threading.main_thread()  # signal.signal needs it
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
         while True:
             time.sleep(3600)
-    except KeyboardInterrupt:
-        app.stop()
-    return 0
+    except (KeyboardInterrupt, Stopped):
+        pass
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
+        try:
+            app.stop()
+        finally:
+            if in_main:
+                signal.signal(signal.SIGTERM, previous)
