@@ -133,12 +133,22 @@ def _run(jobs: list[tuple[str, int, Scenario]], client: Any, cancel) -> Iterable
         client.cancel([f for f in futures if not f.done()])
 
 
-def local_client(workers: int = 2) -> Any:
-    """A dask client on a LocalCluster of ``workers`` single-threaded processes (loopback only)."""
+def local_client(workers: int = 2, local_directory: str | None = None) -> Any:
+    """A dask client on a LocalCluster of ``workers`` single-threaded processes, on loopback
+    only, with no dashboard; its workers keep their scratch files under ``local_directory``
+    (default: dask's ``/tmp/dask-scratch-space``).
+
+    ``dashboard_address=None`` alone does not do it (distributed 2026.11): the scheduler still
+    starts its HTTP server on 8787 (info pages, JSON state, /health). So that server gets an
+    ephemeral loopback port, and scheduler and workers serve no HTTP routes.
+    """
+    import dask
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None)
+    with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, local_directory=local_directory,
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
     return Client(cluster)
 
 
