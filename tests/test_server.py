@@ -1,9 +1,13 @@
 """The server's start-up and shutdown: port checks and their messages, ``--port`` validation,
 SIGTERM (``docker stop``)."""
+import operator
+import pathlib
 import signal
 import socket
 import threading
 import time
+import urllib.error
+import urllib.request
 
 import pytest
 
@@ -164,3 +168,41 @@ def test_a_closed_tab_prints_no_closed_connection_warning():
         code = served.stop()
     assert code == 0, served.stderr
     assert "closed connection" not in served.stderr, served.stderr
+
+
+def listening_addresses() -> set[tuple[str, int]]:
+    """(address, port) of every listening TCP socket of this process and its children."""
+    import psutil
+
+    me = psutil.Process()
+    found = set()
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            conns = proc.net_connections(kind="tcp")
+        except psutil.NoSuchProcess:
+            continue
+        found |= {(c.laddr.ip, c.laddr.port) for c in conns if c.status == psutil.CONN_LISTEN}
+    return found
+
+
+def test_the_local_dask_cluster_is_loopback_only_has_no_dashboard_and_its_own_scratch_dir():
+    app = App(port=0)
+    scratch = pathlib.Path(app.scratch)
+    try:
+        client = app.study_client()
+        assert client.submit(operator.add, 1, 2).result(timeout=60) == 3
+        listening = listening_addresses()
+        assert listening and all(ip in ("127.0.0.1", "::1") for ip, _ in listening), listening
+        assert 8787 not in {port for _, port in listening}  # dask's default dashboard port
+        http = client.scheduler_info()["services"]["dashboard"]  # distributed's name for its HTTP server
+        for path in ("/status", "/info/main/workers.html", "/json/identity.json", "/health"):
+            with pytest.raises(urllib.error.HTTPError) as exc:
+                urllib.request.urlopen(f"http://127.0.0.1:{http}{path}", timeout=5)
+            assert exc.value.code == 404, path
+        dirs = client.run(lambda dask_worker: dask_worker.local_directory)
+        assert len(dirs) == app.scheduler.workers
+        assert all(pathlib.Path(d).is_relative_to(scratch) for d in dirs.values()), dirs
+        assert scratch.name.startswith("tsmc-lab-") and scratch.is_dir()
+    finally:
+        app.stop()
+    assert not scratch.exists()

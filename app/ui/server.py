@@ -4,9 +4,11 @@ from __future__ import annotations
 import argparse
 import errno
 import os
+import shutil
 import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
 import warnings
@@ -162,6 +164,10 @@ class App:
         self.scheduler_address = scheduler_address
         self._dask = None
         self._dask_lock = threading.Lock()
+        # dask's workers write spill files and locks; by default to /tmp/dask-scratch-space,
+        # shared with every other dask user of the machine and left behind. Ours go here and
+        # are removed by stop().
+        self.scratch = tempfile.mkdtemp(prefix="tsmc-lab-")
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -197,7 +203,8 @@ class App:
         """The dask client of robustness studies, made on first use (shared by every tab)."""
         with self._dask_lock:
             if self._dask is None:
-                self._dask = connect(self.scheduler_address) if self.scheduler_address else local_client(os.cpu_count() or 1)
+                self._dask = (connect(self.scheduler_address) if self.scheduler_address
+                              else local_client(os.cpu_count() or 1, local_directory=self.scratch))
             return self._dask
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
@@ -215,6 +222,7 @@ class App:
             if cluster is not None:
                 cluster.close()
         self.server.stop()
+        shutil.rmtree(self.scratch, ignore_errors=True)
 
 
 def main(argv: list[str] | None = None) -> int:
