@@ -1,9 +1,12 @@
 """Reproduce the paper's Tables I and II: ``python -m app.reproduce [--json PATH]``.
 
 For each robot, the paper preset (§4.1.1 / §4.2.1: u = 1, noise P = 0.1, Ts = 0.1 s, 10 s,
-continuous control, dt = 1 ms) is run with both β conventions, and again without uncertainty
-and noise (u = 0, P = 0). Our metrics are defined in :mod:`app.core.metrics`; the paper's are
-not defined (NOTES.md, print error 4), so its numbers are printed beside ours, not matched.
+continuous control) is solved with both β conventions, and again without uncertainty and noise
+(u = 0, P = 0). Every number is that of the continuous-time solution, from the accurate
+integrator (:mod:`app.core.accurate`); a second table shows where the fixed-step RK4 at
+dt = 1 ms differs from it by more than 2 % (the integrator artefact in TV and the 2-norm). Our
+metrics are defined in :mod:`app.core.metrics`; the paper's are not defined (docs/paper-notes.md,
+print error 4), so its numbers are printed beside ours, not matched.
 """
 from __future__ import annotations
 
@@ -14,12 +17,15 @@ import math
 import sys
 
 from .core import METRIC_KEYS, paper_scenario, robot_spec, simulate
+from .core.accuracy import agrees
+from .core.accurate import simulate_accurate
 
 CASES = (
     ("paper (u=1, P=0.1)", dict()),
     ("clean (u=0, P=0)", dict(uncertainty=0.0, noise_power=0.0)),
 )
 COLUMNS = ("iae", "tv", "l2", "t_sigma", "t_e")
+NAMES = {"iae": "IAE", "tv": "TV", "l2": "2-norm", "t_sigma": "t_σ", "t_e": "t_e"}
 
 
 def run_all() -> list[dict]:
@@ -29,8 +35,8 @@ def run_all() -> list[dict]:
         for surface in ("printed", "inverse"):
             for label, change in CASES:
                 sc = dataclasses.replace(paper_scenario(robot), surface=surface, **change)
-                res = simulate(sc)
-                for j, m in enumerate(res.metrics):
+                acc, rk4 = simulate_accurate(sc), simulate(sc)
+                for j, (m, f) in enumerate(zip(acc.metrics, rk4.metrics)):
                     rows.append(
                         {
                             "robot": robot,
@@ -38,9 +44,11 @@ def run_all() -> list[dict]:
                             "surface": surface,
                             "case": label,
                             "joint": j + 1,
-                            "status": res.status,
+                            "status": acc.status,
                             "ours": {k: m[k] for k in METRIC_KEYS},
+                            "rk4": {k: f[k] for k in METRIC_KEYS},
                             "paper": {k: table[k][j] for k in COLUMNS},
+                            "seconds": {"accurate": acc.elapsed, "rk4": rk4.elapsed},
                         }
                     )
     return rows
@@ -51,7 +59,8 @@ def _fmt(x: float) -> str:
 
 
 def markdown(rows: list[dict]) -> str:
-    """The rows as Markdown tables, one per robot: ours / paper in every cell."""
+    """The rows as Markdown tables, one per robot (ours / paper in every cell), then the cells
+    where the fixed-step RK4 disagrees with the accurate solution."""
     out = []
     for robot in ("planar_rr", "puma560"):
         sub = [r for r in rows if r["robot"] == robot]
@@ -63,10 +72,19 @@ def markdown(rows: list[dict]) -> str:
             out.append(f"| {r['surface']} | {r['case']} | {r['joint']} | " + " | ".join(cells) + " |")
         out.append("")
     out.append(
-        "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| (N·m); 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the commanded "
-        "torque; t_σ, t_e: first time after which |σ|, |e| ≤ 0.01 until 10 s (∞: never). "
-        "dt = 1 ms, continuous control."
+        "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| on the 1 ms grid (N·m) and 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the "
+        "actuators' torque; t_σ, t_e: first time after which |σ|, |e| ≤ 0.01 until 10 s, staying at least 0.5 s "
+        "(∞: never). Continuous-time solution (accurate integrator, rtol 1e-6), continuous control."
     )
+    out.append("")
+    out.append("**Fixed-step RK4 (dt = 1 ms) against the continuous-time solution** — cells that differ by more than 2 %:\n")
+    out.append("| robot | β convention | case | joint | metric | RK4 | accurate |")
+    out.append("|---|---|---|---|---|---|---|")
+    for r in rows:
+        for k in COLUMNS:
+            if not agrees(k, r["rk4"][k], r["ours"][k], 1e-3):
+                out.append(f"| {r['robot']} | {r['surface']} | {r['case']} | {r['joint']} | {NAMES[k]} | "
+                           f"{_fmt(r['rk4'][k])} | {_fmt(r['ours'][k])} |")
     return "\n".join(out)
 
 

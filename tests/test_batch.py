@@ -58,7 +58,7 @@ def test_gain_map_grid_and_best_cell():
 
 @pytest.mark.parametrize(
     "args, message",
-    [(("k9", 1, 2, 3), "gain: must be one of"), (("k1", 2, 1, 3), "0 < low < high"), (("rho", 0.5, 0.5, 3), "low < high"), (("k1", 1, 2, 1), "2 to 40")],
+    [(("k9", 1, 2, 3), "gain: must be one of"), (("k1", 2, 1, 3), "0 < low < high"), (("rho", 0.5, 0.5, 3), "low < high"), (("k1", 1, 2, 1), "2 to 16")],
 )
 def test_bad_axes(args, message):
     with pytest.raises(ValueError, match=message):

@@ -14,13 +14,32 @@ from app.core.trajectory import ExpTrajectory
 
 def reference_run(sc, steps):
     """RK4 on x = (q, q̇) with NumPy arrays and the controller's ``law`` (no generated code):
-    continuous = the law in every stage; sampled = τ computed every ``hold_steps`` and held."""
+    continuous = the law in every stage; sampled = τ computed every ``hold_steps`` and held.
+    Actuators written out here from the docs of app.core.actuators: τ clipped at the URDF effort
+    limits (``saturate``), Corke's friction B·G²·q̇ + |G|·Tc±·tanh(q̇/v_s) subtracted (``friction``);
+    a sampled controller sees q + measurement noise and, with ``velocity = "filtered"``, the
+    low-passed difference of the measured angles."""
     arm = load_arm(sc.robot)
     plant = arm.plant(sc.uncertainty, sc.uncertainty_mix)
     law = make_controller(sc).law
     traj = ExpTrajectory.from_spec(arm.spec)
     noise = band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, sc.dof, sc.seed)
     h, hold = sc.dt, sc.hold_steps
+    limit = arm.nominal.model.effortLimit if sc.saturate else np.full(sc.dof, np.inf)
+    if sc.friction:
+        model, gears = arm.spec.friction, np.array(arm.spec.raw["motor"]["G"])
+        B, vs = np.array(model["B"]) * gears**2, model["smooth_velocity"]
+        tc = np.abs(np.array(model["Tc"])) * np.abs(gears)[:, None]
+        friction = lambda v: B * v + np.tanh(v / vs) * np.where(v >= 0, tc[:, 0], tc[:, 1])  # noqa: E731
+    else:
+        friction = lambda v: 0.0 * v  # noqa: E731
+    measured = sc.control != "continuous" and (sc.q_noise > 0 or sc.velocity == "filtered")
+    if measured:
+        m_rows = np.random.default_rng([sc.seed, 1]).normal(0.0, sc.q_noise, size=(int(round(sc.duration * sc.control)) + 2, sc.dof)) \
+            if sc.q_noise > 0 else np.zeros((int(round(sc.duration * sc.control)) + 2, sc.dof))
+        period = 1.0 / sc.control
+        alpha = np.exp(-2 * np.pi * sc.velocity_cutoff * period)
+        z_prev, v_hat = np.array(sc.q0, float), np.array(sc.v0, float)
     q, v = np.array(sc.q0, float), np.array(sc.v0, float)
     tau_held = None
     taus, qs = [], []
@@ -28,17 +47,24 @@ def reference_run(sc, steps):
     def tau_at(q, v, t):
         qd, vd, ad = (r.tolist() for r in traj(t))
         a_cmd, _ = law(q.tolist(), v.tolist(), qd, vd, ad)
-        return arm.nominal.inverse_dynamics(q, v, np.array(a_cmd))
+        return np.clip(arm.nominal.inverse_dynamics(q, v, np.array(a_cmd)), -limit, limit)
 
     for k in range(steps):
         t, w = k * h, noise[int(k * h / sc.noise_sample_time + 1e-9)]
         if sc.control == "continuous":
-            f = lambda q, v, t: plant.forward_dynamics(q, v, tau_at(q, v, t) + w)  # noqa: E731
+            f = lambda q, v, t: plant.forward_dynamics(q, v, tau_at(q, v, t) + w - friction(v))  # noqa: E731
             taus.append(tau_at(q, v, t))
         else:
             if k % hold == 0:
-                tau_held = tau_at(q, v, t)
-            f = lambda q, v, t: plant.forward_dynamics(q, v, tau_held + w)  # noqa: E731
+                if measured:
+                    z = q + m_rows[k // hold]
+                    if sc.velocity == "filtered":
+                        v_hat = alpha * v_hat + (1 - alpha) * (z - z_prev) / period
+                        z_prev = z
+                    tau_held = tau_at(z, v_hat if sc.velocity == "filtered" else v, t)
+                else:
+                    tau_held = tau_at(q, v, t)
+            f = lambda q, v, t: plant.forward_dynamics(q, v, tau_held + w - friction(v))  # noqa: E731
             taus.append(tau_held)
         qs.append(q)
         a1 = f(q, v, t)
@@ -63,6 +89,32 @@ def test_generated_loop_equals_a_plain_rk4(robot, controller, control):
     assert res.status == "ok" and len(res.t) == steps + 1
     np.testing.assert_allclose(res.q[:steps], q_ref, rtol=1e-11, atol=1e-11)
     np.testing.assert_allclose(res.tau_cmd[:steps], tau_ref, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        dict(robot="puma560", friction=True),
+        dict(robot="puma560", friction=True, control=200.0),
+        dict(robot="panda", k2=3000.0),  # saturates
+        dict(robot="planar_rr", control=200.0, q_noise=1e-3),
+        dict(robot="puma560", control=500.0, q_noise=5e-4, velocity="filtered", velocity_cutoff=30.0, friction=True),
+        dict(robot="planar_rr", control=1000.0, velocity="filtered"),
+    ],
+)
+def test_generated_loop_with_actuators_and_measurement_equals_a_plain_rk4(change):
+    robot = change.pop("robot")
+    sc = dataclasses.replace(paper_scenario(robot), duration=0.3, **change)
+    steps = 300
+    q_ref, tau_ref = reference_run(sc, steps)
+    res = simulate(sc)
+    assert res.status == "ok"
+    np.testing.assert_allclose(res.q[:steps], q_ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(res.tau_cmd[:steps], tau_ref, rtol=1e-9, atol=1e-9)
+    if sc.saturate and robot == "panda":
+        limit = load_arm(robot).nominal.model.effortLimit
+        assert np.all(np.abs(res.tau_cmd) <= limit + 1e-12)
+        assert max(m["at_limit"] for m in res.metrics) > 0.0
 
 
 def test_sampling_at_the_step_rate_is_not_continuous_control():

@@ -24,6 +24,7 @@ def scenarios(draw):
     dt = draw(st.sampled_from([1e-4, 5e-4, 1e-3, 2e-3, 1e-2, 5e-2]))
     rates = [r for r in (1000.0, 200.0, 50.0, 10.0) if abs(1 / (r * dt) - round(1 / (r * dt))) < 1e-9 and 1 / (r * dt) >= 1]
     control = draw(st.sampled_from(["continuous", *rates]))
+    sampled = control != "continuous"
     eps = 1e-6
     return Scenario(
         robot=robot,
@@ -41,7 +42,12 @@ def scenarios(draw):
         kd=vec(-1, 3),
         uncertainty=draw(st.floats(0.0, 2.0)),
         noise_power=draw(st.sampled_from([0.0, 0.1, 10.0, 1e3])),
-        noise_sample_time=draw(st.sampled_from([0.001, 0.01, 0.1, 1.0])),
+        noise_sample_time=dt * draw(st.sampled_from([1, 10, 100])),  # a whole multiple of dt (validated)
+        friction=robot == "puma560" and draw(st.booleans()),
+        saturate=draw(st.booleans()),
+        q_noise=draw(st.sampled_from([0.0, 1e-4, 1e-2])) if sampled else 0.0,
+        velocity=draw(st.sampled_from(["exact", "filtered"])) if sampled else "exact",
+        velocity_cutoff=draw(st.sampled_from([5.0, 50.0, 500.0])),
         seed=draw(st.integers(0, 2**31 - 1)),
         duration=draw(st.sampled_from([0.2, 0.5, 1.0])),
         dt=dt,
@@ -67,7 +73,7 @@ def test_any_scenario_finishes_or_stops_cleanly(sc):
         for m in res.metrics:
             for key, value in m.items():
                 assert not math.isnan(value), key
-                if key in ("iae", "tv", "l2", "max_tau"):
+                if key in ("iae", "tv", "l2", "max_tau", "at_limit", "v_ratio"):
                     assert math.isfinite(value), key
         idx = thin(len(res.t))
         assert np.all(np.isfinite(res.q[idx]))

@@ -22,18 +22,21 @@ def reaching_rhs(res, j, law):
     s, ed = res.sigma[:, j], res.ed[:, j]
     if law == "tsm":
         w = sc.k1[j] * s + sc.k2[j] * np.sign(s) * np.abs(s) ** sc.rho
-    else:  # discontinuous TSM with sat(σ/Δ)
+    elif sc.switching == "sat":  # discontinuous TSM with the boundary layer sat(σ/Δ)
         w = sc.k1[j] * s + sc.k2[j] * np.clip(s / sc.boundary, -1, 1)
+    else:  # eq. (10): sign
+        w = sc.k1[j] * s + sc.k2[j] * np.sign(s)
     return -b * g * np.abs(ed) ** (g - 1) * w
 
 
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
-@pytest.mark.parametrize("controller", ["tsm", "tsm_discontinuous"])
+@pytest.mark.parametrize("controller, switching", [("tsm", None), ("tsm_discontinuous", "sat"), ("tsm_discontinuous", "sign")])
 @pytest.mark.parametrize("surface", ["printed", "inverse"])
-def test_sigma_follows_the_reaching_law(robot, controller, surface):
+def test_sigma_follows_the_reaching_law(robot, controller, switching, surface):
     """Along the run, σ̇ = ė + bγ|ė|^(γ−1)·ë (eq. 6, ë from the plant's forward dynamics under the
-    recorded torque) equals −bγ|ė|^(γ−1)(k1σ + k2·sig(σ)^ρ) (eq. 14; sat(σ/Δ) for eq. 10)."""
-    res = simulate(exact(robot, controller=controller, surface=surface, duration=1.0))
+    recorded torque) equals −bγ|ė|^(γ−1)(k1σ + k2·sig(σ)^ρ) (eq. 14; sign(σ) for eq. 10, or its
+    boundary layer sat(σ/Δ))."""
+    res = simulate(exact(robot, controller=controller, switching=switching, surface=surface, duration=1.0))
     assert res.status == "ok"
     sc, arm = res.scenario, load_arm(robot)
     _, _, add = ExpTrajectory.from_spec(arm.spec)(res.t)
@@ -49,7 +52,7 @@ def test_sigma_follows_the_reaching_law(robot, controller, surface):
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
 def test_recorded_sigma_derivative_follows_the_reaching_law(robot):
     """σ̇ of the record itself (central differences), inverse convention, where |σ| > 0.01:
-    closer to σ = 0 the fixed-step loop is stiff and sits near σ ≈ 0 (NOTES.md, Numerics)."""
+    closer to σ = 0 the fixed-step loop is stiff and sits near σ ≈ 0 (docs/paper-notes.md, Numerics)."""
     res = simulate(exact(robot, duration=1.0))
     ds = np.gradient(res.sigma, res.scenario.dt, axis=0)
     rhs = np.stack([reaching_rhs(res, j, "tsm") for j in range(res.scenario.dof)], axis=1)

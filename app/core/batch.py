@@ -4,8 +4,10 @@ State arrays have shape (runs, dof); the controller laws of :mod:`app.core.contr
 evaluated on whole arrays, Pinocchio's ``rneaInParallel`` / ``abaInParallel`` on a
 ``ModelPool`` evaluate the nominal inverse dynamics and the plant for every run in one call
 (the planar arm's state-dependent load of eq. 17 needs its parameters per run, so its plant is
-called run by run). Integration, noise and reference are those of :func:`app.core.simulate`:
-RK4, the controller inside every stage (``continuous`` only), noise held over each step.
+called run by run). Integration, noise, actuators and reference are those of :func:`app.core.simulate`:
+RK4, the controller inside every stage (``continuous`` only), noise held over each step. The
+metrics are accumulated step by step (:class:`~app.core.metrics.Accumulator`), so a batch keeps
+no time series: its memory is O(runs × joints) whatever the horizon.
 
 Every run must share robot, plant, uncertainty, noise, seed, horizon, dt, q0 and v0 (the
 "situation", :data:`app.core.compare.CONDITIONS`) and the controller type; gains may differ.
@@ -21,13 +23,10 @@ import numpy as np
 import pinocchio as pin
 
 from .compare import CONDITIONS
-from .controllers import ctc_accel, smc_accel, tsm_accel, tsm_switching_accel
-from .dynamics import ArmDynamics, load_arm
-from .metrics import joint_metrics
-from .noise import band_limited_noise
+from .controllers import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
+from .metrics import Accumulator
 from .scenario import Scenario
-from .simulate import CHUNK, Q_LIMIT, V_LIMIT
-from .trajectory import ExpTrajectory
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT, prepare
 
 
 @dataclasses.dataclass
@@ -51,9 +50,9 @@ def _law(scenarios: list[Scenario]) -> Callable:
         k1, k2 = col("k1"), col("k2")
         if kind == "tsm":
             rho = col("rho")[:, None]
-            return lambda E, ED, AD: tsm_accel(E, ED, AD, b, c, k1, k2, gamma, rho, np.copysign)
+            return lambda E, ED, AD: tsm_accel(E, ED, AD, b, c, k1, k2, gamma, rho, sig_array)
         w = _switch(scenarios)
-        return lambda E, ED, AD: tsm_switching_accel(E, ED, AD, b, c, k1, k2, gamma, w, np.copysign)
+        return lambda E, ED, AD: tsm_switching_accel(E, ED, AD, b, c, k1, k2, gamma, w, sig_array)
     if kind == "smc":
         lam, k1, k2, w = col("lam"), col("k1"), col("k2"), _switch(scenarios)
         return lambda E, ED, AD: smc_accel(E, ED, AD, lam, k1, k2, w)
@@ -87,33 +86,34 @@ def simulate_batch(
     cancel: Callable[[], bool] | None = None,
     threads: int = 1,
 ) -> BatchResult:
-    """Run all ``scenarios`` together; metrics per run as :func:`app.core.simulate` gives them."""
+    """Run all ``scenarios`` together; metrics per run as :func:`app.core.simulate` gives them
+    (accumulated step by step: no time series is kept, memory is O(runs × dof))."""
     start = time.perf_counter()
     check_batch(scenarios)
     sc0 = scenarios[0]
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
-    arm = load_arm(sc0.robot)
-    plant = arm.plant(sc0.uncertainty, sc0.uncertainty_mix) if sc0.plant == "true" else ArmDynamics(arm.nominal.model.copy())
-    nom_pool = pin.ModelPool(arm.nominal.model, threads)
+    setup = prepare(sc0)
+    nominal, plant, traj = setup.nominal, setup.plant, setup.traj
+    nom_pool = pin.ModelPool(nominal.model, threads)
     plant_pool = pin.ModelPool(plant.model, threads) if plant.state_hook is None else None
     law = _law(scenarios)
-    traj = ExpTrajectory.from_spec(arm.spec)
-    steps = int(round(sc0.duration / h))
-    noise = band_limited_noise(sc0.noise_power, sc0.noise_sample_time, sc0.duration, n, sc0.seed)
+    steps = setup.steps
+    noise = setup.noise
     per_noise = sc0.noise_sample_time / h
+    act = setup.actuation
 
     def accel(Q, V, A_cmd, w):
-        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy())  # (dof, runs)
-        tau_app = tau + w[:, None]
+        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T  # (runs, dof)
+        tau, net = act.applied_arrays(tau, w[None, :], V)
         if plant_pool is not None:
-            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), tau_app).T, tau.T
-        tau_rows = np.ascontiguousarray(tau_app.T)
+            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T, tau
         hook, model, data, aba = plant.state_hook, plant.model, plant.data, pin.aba
         out = np.empty((runs, n))
+        net = np.ascontiguousarray(net)
         for r in range(runs):  # state-dependent plant (eq. 17): its parameters per run
             hook(Q[r])
-            out[r] = aba(model, data, Q[r], V[r], tau_rows[r])
-        return out, tau.T
+            out[r] = aba(model, data, Q[r], V[r], net[r])
+        return out, tau
 
     def stage(Q, V, qd, vd, ad, w):
         A_cmd, S = law(Q - qd, V - vd, ad)
@@ -122,9 +122,7 @@ def simulate_batch(
 
     Q = np.tile(np.array(sc0.q0), (runs, 1))
     V = np.tile(np.array(sc0.v0), (runs, 1))
-    E = np.zeros((steps + 1, runs, n))
-    SIG = np.zeros_like(E)
-    TAU = np.zeros_like(E)
+    acc = Accumulator(runs, n, h, sc0.band, setup.limits)
     alive = np.ones(runs, dtype=bool)
     ended = np.full(runs, steps)  # last good sample per run
     status = ["ok"] * runs
@@ -139,7 +137,7 @@ def simulate_batch(
             for i in range(stop - k):
                 w = noise[int((k + i) / per_noise + 1e-9)]
                 a1, S, tau = stage(Q, V, qd0[i], vd0[i], ad0[i], w)
-                E[k + i], SIG[k + i], TAU[k + i] = Q - qd0[i], S, tau
+                acc.add(k + i, Q - qd0[i], S, tau, V, alive)
                 Q2, V2 = Q + h2 * V, V + h2 * a1
                 a2 = stage(Q2, V2, qdm[i], vdm[i], adm[i], w)[0]
                 Q3, V3 = Q + h2 * V2, V + h2 * a2
@@ -165,12 +163,7 @@ def simulate_batch(
         qd, vd, ad = (x[0] for x in traj(np.array([steps * h])))
         A_cmd, S = law(Q - qd, V - vd, ad)
         tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
-        E[steps], SIG[steps], TAU[steps] = Q - qd, S, tau
-    t = np.arange(steps + 1) * h
-    metrics = []
-    for r in range(runs):
-        last = int(ended[r]) + (1 if status[r] == "ok" else 0)
-        last = max(last, 1)
-        metrics.append(joint_metrics(t[:last], E[:last, r], SIG[:last, r], TAU[:last, r], scenarios[r].band))
-    return BatchResult(list(scenarios), status, t[np.minimum(ended, steps)], metrics, time.perf_counter() - start)
-
+        tau = act.applied_arrays(tau, np.zeros(n)[None, :], V)[0]
+        acc.add(steps, Q - qd, S, tau, V, alive)
+    metrics = [acc.metrics(r, status[r]) for r in range(runs)]
+    return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start)

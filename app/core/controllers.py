@@ -29,7 +29,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from math import copysign
-from typing import Any, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
 
 Vec = Sequence[float]
 
@@ -37,6 +39,27 @@ Vec = Sequence[float]
 def sig(x: float, p: float) -> float:
     """sig(x)^p = |x|^p·sign(x), the sign-preserving power of the paper's notation."""
     return copysign(abs(x) ** p, x)
+
+
+def sig_array(x, p):
+    """:func:`sig` on NumPy arrays (the batch engine)."""
+    return np.copysign(np.abs(x) ** p, x)
+
+
+def soft_sig(eps: float) -> Callable[[float, float], float]:
+    """The regularised power sig_ε(x)^p = x·(x² + ε²)^((p−1)/2), ε > 0 (units of x).
+
+    It is smooth (Lipschitz with constant ~ε^(p−1) at 0) and tends to sig(x)^p as ε → 0 for every
+    p ≥ 0; p = 0 gives a smooth sign, x/sqrt(x² + ε²). The accurate integrator
+    (:mod:`app.core.accurate`) evaluates the laws with it, because the exact powers with p < 1
+    (sig(σ)^ρ, sig(ė)^(2−γ), sign) have an infinite slope at 0, where implicit solvers stall;
+    its tests show the metrics converge as ε shrinks."""
+    e2 = eps * eps
+
+    def f(x: float, p: float) -> float:
+        return x * (x * x + e2) ** ((p - 1.0) * 0.5)
+
+    return f
 
 
 def sign(x: float) -> float:
@@ -80,23 +103,22 @@ class Controller(Protocol):
 
 # ---- the laws, written once -----------------------------------------------------------------
 # Each ``*_accel`` works on Python floats (one joint, the single-run hot loop) and on NumPy arrays
-# (many runs at once, app.core.batch): pass math.copysign / sign / sat or their NumPy versions.
+# (many runs at once, app.core.batch): pass sig / sign / sat or their NumPy versions, or the
+# regularised soft_sig of the accurate integrator.
 
 
-def tsm_accel(e, ed, add, b, c, k1, k2, gamma, rho, copysign=copysign):
+def tsm_accel(e, ed, add, b, c, k1, k2, gamma, rho, sig=sig):
     """Continuous TSM: σ = e + b·sig(ė)^γ (8); a = q̈d − k1σ − k2·sig(σ)^ρ − c·sig(ė)^(2−γ),
     c = 1/(bγ) ((12)-(13) corrected). Returns (a, σ)."""
-    m = abs(ed)
-    s = e + b * copysign(m**gamma, ed)
-    return add - k1 * s - k2 * copysign(abs(s) ** rho, s) - c * copysign(m ** (2.0 - gamma), ed), s
+    s = e + b * sig(ed, gamma)
+    return add - k1 * s - k2 * sig(s, rho) - c * sig(ed, 2.0 - gamma), s
 
 
-def tsm_switching_accel(e, ed, add, b, c, k1, k2, gamma, w, copysign=copysign):
+def tsm_switching_accel(e, ed, add, b, c, k1, k2, gamma, w, sig=sig):
     """Discontinuous TSM: same σ (8); a = q̈d − k1σ − k2·w(σ) − c·sig(ė)^(2−γ) ((10)-(11) corrected),
     w = sign or sat(σ/Δ) (a function of σ). Returns (a, σ)."""
-    m = abs(ed)
-    s = e + b * copysign(m**gamma, ed)
-    return add - k1 * s - k2 * w(s) - c * copysign(m ** (2.0 - gamma), ed), s
+    s = e + b * sig(ed, gamma)
+    return add - k1 * s - k2 * w(s) - c * sig(ed, 2.0 - gamma), s
 
 
 def smc_accel(e, ed, add, lam, k1, k2, w):
@@ -120,18 +142,35 @@ def _per_joint(accel, q, v, qd, vd, ad, *gains):
     return acc, sigma
 
 
-class ContinuousTSM:
-    """Continuous terminal sliding mode control, eqs. (8), (12), (13) (corrected)."""
+def switch(switching: str, boundary: float, power: Callable[[float, float], float] = sig) -> Callable[[float], float]:
+    """The switching function w(σ) of eq. (10)/(11) and of SMC: ``sign`` (the exact sign, or
+    power(σ, 0) of a regularised ``power``) or the boundary layer ``sat`` (sat(σ/Δ), Δ = ``boundary``)."""
+    if switching == "sign":
+        return sign if power is sig else (lambda s: power(s, 0.0))
+    inv = 1.0 / boundary
+    return lambda s: sat(s * inv)
 
-    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, rho: float):
+
+class ContinuousTSM:
+    """Continuous terminal sliding mode control, eqs. (8), (12), (13) (corrected).
+
+    ``power`` is the sig(x)^p the law uses: exact by default, :func:`soft_sig` in the
+    accurate integrator."""
+
+    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, rho: float, power: Callable[[float, float], float] = sig):
         self.b, self.gamma, self.k1, self.k2, self.rho = tuple(b), gamma, tuple(k1), tuple(k2), rho
         self.c = tuple(1.0 / (bi * gamma) for bi in b)  # β⁻¹γ⁻¹ of (13) for the printed convention
+        self.power = power
 
     def law(self, q, v, qd, vd, ad):
         n = len(self.b)
-        return _per_joint(tsm_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.rho,) * n)
+        return _per_joint(tsm_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.rho,) * n,
+                          (self.power,) * n)
 
     def inline(self) -> Inline:
+        if self.power is not sig:
+            return _calls(tsm_accel, self.b, self.c, self.k1, self.k2, (self.gamma,) * len(self.b), (self.rho,) * len(self.b),
+                          (self.power,) * len(self.b))
         # tsm_accel spelled out (same expressions, same order: bit-identical results)
         code = (
             "m_{j} = abs(d_{j})\n"
@@ -145,28 +184,30 @@ class ContinuousTSM:
 class DiscontinuousTSM:
     """Discontinuous TSM, eqs. (8), (10), (11) (corrected), switching by sign or sat(σ/Δ)."""
 
-    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, switching: str, boundary: float):
+    def __init__(self, b: Vec, gamma: float, k1: Vec, k2: Vec, switching: str, boundary: float,
+                 power: Callable[[float, float], float] = sig):
         self.b, self.gamma, self.k1, self.k2 = tuple(b), gamma, tuple(k1), tuple(k2)
         self.c = tuple(1.0 / (bi * gamma) for bi in b)
-        inv = 1.0 / boundary
-        self.w = sign if switching == "sign" else (lambda s: sat(s * inv))
+        self.w = switch(switching, boundary, power)
+        self.power = power
 
     def law(self, q, v, qd, vd, ad):
         n = len(self.b)
-        return _per_joint(tsm_switching_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n)
+        return _per_joint(tsm_switching_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n,
+                          (self.power,) * n)
 
     def inline(self) -> Inline:
         n = len(self.b)
-        return _calls(tsm_switching_accel, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n)
+        return _calls(tsm_switching_accel, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n, (self.power,) * n)
 
 
 class ConventionalSMC:
     """Conventional SMC: s = ė + λe, ṡ = −k1·s − k2·sw(s) (sw = sat(s/Δ) or sign)."""
 
-    def __init__(self, lam: Vec, k1: Vec, k2: Vec, switching: str, boundary: float):
+    def __init__(self, lam: Vec, k1: Vec, k2: Vec, switching: str, boundary: float,
+                 power: Callable[[float, float], float] = sig):
         self.lam, self.k1, self.k2 = tuple(lam), tuple(k1), tuple(k2)
-        inv = 1.0 / boundary
-        self.w = sign if switching == "sign" else (lambda s: sat(s * inv))
+        self.w = switch(switching, boundary, power)
 
     def law(self, q, v, qd, vd, ad):
         return _per_joint(smc_accel, q, v, qd, vd, ad, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))

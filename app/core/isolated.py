@@ -10,12 +10,14 @@ C++) costs one run, not the server.
 Protocol on a duplex pipe (pickled tuples):
 parent → child: ``("run", fn, args, report)``, ``("cancel",)``, ``("stop",)`` (``report``: whether
 the parent wants progress; if not, ``fn`` gets ``progress=None`` and builds no partial results);
-child → parent: ``("progress", fraction, partial result or None)``, ``("done", value)``,
+child → parent: ``("progress", fraction, delta or None)``, ``("done", value)``,
 ``("error", traceback text)``.
 When ``fn`` reports progress with a snapshot function (as :func:`~app.core.simulate` does), the
-child sends a partial result with the first report and then at most every
-:data:`SNAPSHOT_PERIOD` seconds; ``progress``'s ``snapshot()`` in the parent returns the latest
-one (``progress(fraction, None)`` for functions that report a fraction only).
+child sends, with the first report and then at most every :data:`SNAPSHOT_PERIOD` seconds, a
+*delta*: the samples recorded since its last one (:class:`Delta`), so streaming a run costs
+O(new samples) on both sides, not O(run so far). The parent joins the deltas
+(:class:`Stream`); ``progress``'s ``snapshot()`` there returns the partial :class:`Result` so far
+(``progress(fraction, None)`` for functions that report a fraction only).
 The child polls for ``cancel`` between chunks of steps (every ``CHUNK`` steps, a few ms).
 """
 from __future__ import annotations
@@ -26,8 +28,10 @@ import time
 import traceback
 from typing import Any, Callable
 
+import numpy as np
+
 from .scenario import Scenario
-from .simulate import Result, simulate
+from .simulate import STREAMED, Result, result_from, simulate
 
 SNAPSHOT_PERIOD = 0.1  # s between partial results sent by the child
 POLL = 0.05  # s between the parent's checks of cancel() and of the child's health
@@ -40,6 +44,50 @@ class ChildStartError(RuntimeError):
 
 class SimulationProcessDied(RuntimeError):
     """The child process ended in the middle of a run (killed, out of memory, crashed)."""
+
+
+class Delta:
+    """The rows ``start`` … of a partial result's :data:`~app.core.simulate.STREAMED` arrays."""
+
+    def __init__(self, scenario: Scenario, start: int, rows: dict[str, np.ndarray], elapsed: float):
+        self.scenario, self.start, self.rows, self.elapsed = scenario, start, rows, elapsed
+
+    @classmethod
+    def since(cls, res: Result, start: int) -> "Delta":
+        return cls(res.scenario, start, {name: np.array(getattr(res, name)[start:]) for name in STREAMED}, res.elapsed)
+
+
+class Stream:
+    """The parent's copy of a streamed run: deltas joined in order (a gap or a repeat raises)."""
+
+    def __init__(self) -> None:
+        self.blocks: dict[str, list[np.ndarray]] = {name: [] for name in STREAMED}
+        self.count = 0
+        self.scenario: Scenario | None = None
+        self.elapsed = 0.0
+        self._cached: Result | None = None
+
+    def add(self, delta: Delta) -> None:
+        if delta.start != self.count:
+            raise RuntimeError(f"stream: expected rows from {self.count}, got {delta.start}")
+        for name in STREAMED:
+            self.blocks[name].append(delta.rows[name])
+        self.count += len(delta.rows["q"])
+        self.scenario, self.elapsed, self._cached = delta.scenario, delta.elapsed, None
+
+    def result(self) -> Result | None:
+        """The partial result so far (joined once per new delta)."""
+        if self.scenario is None:
+            return None
+        if self._cached is None:
+            arrays = {}
+            for name in STREAMED:
+                blocks = self.blocks[name]
+                if len(blocks) > 1:
+                    blocks[:] = [np.concatenate(blocks)]
+                arrays[name] = blocks[0]
+            self._cached = result_from(self.scenario, arrays, "running", "", self.elapsed)
+        return self._cached
 
 
 def _child(conn: Any) -> None:
@@ -63,6 +111,7 @@ def _serve(conn: Any, fn: Callable, args: tuple, report: bool) -> bool:
     """Run ``fn(*args)``, reporting to the parent; True if the parent asked the child to stop."""
     flags = {"cancel": False, "stop": False}
     last = [0.0]
+    sent = [0]  # rows of the partial result already sent
 
     def cancel() -> bool:
         while conn.poll():
@@ -76,7 +125,9 @@ def _serve(conn: Any, fn: Callable, args: tuple, report: bool) -> bool:
         part = None
         if snapshot is not None and now - last[0] >= SNAPSHOT_PERIOD:
             last[0] = now
-            part = snapshot()
+            res = snapshot()
+            part = Delta.since(res, sent[0])
+            sent[0] = len(res.t)
         conn.send(("progress", fraction, part))
 
     try:
@@ -165,7 +216,7 @@ class IsolatedSimulator:
 
     def _follow(self, progress: Callable | None, cancel: Callable[[], bool] | None) -> Any:
         conn, proc = self._conn, self._proc
-        latest: list[Any] = [None]
+        stream = Stream()
         told = False
         while True:
             if not told and cancel is not None and cancel():
@@ -184,9 +235,9 @@ class IsolatedSimulator:
                 raise SimulationProcessDied(f"the simulation process ended mid-run (exit code {code}); it is restarted for the next run")
             if msg[0] == "progress":
                 if msg[2] is not None:
-                    latest[0] = msg[2]
+                    stream.add(msg[2])
                 if progress is not None:
-                    progress(msg[1], None if latest[0] is None else (lambda: latest[0]))
+                    progress(msg[1], None if stream.scenario is None else stream.result)
             elif msg[0] == "done":
                 return msg[1]
             else:

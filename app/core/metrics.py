@@ -1,95 +1,184 @@
-"""Performance metrics of a run, per joint (the columns of the paper's Tables I and II).
+"""Performance metrics of a run, per joint (the columns of the paper's Tables I and II, and more).
 
-The paper does not define its metrics (NOTES.md, print error 4); ours are, on the recorded
-samples t_0 = 0 … t_K = T (step dt):
+The paper does not define its metrics (docs/paper-notes.md, print error 4); ours are, on the
+recorded samples t_0 = 0 … t_K = T (step dt):
 
 * ``iae``   = ∫₀ᵀ |e| dt (trapezoid), rad·s — integrated absolute tracking error;
-* ``tv``    = Σ_k |τ_{k+1} − τ_k| of the *commanded* torque, N·m — total variation;
-* ``l2``    = sqrt(∫₀ᵀ τ² dt) of the commanded torque, N·m·s^½ — the "2-norm" (control energy);
+* ``tv``    = Σ_k |τ_{k+1} − τ_k| of the actuators' torque τ_cmd, N·m — total variation (the
+  paper's measure of chattering);
+* ``l2``    = sqrt(∫₀ᵀ τ² dt) of τ_cmd, N·m·s^½ — the "2-norm" (control energy);
 * ``t_sigma``, ``t_e`` = the first time after which |σ|, |e| stay ≤ ``band`` (default 0.01)
-  until T, s; ``inf`` if the last sample is outside the band;
-* ``max_tau`` = max |τ| of the commanded torque, N·m.
+  until T, s — and only if they then stay inside for at least the *dwell* :func:`dwell`
+  (0.5 s, or a tenth of a shorter run) before T; else ``inf`` (never settled within the run);
+* ``max_tau`` = max |τ_cmd|, N·m;
+* ``at_limit`` = the share of samples (0 … 1) at which |τ_cmd| reaches the joint's effort limit
+  (the URDF's; with saturation on, the time spent saturated);
+* ``v_ratio`` = max |q̇| / the joint's velocity limit (> 1: the URDF limit was exceeded).
 
-:func:`theory` gives the finite times that formulas predict (NOTES.md, "Numerics"):
-
-* ``t_reach_law`` — time for σ̇ = −k1σ − k2·sig(σ)^ρ alone to bring σ(0) to 0,
-  ln((k1|σ0|^(1−ρ) + k2)/k2) / (k1(1−ρ)). The paper's closed loop multiplies σ̇ by
-  βγ|ė|^(γ−1), which vanishes at ė = 0, so the measured reaching time differs; shown for scale.
-* ``t_slide`` — on σ = 0, ė = −sig(e/b)^(1/γ) brings e from e(t_σ) to 0 in
-  γ/(γ−1)·b^(1/γ)·|e(t_σ)|^((γ−1)/γ); ``t_e_pred`` = t_σ + the time to get from |e(t_σ)| into the
-  band. Applies to both TSM controllers.
+A diverged run's metrics describe its records up to the divergence; the status says so, and
+displays must not compare them with a finished run's (:func:`comparable`).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-METRIC_KEYS = ("iae", "tv", "l2", "t_sigma", "t_e", "max_tau")
+METRIC_KEYS = ("iae", "tv", "l2", "t_sigma", "t_e", "max_tau", "at_limit", "v_ratio")
+DWELL = 0.5  # s a signal must stay inside the band before the end of the run to count as settled
 
 
-def settle_time(t: np.ndarray, x: np.ndarray, band: float) -> float:
-    """First time after which |x| ≤ band for the rest of the record (inf if never)."""
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint effort (N·m) and velocity (rad/s) limits of the arm's URDF."""
+
+    effort: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+def dwell(duration: float) -> float:
+    """The minimum time in the band that a settling time needs: 0.5 s, or 10 % of runs < 5 s."""
+    return min(DWELL, 0.1 * duration)
+
+
+def settle_time(t: np.ndarray, x: np.ndarray, band: float, min_dwell: float | None = None) -> float:
+    """First time after which |x| ≤ band for the rest of the record, s; ``inf`` if the record
+    ends outside the band or stays inside for less than ``min_dwell`` (default
+    :func:`dwell` of the record's length) before its end."""
+    if len(t) == 0:
+        return math.inf
     outside = np.flatnonzero(np.abs(x) > band)
     if outside.size == 0:
         return float(t[0])
     last = outside[-1]
-    return float(t[last + 1]) if last + 1 < len(t) else math.inf
+    if last + 1 >= len(t):
+        return math.inf
+    start = float(t[last + 1])
+    need = dwell(float(t[-1] - t[0])) if min_dwell is None else min_dwell
+    return start if float(t[-1]) - start >= need - 1e-12 else math.inf
 
 
-def joint_metrics(t: np.ndarray, e: np.ndarray, sigma: np.ndarray, tau: np.ndarray, band: float) -> list[dict]:
-    """One dict per joint with :data:`METRIC_KEYS`; arrays are (K, dof), ``t`` is (K,)."""
+def joint_metrics(
+    t: np.ndarray,
+    e: np.ndarray,
+    sigma: np.ndarray,
+    tau: np.ndarray,
+    band: float,
+    v: np.ndarray | None = None,
+    limits: Limits | None = None,
+    status: str = "ok",
+) -> list[dict]:
+    """One dict per joint with :data:`METRIC_KEYS`; arrays are (K, dof), ``t`` is (K,).
+    Without ``limits`` (or ``v``) the limit metrics are 0."""
     out = []
     for j in range(e.shape[1]):
         tj = tau[:, j]
-        out.append(
-            {
-                "iae": float(np.trapezoid(np.abs(e[:, j]), t)) if len(t) > 1 else 0.0,
-                "tv": float(np.sum(np.abs(np.diff(tj)))),
-                "l2": float(math.sqrt(np.trapezoid(tj * tj, t))) if len(t) > 1 else 0.0,
-                "t_sigma": settle_time(t, sigma[:, j], band),
-                "t_e": settle_time(t, e[:, j], band),
-                "max_tau": float(np.max(np.abs(tj))) if len(tj) else 0.0,
-            }
-        )
+        row = {
+            "iae": float(np.trapezoid(np.abs(e[:, j]), t)) if len(t) > 1 else 0.0,
+            "tv": float(np.sum(np.abs(np.diff(tj)))),
+            "l2": float(math.sqrt(np.trapezoid(tj * tj, t))) if len(t) > 1 else 0.0,
+            "t_sigma": settle_time(t, sigma[:, j], band),
+            "t_e": settle_time(t, e[:, j], band),
+            "max_tau": float(np.max(np.abs(tj))) if len(tj) else 0.0,
+            "at_limit": 0.0,
+            "v_ratio": 0.0,
+        }
+        if limits is not None and len(tj):
+            row["at_limit"] = float(np.mean(np.abs(tj) >= limits.effort[j] * (1.0 - 1e-12)))
+            if v is not None:
+                row["v_ratio"] = float(np.max(np.abs(v[:, j])) / limits.velocity[j])
+        if status == "diverged":  # a diverged run never settled
+            row["t_sigma"] = row["t_e"] = math.inf
+        out.append(row)
     return out
 
 
-def reaching_time(sigma0: float, k1: float, k2: float, rho: float) -> float:
-    """Time for σ̇ = −k1σ − k2·sig(σ)^ρ to reach 0 from σ0 (eq. 12 alone), s."""
-    s = abs(sigma0) ** (1.0 - rho)
-    if k2 == 0.0:
-        return math.inf if sigma0 != 0.0 else 0.0
-    if k1 == 0.0:
-        return s / (k2 * (1.0 - rho))
-    return math.log((k1 * s + k2) / k2) / (k1 * (1.0 - rho))
+class Accumulator:
+    """The metrics of many runs at once, accumulated sample by sample (the batch engine keeps no
+    time series: memory O(runs × dof)). Same definitions as :func:`joint_metrics`, which a test
+    checks: feed :meth:`add` the samples k = 0, 1, … (arrays (runs, dof)) and ``alive`` (runs,),
+    the runs whose sample k exists."""
+
+    def __init__(self, runs: int, dof: int, dt: float, band: float, limits: Limits | None = None):
+        shape = (runs, dof)
+        self.dt, self.band, self.limits = dt, band, limits
+        self.count = np.zeros(runs, dtype=int)
+        self.abs_e = np.zeros(shape)  # Σ|e| (trapezoid: first and last halved at the end)
+        self.first_e = np.zeros(shape)
+        self.last_e = np.zeros(shape)
+        self.tau2 = np.zeros(shape)
+        self.first_t2 = np.zeros(shape)
+        self.last_t2 = np.zeros(shape)
+        self.tv = np.zeros(shape)
+        self.prev = np.zeros(shape)
+        self.peak = np.zeros(shape)
+        self.vpeak = np.zeros(shape)
+        self.at = np.zeros(shape)
+        self.out_s = np.full(shape, -1)  # last sample index outside the band
+        self.out_e = np.full(shape, -1)
+
+    def add(self, k: int, e: np.ndarray, sigma: np.ndarray, tau: np.ndarray, v: np.ndarray, alive: np.ndarray) -> None:
+        a = alive[:, None]
+        ae, t2 = np.abs(e), tau * tau
+        first = (self.count == 0)[:, None] & a
+        self.first_e = np.where(first, ae, self.first_e)
+        self.first_t2 = np.where(first, t2, self.first_t2)
+        self.abs_e += np.where(a, ae, 0.0)
+        self.tau2 += np.where(a, t2, 0.0)
+        self.last_e = np.where(a, ae, self.last_e)
+        self.last_t2 = np.where(a, t2, self.last_t2)
+        self.tv += np.where(a & ~first, np.abs(tau - self.prev), 0.0)
+        self.prev = np.where(a, tau, self.prev)
+        self.peak = np.where(a, np.maximum(self.peak, np.abs(tau)), self.peak)
+        self.vpeak = np.where(a, np.maximum(self.vpeak, np.abs(v)), self.vpeak)
+        if self.limits is not None:
+            self.at += a & (np.abs(tau) >= np.array(self.limits.effort) * (1.0 - 1e-12))
+        self.out_s = np.where(a & (np.abs(sigma) > self.band), k, self.out_s)
+        self.out_e = np.where(a & (np.abs(e) > self.band), k, self.out_e)
+        self.count += alive
+
+    def metrics(self, r: int, status: str = "ok") -> list[dict]:
+        """The metrics of run ``r`` (one dict per joint, as :func:`joint_metrics`)."""
+        k, dt = int(self.count[r]), self.dt
+        out = []
+        for j in range(self.abs_e.shape[1]):
+            trap = lambda total, a, b: dt * (total - 0.5 * (a + b)) if k > 1 else 0.0  # noqa: E731
+            row = {
+                "iae": float(trap(self.abs_e[r, j], self.first_e[r, j], self.last_e[r, j])),
+                "tv": float(self.tv[r, j]),
+                "l2": float(math.sqrt(max(trap(self.tau2[r, j], self.first_t2[r, j], self.last_t2[r, j]), 0.0))),
+                "t_sigma": self._settle(int(self.out_s[r, j]), k),
+                "t_e": self._settle(int(self.out_e[r, j]), k),
+                "max_tau": float(self.peak[r, j]),
+                "at_limit": float(self.at[r, j] / k) if self.limits is not None and k else 0.0,
+                "v_ratio": float(self.vpeak[r, j] / self.limits.velocity[j]) if self.limits is not None else 0.0,
+            }
+            if status == "diverged":
+                row["t_sigma"] = row["t_e"] = math.inf
+            out.append(row)
+        return out
+
+    def _settle(self, last: int, count: int) -> float:
+        """:func:`settle_time` from the last sample outside the band and the number of samples."""
+        if count == 0 or last + 1 >= count:
+            return math.inf
+        start = (last + 1) * self.dt
+        end = (count - 1) * self.dt
+        return start if end - start >= dwell(end) - 1e-12 else math.inf
+
+
+def comparable(status: str) -> bool:
+    """Whether a run's metrics may be compared with another's (only a finished run's)."""
+    return status == "ok"
 
 
 def sliding_time(e0: float, b: float, gamma: float) -> float:
-    """Time for e to reach 0 on σ = e + b·sig(ė)^γ = 0 from e0, s."""
+    """Time for e to reach 0 on σ = e + b·sig(ė)^γ = 0 from e0, s.
+
+    On σ = 0, ė = −sig(e/b)^(1/γ); separating variables, ∫ |e|^(−1/γ) de = b^(−1/γ) dt gives
+    T = γ/(γ−1)·b^(1/γ)·|e0|^((γ−1)/γ) (finite, since 1/γ < 1)."""
     return gamma / (gamma - 1.0) * b ** (1.0 / gamma) * abs(e0) ** ((gamma - 1.0) / gamma)
-
-
-def theory(scenario, t: np.ndarray, e: np.ndarray, sigma: np.ndarray, metrics: list[dict]) -> list[dict] | None:
-    """Predicted times per joint for the TSM controllers (``None`` where no formula applies)."""
-    if scenario.controller not in ("tsm", "tsm_discontinuous") or len(t) == 0:
-        return None
-    out = []
-    for j, m in enumerate(metrics):
-        b, g = scenario.b[j], scenario.gamma
-        row: dict[str, float] = {"t_reach_law": reaching_time(float(sigma[0, j]), scenario.k1[j], scenario.k2[j], scenario.rho)}
-        if scenario.controller == "tsm_discontinuous":
-            row["t_reach_law"] = reaching_time(float(sigma[0, j]), scenario.k1[j], scenario.k2[j], 0.0)
-        ts = m["t_sigma"]
-        if math.isfinite(ts):
-            e_s = abs(float(np.interp(ts, t, e[:, j])))
-            row["t_slide"] = sliding_time(e_s, b, g)
-            into_band = max(0.0, row["t_slide"] - sliding_time(scenario.band, b, g)) if e_s > scenario.band else 0.0
-            row["t_e_pred"] = ts + into_band
-        else:
-            row["t_slide"] = row["t_e_pred"] = math.inf
-        out.append(row)
-    return out
 
 
 def manifold_velocity(e: np.ndarray, b: float, gamma: float) -> np.ndarray:

@@ -26,7 +26,8 @@ from .scenario import Scenario
 from .simulate import simulate
 
 SUMMARY = ("iae", "t_e")
-MAX_CASES = 20_000
+MAX_CASES = 5_000
+MAX_STUDY_WORK = 200_000_000  # cases × controllers × joint-steps of one study (≈ 15 min on 2 cores for the 2-link arm)
 
 
 def draw_cases(base: Scenario, count: int, seed: int = 0, u_max: float = 2.0) -> list[Scenario]:
@@ -100,6 +101,12 @@ def study(
     cancel: Callable[[], bool] | None = None,
 ) -> Study:
     """Run every controller on the same ``count`` cases (through ``client`` if given)."""
+    work = count * len(controllers) * base.duration / base.dt * base.dof
+    if work > MAX_STUDY_WORK:
+        raise ValueError(f"count: cases × controllers × duration/dt × joints = {work:.3g} exceeds the study budget of "
+                         f"{MAX_STUDY_WORK:.0e}; use fewer cases or a shorter run")
+    if not controllers:
+        raise ValueError("controllers: at least one is needed")
     cases = draw_cases(base, count, seed, u_max)
     jobs = [(label, i, with_controller(case, ctrl)) for label, ctrl in controllers.items() for i, case in enumerate(cases)]
     rows: dict[str, list] = {label: [None] * count for label in controllers}

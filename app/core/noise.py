@@ -7,22 +7,34 @@ One independent sequence per joint, from ``numpy.random.default_rng(seed)``; P =
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
 
-def band_limited_noise(power: float, sample_time: float, duration: float, dof: int, seed: int) -> np.ndarray:
+def band_limited_noise(power: float | Sequence[float], sample_time: float, duration: float, dof: int, seed: int) -> np.ndarray:
     """Samples w[k], shape (K, dof), N·m; the noise on [k·Ts, (k+1)·Ts) is w[k].
 
-    K covers ``duration`` plus one spare sample. Variance P/Ts (P in N²·m²·s).
+    K covers ``duration`` plus one spare sample. Variance P/Ts per joint (P in N²·m²·s, one value
+    for every joint or one per joint).
     """
     count = int(math.floor(duration / sample_time + 1e-9)) + 2
-    if power == 0.0:
+    scale = np.sqrt(np.broadcast_to(np.asarray(power, dtype=float), (dof,)) / sample_time)
+    if not np.any(scale):
         return np.zeros((count, dof))
     rng = np.random.default_rng(seed)
-    return rng.normal(0.0, math.sqrt(power / sample_time), size=(count, dof))
+    return rng.standard_normal(size=(count, dof)) * scale
 
 
 def noise_index(t: float, sample_time: float) -> int:
     """Index k of the noise sample held at time t: floor(t / Ts) (robust to round-off)."""
     return int(math.floor(t / sample_time + 1e-9))
+
+
+def measurement_noise(std: float, samples: int, dof: int, seed: int) -> np.ndarray:
+    """Joint-angle measurement noise, shape (samples, dof), rad: one independent Gaussian row of
+    standard deviation ``std`` per controller sample, from a stream of ``seed`` independent of
+    the torque noise's (``default_rng([seed, 1])``); ``std`` = 0 is off."""
+    if std == 0.0:
+        return np.zeros((samples, dof))
+    return np.random.default_rng([seed, 1]).normal(0.0, std, size=(samples, dof))

@@ -42,11 +42,13 @@ def from_preset_json(text: str | bytes) -> Scenario:
         doc = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"preset: not JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError("preset: nested too deeply to be a tsmc-lab preset") from None
     if not isinstance(doc, dict) or doc.get("tsmc_lab_preset") != VERSION or not isinstance(doc.get("scenario"), dict):
         raise ValueError(f'preset: expected {{"tsmc_lab_preset": {VERSION}, "scenario": {{...}}}}')
     try:
         return Scenario.from_dict(doc["scenario"])
-    except TypeError as exc:  # e.g. a field given a nested object
+    except (TypeError, RecursionError) as exc:  # e.g. a field given a nested object
         raise ValueError(f"preset: {exc}") from None
 
 

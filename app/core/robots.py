@@ -62,6 +62,8 @@ class RobotSpec:
     paper_table: dict[str, Any] | None  # the paper's printed table, where there is one
     camera: dict[str, tuple[float, ...]]
     floor_z: float
+    saturate: bool  # default of Scenario.saturate: clip τ at the URDF effort limits
+    friction: dict[str, Any] | None  # the joint friction model (motor side, see robot.json), or None
     raw: dict[str, Any]
 
     @property
@@ -119,5 +121,7 @@ def robot_spec(name: str) -> RobotSpec:
         paper_table=raw.get("paper_table"),
         camera={k: numbers(v) for k, v in raw["camera"].items()},
         floor_z=float(raw.get("floor_z", 0.0)),
+        saturate=bool(raw.get("saturate", False)),
+        friction=raw.get("friction"),
         raw=raw,
     )

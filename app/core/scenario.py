@@ -1,4 +1,4 @@
-"""A simulation scenario: robot, controller, gains, uncertainty, noise and numerics.
+"""A simulation scenario: robot, controller, gains, uncertainty, noise, actuators and numerics.
 
 :class:`Scenario` is a frozen dataclass; change it with ``dataclasses.replace`` (which
 re-validates). Per-joint fields accept a scalar (used for every joint) or a sequence of
@@ -7,23 +7,36 @@ whose message starts with the field's name and states the allowed range.
 
 Units: β per the surface convention (σ = e + β·sig(ė)^γ for ``printed``, e + β⁻¹·sig(ė)^γ for
 ``inverse``), k1 in 1/s, k2 in rad^(1−ρ)/s, λ in 1/s, kp in 1/s², kd in 1/s, boundary Δ in the
-units of σ, noise power P in N²·m²·s, times in s, ``control`` in Hz.
+units of σ, noise power P in N²·m²·s (per joint: the other arms' presets scale it to each
+joint's torques), ``q_noise`` in rad, times in s, ``control`` and
+``velocity_cutoff`` in Hz.
+
+**Work budget.** A run may take at most :data:`MAX_WORK` joint-steps (duration/dt × joints: 10 s
+at dt = 1 ms is 2·10⁴ on the 2-link arm, 7·10⁴ on the Panda), so that no scenario — from the
+panel, a preset file or a share link — can ask for more memory or time than a classroom server
+has (a run's records take ≈ 100 bytes per joint-step). The noise sample time must be a whole
+multiple of dt (so the noise is at most one sample per step), seeds are in [0, 2⁶³).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from .controllers import CONTROLLERS
 from .dynamics import UNCERTAIN
-from .robots import check_robot_name, robot_spec
+from .robots import ROBOT_NAMES, check_robot_name, robot_spec
 
 SURFACES = ("printed", "inverse")
 SWITCHINGS = ("sat", "sign")
 PLANTS = ("true", "nominal")
-MAX_STEPS = 2_000_000
+VELOCITIES = ("exact", "filtered")
+MAX_WORK = 1_000_000  # joint-steps of one run (duration/dt × dof)
 MAX_DURATION = 600.0
+MAX_SEED = 2**63  # seeds are in [0, MAX_SEED)
+# the switching function each controller uses unless told otherwise (see :func:`switch_controller`)
+DEFAULT_SWITCHING = {"tsm_discontinuous": "sign", "smc": "sat"}
 
 Vector = tuple[float, ...]
 
@@ -38,7 +51,7 @@ class Scenario:
     k2: Vector | float | None = None  # default: the paper's k2
     rho: float | None = None  # default: the paper's 2/5; 0 < ρ < 1
     surface: str = "printed"
-    switching: str = "sat"  # discontinuous TSM and SMC: sat(σ/Δ) or sign(σ)
+    switching: str | None = None  # sign(σ) or sat(σ/Δ); default: DEFAULT_SWITCHING of the controller
     boundary: float = 0.05  # Δ of sat(σ/Δ)
     lam: Vector | float | None = 5.0  # SMC surface slope λ
     kp: Vector | float | None = 100.0  # computed torque
@@ -46,12 +59,17 @@ class Scenario:
     uncertainty: float = 1.0  # u: 0 = true parameters, 1 = the paper's bounds (17)/(19)
     plant: str = "true"  # "true": true parameters + uncertainty; "nominal": no model mismatch
     uncertainty_mix: Vector | None = None  # per uncertain parameter, in [0, 1]: how far to its bound
-    noise_power: float = 0.1  # P; 0 = off
-    noise_sample_time: float = 0.1  # Ts
+    friction: bool = False  # the robot's joint friction in the plant (robots with a friction model)
+    saturate: bool | None = None  # clip τ at the URDF effort limits; default: the robot's "saturate"
+    noise_power: Vector | float | None = None  # P per joint; 0 = off; default: the robot preset's
+    noise_sample_time: float | None = None  # Ts, a whole multiple of dt; default: the preset's
     seed: int = 0
     duration: float = 10.0
     dt: float = 1e-3  # RK4 step
     control: str | float = "continuous"  # or a sample rate in Hz (zero-order hold)
+    q_noise: float = 0.0  # std of the joint-angle measurement noise, rad (sampled control only)
+    velocity: str = "exact"  # the controller's q̇: exact, or "filtered" difference of measured q (sampled)
+    velocity_cutoff: float = 50.0  # cut-off of the filtered derivative, Hz
     q0: Vector | None = None  # default: the paper's initial state
     v0: Vector | None = None
     band: float = 0.01  # convergence band of t_sigma and t_e
@@ -63,8 +81,11 @@ class Scenario:
         n = spec.dof
         _choice("controller", self.controller, tuple(CONTROLLERS))
         _choice("surface", self.surface, SURFACES)
+        if self.switching is None:
+            set_("switching", DEFAULT_SWITCHING.get(self.controller, "sat"))
         _choice("switching", self.switching, SWITCHINGS)
         _choice("plant", self.plant, PLANTS)
+        _choice("velocity", self.velocity, VELOCITIES)
         paper = spec.paper
         set_("beta", _vector("beta", paper["beta"] if self.beta is None else self.beta, n, low=0.0, strict=True))
         set_("k1", _vector("k1", paper["k1"] if self.k1 is None else self.k1, n, low=0.0))
@@ -82,21 +103,41 @@ class Scenario:
             if any(x > 1.0 for x in mix):
                 raise ValueError(f"uncertainty_mix: every entry must be in [0, 1] ({', '.join(names)}), got {list(mix)}")
             set_("uncertainty_mix", mix)
-        set_("noise_power", _nonneg("noise_power", self.noise_power))
-        set_("noise_sample_time", _positive("noise_sample_time", self.noise_sample_time))
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
+        set_("friction", _flag("friction", self.friction))
+        if self.friction and spec.friction is None:
+            with_friction = ", ".join(name for name in ROBOT_NAMES if robot_spec(name).friction is not None)
+            raise ValueError(f"friction: {self.robot} has no friction model (robots with one: {with_friction})")
+        set_("saturate", spec.saturate if self.saturate is None else _flag("saturate", self.saturate))
         duration = _positive("duration", self.duration)
         if duration > MAX_DURATION:
             raise ValueError(f"duration: must be in (0, {MAX_DURATION:g}] s, got {duration!r}")
         set_("duration", duration)
         dt = _positive("dt", self.dt)
-        if dt > duration or duration / dt > MAX_STEPS:
+        if dt > duration:
+            raise ValueError(f"dt: must be in (0, duration] = (0, {duration:g}] s, got {dt!r}")
+        work = duration / dt * n
+        if work > MAX_WORK:
             raise ValueError(
-                f"dt: must be in [duration/{MAX_STEPS}, duration] = [{duration / MAX_STEPS:g}, {duration:g}] s, got {dt!r}"
+                f"duration: duration/dt × joints = {duration:g}/{dt:g} × {n} = {work:.3g} joint-steps exceeds the budget of "
+                f"{MAX_WORK:.0e} (at dt = {dt:g} s this robot allows at most {MAX_WORK * dt / n:g} s); shorten the run or raise dt"
             )
         set_("dt", dt)
+        preset_power = paper.get("noise_power", 0.1)
+        set_("noise_power", _vector("noise_power", preset_power if self.noise_power is None else self.noise_power, n, low=0.0))
+        ts = _positive("noise_sample_time", float(paper.get("noise_sample_time", 0.1)) if self.noise_sample_time is None
+                       else self.noise_sample_time)
+        ratio = ts / dt
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ValueError(f"noise_sample_time: must be a whole multiple of dt = {dt:g} s (the noise is held over whole steps), got {ts!r}")
+        set_("noise_sample_time", ts)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < MAX_SEED:
+            raise ValueError(f"seed: must be an integer in [0, 2**63), got {self.seed!r}")
         set_("control", _control(self.control, dt))
+        set_("q_noise", _nonneg("q_noise", self.q_noise))
+        set_("velocity_cutoff", _positive("velocity_cutoff", self.velocity_cutoff))
+        if self.control == "continuous" and (self.q_noise > 0.0 or self.velocity == "filtered"):
+            name = "q_noise" if self.q_noise > 0.0 else "velocity"
+            raise ValueError(f"{name}: measurement noise and a filtered velocity need a sampled controller (control = a rate in Hz)")
         set_("q0", _vector("q0", spec.q0 if self.q0 is None else self.q0, n))
         set_("v0", _vector("v0", spec.v0 if self.v0 is None else self.v0, n))
         set_("band", _positive("band", self.band))
@@ -134,15 +175,66 @@ class Scenario:
 def paper_scenario(robot: str) -> Scenario:
     """The preset of ``robot``. For the paper's robots, the paper's case (§4.1.1 or §4.2.1): its
     gains, u = 1 (eq. 17 or 19), band-limited noise P = 0.1 with Ts = 0.1 s, 10 s, continuous
-    TSM, printed β convention. For the other arms, their ``preset`` in ``robot.json``."""
+    TSM, printed β convention. For the other arms, their ``preset`` in ``robot.json`` (noise power
+    scaled to each arm's torques, see that file)."""
     preset = robot_spec(check_robot_name(robot)).paper
-    return Scenario(
-        robot=robot,
-        uncertainty=1.0,
-        surface=preset.get("surface", "printed"),
-        noise_power=float(preset.get("noise_power", 0.1)),
-        noise_sample_time=float(preset.get("noise_sample_time", 0.1)),
-    )
+    return Scenario(robot=robot, uncertainty=1.0, surface=preset.get("surface", "printed"))
+
+
+def preset_noise(robot: str) -> Vector:
+    """The noise power P per joint of ``robot``'s preset (N²·m²·s)."""
+    return paper_scenario(robot).noise_power  # type: ignore[return-value]
+
+
+def noise_level(sc: Scenario) -> float:
+    """The scenario's noise as a multiple of its robot preset's (0 = off, 1 = the preset's P):
+    one number for a slider, whatever the per-joint scaling (the largest ratio over the joints)."""
+    ratios = [p / q for p, q in zip(sc.noise_power, preset_noise(sc.robot)) if q > 0]  # type: ignore[arg-type]
+    return max(ratios) if ratios else 0.0
+
+
+def with_noise_level(sc: Scenario, level: float) -> Scenario:
+    """``sc`` with the preset's per-joint noise power times ``level`` (≥ 0)."""
+    level = _nonneg("noise level", level)
+    return dataclasses.replace(sc, noise_power=tuple(level * q for q in preset_noise(sc.robot)))
+
+
+def switch_controller(sc: Scenario, controller: str) -> Scenario:
+    """``sc`` with ``controller`` in its textbook form; the other gains are kept:
+
+    * ``tsm_discontinuous``: sign switching and k1 = 0, i.e. reaching law (10) σ̇ = −k·sign(σ)
+      with k = k2 and torque (11); the boundary layer sat(σ/Δ) and a k1σ term are options the
+      user turns on afterwards;
+    * ``tsm``: eq. (12) needs k1 > 0, so joints with k1 = 0 get the preset's k1;
+    * ``smc``: the boundary layer sat(s/Δ) (a textbook SMC with sign chatters);
+    * ``ctc``: nothing to set.
+    """
+    _choice("controller", controller, tuple(CONTROLLERS))
+    if controller == "tsm_discontinuous":
+        return dataclasses.replace(sc, controller=controller, switching="sign", k1=0.0)
+    if controller == "tsm":
+        preset = robot_spec(sc.robot).paper["k1"]
+        k1 = tuple(p if k == 0.0 else k for k, p in zip(sc.k1, preset))  # type: ignore[arg-type]
+        return dataclasses.replace(sc, controller=controller, k1=k1)
+    if controller == "smc":
+        return dataclasses.replace(sc, controller=controller, switching="sat")
+    return dataclasses.replace(sc, controller=controller)
+
+
+def controller_label(sc: Scenario) -> str:
+    """What the scenario's controller is, in words that hold for its settings (e.g. the
+    discontinuous TSM is "eq. 10-11" only with sign switching and k1 = 0)."""
+    if sc.controller == "tsm":
+        return "continuous TSM (eq. 12-13)"
+    layer = f"boundary layer sat(σ/Δ), Δ = {sc.boundary:g}"
+    if sc.controller == "tsm_discontinuous":
+        if sc.switching == "sat":
+            return f"TSM with {layer} (eq. 11, sign → sat)"
+        extra = "" if all(k == 0.0 for k in sc.k1) else " + k1σ"  # type: ignore[union-attr]
+        return f"discontinuous TSM (eq. 10-11{extra})"
+    if sc.controller == "smc":
+        return "conventional SMC, " + ("sign" if sc.switching == "sign" else layer.replace("σ", "s"))
+    return "computed torque PD"
 
 
 def _finite(name: str, value: Any) -> float:
@@ -153,6 +245,12 @@ def _finite(name: str, value: Any) -> float:
     if isinstance(value, bool) or not math.isfinite(x):
         raise ValueError(f"{name}: must be a finite number, got {value!r}")
     return x
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}: must be true or false, got {value!r}")
+    return value
 
 
 def _open(name: str, value: Any, lo: float, hi: float) -> float:

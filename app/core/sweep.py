@@ -30,14 +30,16 @@ GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default 
     "boundary": (0.001, 1.0, True),
 }
 SUMMARY = ("iae", "tv", "t_e")
+MAX_CELLS = 16  # per axis
+MAX_MAP_WORK = 40_000_000  # cells × joint-steps of one map (144 cells × 10 s at 1 ms on 7 joints = 1e7)
 
 
 def axis(field: str, low: float, high: float, count: int) -> np.ndarray:
     """``count`` values of ``field`` from ``low`` to ``high`` (log or linear per :data:`GAINS`)."""
     if field not in GAINS:
         raise ValueError(f"gain: must be one of {', '.join(GAINS)}; got {field!r}")
-    if not (2 <= count <= 40):
-        raise ValueError(f"grid: must have 2 to 40 cells per axis, got {count}")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not (2 <= count <= MAX_CELLS):
+        raise ValueError(f"grid: must have 2 to {MAX_CELLS} cells per axis, got {count!r}")
     if GAINS[field][2]:
         if not 0 < low < high:
             raise ValueError(f"{field}: the range must satisfy 0 < low < high, got {low:g}, {high:g}")
@@ -68,6 +70,27 @@ class GainMap:
         i, j = np.unravel_index(int(np.argmin(values)), values.shape)
         return int(i), int(j)
 
+    def on_edge(self, key: str = "iae") -> bool:
+        """Whether the best cell of ``key`` lies on the grid's border (the optimum may lie outside:
+        extend the range)."""
+        i, j = self.best(key)
+        ny, nx = self.maps[key].shape
+        return i in (0, ny - 1) or j in (0, nx - 1)
+
+    def pareto(self, x_key: str = "iae", y_key: str = "tv") -> list[tuple[int, int]]:
+        """The cells no other cell beats on both ``x_key`` and ``y_key`` (lower is better; ∞ cells
+        excluded), sorted by ``x_key``: the trade-off front between accuracy and effort."""
+        a, b = self.maps[x_key], self.maps[y_key]
+        cells = [(float(a[i, j]), float(b[i, j]), i, j) for i in range(a.shape[0]) for j in range(a.shape[1])
+                 if math.isfinite(a[i, j]) and math.isfinite(b[i, j])]
+        cells.sort()
+        front, best_b = [], math.inf
+        for _, vb, i, j in cells:
+            if vb < best_b:
+                front.append((i, j))
+                best_b = vb
+        return front
+
 
 def check_axes(x_field: str, y_field: str) -> None:
     """A map needs two different gains."""
@@ -90,6 +113,13 @@ def gain_map(
 ) -> GainMap:
     """Run the grid (rows: y values, columns: x values) as one batch."""
     check_axes(x_field, y_field)
+    for name, values in (("x", x_values), ("y", y_values)):
+        if not 2 <= len(values) <= MAX_CELLS:
+            raise ValueError(f"grid: must have 2 to {MAX_CELLS} cells per axis, got {len(values)} on {name}")
+    work = len(x_values) * len(y_values) * base.duration / base.dt * base.dof
+    if work > MAX_MAP_WORK:
+        raise ValueError(f"grid: cells × duration/dt × joints = {work:.3g} exceeds the gain-map budget of {MAX_MAP_WORK:.0e}; "
+                         "use fewer cells or a shorter run")
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
     res = simulate_batch(scenarios, progress=progress, cancel=cancel)
     shape = (len(y_values), len(x_values))

@@ -33,3 +33,8 @@ class ExpTrajectory:
         e1 = np.array(self.c1) * np.exp(-r1 * t)
         e2 = np.array(self.c2) * np.exp(-r2 * t)
         return np.array(self.c0) + e1 + e2, -r1 * e1 - r2 * e2, r1 * r1 * e1 + r2 * r2 * e2
+
+    def at(self, t: float) -> tuple[list[float], list[float], list[float]]:
+        """(q_d, q̇_d, q̈_d) at one time ``t``, as lists of floats."""
+        qd, vd, ad = self(np.array([t]))
+        return qd[0].tolist(), vd[0].tolist(), ad[0].tolist()

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, robot_spec
+from ..core.scenario import noise_level, preset_noise
 
 MAX_DOF = 7
 MAX_NOTES = 6
@@ -59,7 +60,8 @@ class Panel:
                 self.b_summary = gui.add_markdown("")
             with gui.add_folder("Uncertainty & noise"):
                 self.uncertainty = gui.add_slider("Uncertainty u", 0.0, 2.0, 0.05, 1.0, hint="0 = true parameters, 1 = the paper's bounds (eq. 17 / 19)")
-                self.noise_power = gui.add_slider("Noise power P", 0.0, 1.0, 0.01, 0.1, hint="Band-limited white noise on τ, variance P/Ts; 0 = off")
+                self.noise_power = gui.add_slider("Noise (× preset)", 0.0, 10.0, 0.1, 1.0,
+                                                  hint="Band-limited white noise on τ, variance P/Ts per joint; 1 = the preset's P (0.1 on the paper's arms), 0 = off")
                 self.noise_ts = gui.add_slider("Noise sample time Ts (s)", 0.01, 0.5, 0.01, 0.1)
                 self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
                 self.duration = gui.add_slider("Duration (s)", 1.0, 20.0, 0.5, 10.0)
@@ -137,7 +139,7 @@ class Panel:
             kp=self.kp.value,
             kd=self.kd.value,
             uncertainty=self.uncertainty.value,
-            noise_power=self.noise_power.value,
+            noise_power=tuple(self.noise_power.value * p for p in preset_noise(self.robot_name())),
             noise_sample_time=self.noise_ts.value,
             seed=int(self.seed.value),
             duration=self.duration.value,
@@ -157,6 +159,6 @@ class Panel:
         self.show_relevant(sc.controller, n)
         self.gamma.value, self.rho.value, self.boundary.value = sc.gamma, sc.rho, sc.boundary
         self.lam.value, self.kp.value, self.kd.value = sc.lam[0], sc.kp[0], sc.kd[0]
-        self.uncertainty.value, self.noise_power.value = sc.uncertainty, sc.noise_power
+        self.uncertainty.value, self.noise_power.value = sc.uncertainty, noise_level(sc)
         self.noise_ts.value, self.seed.value, self.duration.value = sc.noise_sample_time, sc.seed, sc.duration
         self.time.max = sc.duration

@@ -17,7 +17,8 @@ from typing import Any, Callable
 
 from ..core import Result, Scenario, paper_scenario, robot_spec
 from ..core.compare import same_conditions
-from ..core.convergence import compare, half_dt
+from ..core.accuracy import compare
+from ..core.accurate import simulate_accurate
 from ..core.export import to_csv, to_json
 from ..core.notes import notes
 from ..core.presets import decode, encode, from_preset_json, to_preset_json
@@ -287,10 +288,9 @@ class Session:
         if res.status != "ok":
             self._notify(f"Run {res.status}", res.message, "yellow")
             return
-        fine = half_dt(res.scenario)
-        if fine is not None:
-            self._check = Job(self, "check", fine, self._on_check, on_error=self._on_error)
-            self.scheduler.submit(self._check)
+        self._check = Job(self, "check", res.scenario, self._on_check, on_error=self._on_error,
+                          remote=(simulate_accurate, (res.scenario,)))
+        self.scheduler.submit(self._check)
 
     def _on_check(self, job: Job, fine: Result) -> None:
         res = self.result

@@ -6,6 +6,7 @@ import math
 
 from ..core import Result, paper_scenario, robot_spec
 from ..core.compare import better
+from ..core.scenario import noise_level
 
 COLUMNS = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm"), ("t_sigma", "t_σ (s)"), ("t_e", "t_e (s)"), ("max_tau", "peak τ (N·m)"))
 
@@ -36,7 +37,7 @@ def metrics_markdown(res: Result, convergence: list[dict[str, bool]] | None = No
     mark = lambda j, k: "" if convergence is None or convergence[j].get(k, True) else " ⚠"  # noqa: E731
     lines = [f"**{robot_spec(sc.robot).title}**, {sc.controller}, β convention {sc.surface}, "
              f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
-             f"P = {sc.noise_power:g}", ""]
+             f"noise × {noise_level(sc):g}", ""]
     lines.append("| joint | " + " | ".join(h for _, h in COLUMNS) + " |")
     lines.append("|---" * (len(COLUMNS) + 1) + "|")
     paper = robot_spec(sc.robot).paper_table if is_paper_case(res) else None
@@ -69,7 +70,7 @@ def dt_line(res: Result, convergence: list[dict[str, bool]] | None, checking: bo
 def compare_markdown(a: Result, b: Result | None) -> str:
     """Metrics of A and B side by side: each cell "A / B", the better one in bold (lower wins)."""
     sa = a.scenario
-    lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, P = {sa.noise_power:g}"]
+    lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, noise × {noise_level(sa):g}"]
     lines.append(f"- **A**: {describe(sa)}")
     if b is None:
         return "\n".join(lines + ["- **B**: running…"])

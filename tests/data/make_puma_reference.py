@@ -1,10 +1,13 @@
-"""Regenerate ``puma560_rtb_reference.json`` from Peter Corke's Robotics Toolbox for Python.
+"""Regenerate ``puma560_rtb_reference.json`` (and ``puma560_rtb_friction.json``) from Peter
+Corke's Robotics Toolbox for Python.
 
 Source of truth: ``roboticstoolbox-python`` (``roboticstoolbox.models.DH.Puma560``, the same
 numbers as the MATLAB toolbox's ``mdl_puma560``), with friction removed (the paper has none).
 The wrist (joints 4-6) is locked at q = q̇ = q̈ = 0, so the 3x3 blocks below are exactly the
 dynamics of the locked-wrist arm modelled in ``robots/puma560``. Motor inertia Jm·G² is part of
-the toolbox's M(q) and of its inverse dynamics.
+the toolbox's M(q) and of its inverse dynamics. The friction file holds the toolbox's joint-side
+friction torque ``Puma560().friction(qd)`` (viscous B·G²·q̇ and Coulomb |G|·Tc±, signs as the
+toolbox gives them) at 12 velocities with |q̇| ≥ 0.05 rad/s, and the motor parameters B, Tc, G.
 
 The toolbox is NOT a project dependency; run this in a scratch environment:
 
@@ -46,3 +49,22 @@ out = {
 path = pathlib.Path(__file__).with_name("puma560_rtb_reference.json")
 path.write_text(json.dumps(out, indent=1))
 print("wrote", path, len(cases), "cases")
+
+# friction (the optional plant term of robots/puma560/robot.json "friction")
+full = rtb.models.DH.Puma560()
+rng = np.random.default_rng(561)
+fcases = []
+for _ in range(12):
+    qd = np.zeros(6)
+    qd[:3] = rng.uniform(0.05, 2.0, 3) * rng.choice([-1, 1], 3)
+    fcases.append({"qd": qd[:3].tolist(), "tau_friction": full.friction(qd)[:3].tolist()})
+links = [{"B": float(link.B), "Tc": [float(x) for x in link.Tc], "G": float(link.G)} for link in full.links[:3]]
+fout = {
+    "source": "roboticstoolbox-python %s, models.DH.Puma560().friction(qd), wrist q̇4..6 = 0; joint-side torque"
+    % rtb.__version__,
+    "links": links,
+    "cases": fcases,
+}
+fpath = pathlib.Path(__file__).with_name("puma560_rtb_friction.json")
+fpath.write_text(json.dumps(fout, indent=1))
+print("wrote", fpath, len(fcases), "cases")
