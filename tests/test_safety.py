@@ -5,7 +5,8 @@ import pytest
 
 from app.core import ROBOT_NAMES, robot_spec
 from app.ui.panel import ROBOT_TITLES
-from app.ui.server import App, main
+from app.ui.cli import main
+from app.ui.server import App
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

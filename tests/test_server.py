@@ -1,5 +1,6 @@
-"""The server's start-up and shutdown: port checks and their messages, ``--port`` validation,
-SIGTERM (``docker stop``)."""
+"""The server's life: port checks and their messages, ``--port`` and token options, the
+addresses printed at start, sessions of tabs that close at once, the closed-connection
+warning, the dask cluster's ports and scratch directory, SIGTERM (``docker stop``)."""
 import operator
 import pathlib
 import signal
@@ -11,8 +12,9 @@ import urllib.request
 
 import pytest
 
-from app.ui import server
-from app.ui.server import App, check_bind, main
+from app.ui import cli, links, server
+from app.ui.cli import main
+from app.ui.server import App, check_bind
 from serving import open_tabs, start_app, wait_for
 
 UNASSIGNED = "203.0.113.77"  # TEST-NET-3 (RFC 5737): an address no machine of ours has
@@ -206,3 +208,111 @@ def test_the_local_dask_cluster_is_loopback_only_has_no_dashboard_and_its_own_sc
     finally:
         app.stop()
     assert not scratch.exists()
+
+
+# ---- the addresses printed at start ------------------------------------------------------------
+
+class FakeUDP:
+    """A UDP socket whose connect() picks ``address`` (or fails: no route)."""
+
+    def __init__(self, address: str | None):
+        self.address = address
+
+    def __call__(self, family, kind):  # stands in for socket.socket
+        assert kind == socket.SOCK_DGRAM
+        return self
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def connect(self, target):
+        if self.address is None:
+            raise OSError(101, "Network is unreachable")
+
+    def getsockname(self):
+        return (self.address, 40000)
+
+
+def fake_network(monkeypatch, route: str | None, by_name: list[str] | Exception):
+    def getaddrinfo(host, port, family=0, kind=0, *args):
+        if isinstance(by_name, Exception):
+            raise by_name
+        return [(socket.AF_INET6 if ":" in ip else socket.AF_INET, kind, 6, "", (ip, 0)) for ip in by_name]
+
+    monkeypatch.setattr(links.socket, "socket", FakeUDP(route))
+    monkeypatch.setattr(links.socket, "getaddrinfo", getaddrinfo)
+    monkeypatch.setattr(links.socket, "gethostname", lambda: "lab-pc")
+
+
+def test_lan_addresses_from_the_route_and_the_host_name(monkeypatch):
+    fake_network(monkeypatch, "192.168.1.20", ["127.0.1.1", "10.0.0.5", "192.168.1.20", "169.254.3.4"])
+    assert links.lan_addresses() == ["192.168.1.20", "10.0.0.5"]  # no loopback, link-local or repeats
+
+
+def test_lan_addresses_without_a_network(monkeypatch):
+    fake_network(monkeypatch, None, socket.gaierror(-2, "Name or service not known"))
+    assert links.lan_addresses() == []
+    fake_network(monkeypatch, None, ["127.0.1.1"])  # Debian maps the host name to 127.0.1.1
+    assert links.lan_addresses() == []
+
+
+def test_the_addresses_to_open(monkeypatch):
+    monkeypatch.setattr(links, "lan_addresses", lambda family=socket.AF_INET: ["10.0.0.5"] if family == socket.AF_INET else ["fd00::5"])
+    assert links.local_addresses("0.0.0.0", 9000) == ["http://10.0.0.5:9000/", "http://127.0.0.1:9000/"]
+    assert links.local_addresses("::", 9000, "tok-tok-tok") == ["http://[fd00::5]:9000/?token=tok-tok-tok",
+                                                                 "http://[::1]:9000/?token=tok-tok-tok"]
+    assert links.local_addresses("127.0.0.1", 9000) == ["http://127.0.0.1:9000/"]
+    assert links.local_addresses("::1", 9000) == ["http://[::1]:9000/"]
+
+
+def test_python_m_app_on_every_interface_prints_addresses_students_can_type():
+    served = start_app(["--host", "0.0.0.0"])
+    try:
+        out = served.stdout
+        urls = [line.strip() for line in out.splitlines() if line.startswith("    http")]
+        token = urls[-1].partition("?token=")[2]
+        assert links.TOKEN.fullmatch(token), out  # generated: others can reach this server
+        expected = [f"http://{ip}:{served.port}/?token={token}" for ip in links.lan_addresses()]
+        assert urls == expected + [f"http://127.0.0.1:{served.port}/?token={token}"], out
+        assert "0.0.0.0" not in out and "localhost" not in out and "╭" not in out  # not viser's banner
+        assert "made for this run" in out
+        assert urllib.request.urlopen(urls[-1], timeout=10).status == 200
+        with pytest.raises(urllib.error.HTTPError) as exc:
+            urllib.request.urlopen(f"http://127.0.0.1:{served.port}/", timeout=10)
+        assert exc.value.code == 403
+    finally:
+        assert served.stop() == 0, served.stderr
+
+
+def test_cli_token_choices(monkeypatch, capsys):
+    args = cli.parser().parse_args
+    assert cli.choose_token(args([]), {}) == (None, False)  # loopback: nobody else can reach it
+    assert cli.choose_token(args([]), {"TSMC_LAB_TOKEN": "from-the-env"}) == ("from-the-env", False)
+    assert cli.choose_token(args(["--token", "from-the-cli"]), {"TSMC_LAB_TOKEN": "from-the-env"}) == ("from-the-cli", False)
+    token, generated = cli.choose_token(args(["--host", "0.0.0.0"]), {})
+    assert generated and links.TOKEN.fullmatch(token)
+    assert cli.choose_token(args(["--public-url", "https://lab.example.org"]), {})[1]
+    assert cli.choose_token(args(["--host", "0.0.0.0", "--no-token"]), {"TSMC_LAB_TOKEN": "from-the-env"}) == (None, False)
+    assert main(["--port", "0", "--token", "short"]) == 2
+    assert "--token: the token must be 8 to 256 characters" in capsys.readouterr().err
+    monkeypatch.setenv("TSMC_LAB_TOKEN", "bad token")
+    assert main(["--port", "0"]) == 2
+    assert "TSMC_LAB_TOKEN: the token must be" in capsys.readouterr().err
+    monkeypatch.delenv("TSMC_LAB_TOKEN")
+    assert main(["--port", "0", "--public-url", "https://lab.example.org/tsmc"]) == 2
+    assert "--public-url: only scheme://host[:port]" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--token", "a-good-token", "--no-token"])
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_an_open_server_without_a_token_says_so():
+    served = start_app(["--host", "0.0.0.0", "--no-token"])
+    try:
+        assert "No access token: anyone who can reach port" in served.stdout
+        assert "?token=" not in served.stdout
+    finally:
+        served.stop()

@@ -1,23 +1,24 @@
-"""``python -m app``: serve tsmc-lab with viser; one :class:`Session` per browser tab."""
+"""The tsmc-lab server: viser, one :class:`Session` per browser tab, the checks of the address
+to bind. The command line is :mod:`app.ui.cli`."""
 from __future__ import annotations
 
-import argparse
 import errno
+import ipaddress
 import os
 import shutil
-import signal
 import socket
-import sys
 import tempfile
 import threading
-import time
 import warnings
+from collections.abc import Sequence
 
+import rich
 import viser
 
 from ..core.montecarlo import connect, local_client
 from ..core.robots import ROBOT_NAMES, robot_spec
-from .links import code_from_path, request_of
+from .guard import Policy, decide, install
+from .links import check_token, code_from_path, local_addresses, page_url, parse_origin, request_of
 from .scene import shared_urdf
 from .scheduler import Scheduler
 from .session import Session
@@ -58,17 +59,6 @@ def bind_error(host: str, port: int, exc: OSError) -> str:
     if exc.errno == errno.EACCES:
         return f"cannot bind port {port} on {host}: permission denied (ports below 1024 need privileges); pick another with --port"
     return f"cannot bind {host}:{port}: {exc.strerror or exc}"
-
-
-def port_number(text: str) -> int:
-    """argparse type of ``--port``: an integer 0 to 65535 (0: any free port)."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {text!r}") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {port}")
-    return port
 
 
 CLOSED_CONNECTION = r"Queued a \w+ on a closed connection"
@@ -145,20 +135,44 @@ class Tabs:
             return sessions
 
 
+def is_loopback(host: str) -> bool:
+    """True if every address ``host`` resolves to is a loopback address (127.0.0.0/8, ::1)."""
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(info[4][0].split("%")[0]).is_loopback for info in infos)
+
+
 class App:
     """The viser server and the sessions of the connected tabs."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, scheduler_address: str | None = None):
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, scheduler_address: str | None = None, *,
+                 public_url: str | None = None, token: str | None = None, allow_origins: Sequence[str] = ()):
         """``scheduler_address``: a dask scheduler for robustness studies (default: a
-        LocalCluster with one worker per core, started on the first study)."""
+        LocalCluster with one worker per core, started on the first study). ``public_url``: the
+        address students use (``http(s)://host[:port]``, e.g. behind a proxy); share links
+        carry it. ``token``: the secret every request must carry (see :mod:`app.ui.guard`).
+        ``allow_origins``: other web origins whose pages may connect. ValueError for a bad
+        URL or token, OSError if the address cannot be bound."""
+        self.public = parse_origin(public_url) if public_url else None
+        self.token = check_token(token) if token is not None else None
+        allowed = tuple(parse_origin(o, "--allow-origin") for o in allow_origins)
         check_bind(host, port)
         quiet_closed_connections()
-        self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
+        with rich.get_console().capture():  # viser's banner: http://localhost:PORT for 0.0.0.0, no token
+            self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
         real = self.server.get_port()
         if port != 0 and real != port:  # viser silently moves on when a port is busy
             self.server.stop()
             raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
         self.host, self.port = host, real
+        self.policy = Policy(port=real, loopback=is_loopback(host), token=self.token, public=self.public, allowed=allowed)
+        try:
+            install(self.server, self.policy)
+        except RuntimeError:
+            self.server.stop()
+            raise
         self.tabs = Tabs()
         self.scheduler = Scheduler()  # one simulation per core, shared by every tab
         self.scheduler_address = scheduler_address
@@ -178,7 +192,13 @@ class App:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        """An address that opens the app from this machine (with the token, if any)."""
+        return local_addresses(self.host, self.port, self.token)[-1]
+
+    def addresses(self) -> list[str]:
+        """The addresses to tell people: the public URL first, then this machine's own."""
+        public = [page_url(self.public, self.token)] if self.public else []
+        return public + [a for a in local_addresses(self.host, self.port, self.token) if a not in public]
 
     @property
     def sessions(self) -> dict[int, Session]:
@@ -192,8 +212,12 @@ class App:
         session = None
         try:
             request = request_of(self.server, client)
-            path, host = request if request is not None else ("/", f"{self.host}:{self.port}")
-            session = Session(client, scheduler=self.scheduler, host=host or f"{self.host}:{self.port}",
+            if request is not None and decide(self.policy, request.path, request.headers) is not None:
+                return  # connected before install() took effect, and it would have been refused
+            path = request.path if request is not None else "/"
+            host = request.headers.get("Host") if request is not None else None
+            page = page_url(self.public or host or f"127.0.0.1:{self.port}", self.token)
+            session = Session(client, scheduler=self.scheduler, host=page,
                               preset_code=code_from_path(path), study_client=self.study_client)
         finally:
             if not self.tabs.built(tab, session) and session is not None:
@@ -223,54 +247,3 @@ class App:
                 cluster.close()
         self.server.stop()
         shutil.rmtree(self.scratch, ignore_errors=True)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
-    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 in Docker)")
-    parser.add_argument("--port", type=port_number, default=8080, help="port (default 8080; fails if taken)")
-    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="dask scheduler for robustness studies (default: a LocalCluster)")
-    args = parser.parse_args(argv)
-    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://")):
-        print(f"error: --scheduler: expected tcp://host:port, got {args.scheduler!r}", file=sys.stderr)
-        return 2
-    try:
-        app = App(args.host, args.port, args.scheduler)
-    except OSError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"tsmc-lab is running: open {app.url} in a browser (Ctrl+C to stop)", flush=True)
-    serve_until_stopped(app)
-    return 0
-
-
-class Stopped(BaseException):
-    """Raised in the main thread by the SIGTERM handler (``docker stop``), like
-    KeyboardInterrupt for Ctrl+C: a BaseException so no ``except Exception`` swallows it."""
-
-
-def _on_sigterm(signum: int, _frame: object) -> None:
-    raise Stopped(signum)
-
-
-def serve_until_stopped(app: App) -> None:
-    """Block until Ctrl+C or SIGTERM, then stop ``app`` (sessions, workers, dask, server).
-
-    Without the SIGTERM handler ``docker stop`` kills the process after its grace period
-    instead of letting the worker processes and the dask cluster shut down.
-    """
-    in_main = threading.current_thread() is threading.main_thread()  # signal.signal needs it
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
-    try:
-        while True:
-            time.sleep(3600)
-    except (KeyboardInterrupt, Stopped):
-        pass
-    finally:
-        if in_main:
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
-        try:
-            app.stop()
-        finally:
-            if in_main:
-                signal.signal(signal.SIGTERM, previous)

@@ -1,0 +1,115 @@
+"""``python -m app``: the command line. Options, the access token, what is printed at start,
+and stopping on Ctrl+C or SIGTERM (``docker stop``)."""
+from __future__ import annotations
+
+import argparse
+import os
+import secrets
+import signal
+import sys
+import threading
+import time
+
+from .links import check_token
+from .server import App, is_loopback
+
+
+def port_number(text: str) -> int:
+    """argparse type of ``--port``: an integer 0 to 65535 (0: any free port)."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port number 0 to 65535, got {port}")
+    return port
+
+
+TOKEN_ENV = "TSMC_LAB_TOKEN"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0: every interface, as in Docker)")
+    p.add_argument("--port", type=port_number, default=8080, help="port 0 to 65535 (default 8080; fails if taken; 0: any free one)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="dask scheduler for robustness studies (default: a LocalCluster; tls:// too)")
+    p.add_argument("--public-url", metavar="URL", help="the address students open, http(s)://host[:port] (e.g. behind a proxy); share links carry it")
+    tokens = p.add_mutually_exclusive_group()
+    tokens.add_argument("--token", metavar="SECRET", help=f"require this access token (default: ${TOKEN_ENV}; generated when others can reach the server)")
+    tokens.add_argument("--no-token", action="store_true", help="require no token, even when others can reach the server")
+    p.add_argument("--allow-origin", metavar="ORIGIN", action="append", default=[], help="also accept websockets from pages of ORIGIN (repeatable)")
+    return p
+
+
+def choose_token(args: argparse.Namespace, env: dict[str, str]) -> tuple[str | None, bool]:
+    """(token, generated). ``--token``, else ``$TSMC_LAB_TOKEN``; without either a random one
+    when other machines can reach the server (a non-loopback ``--host`` or a ``--public-url``),
+    as Jupyter does, unless ``--no-token``. ValueError naming the source of a bad token."""
+    if args.no_token:
+        return None, False
+    if args.token is not None:
+        return check_token(args.token, "--token"), False
+    if env.get(TOKEN_ENV):
+        return check_token(env[TOKEN_ENV], TOKEN_ENV), False
+    if args.public_url or not is_loopback(args.host):
+        return secrets.token_urlsafe(24), True
+    return None, False
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://")):
+        print(f"error: --scheduler: expected tcp://host:port or tls://host:port, got {args.scheduler!r}", file=sys.stderr)
+        return 2
+    try:
+        token, generated = choose_token(args, dict(os.environ))
+        app = App(args.host, args.port, args.scheduler, public_url=args.public_url, token=token, allow_origins=args.allow_origin)
+    except (OSError, ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(banner(app, generated=generated, open_to_others=not app.policy.loopback or app.public is not None), flush=True)
+    serve_until_stopped(app)
+    return 0
+
+
+def banner(app: App, generated: bool, open_to_others: bool) -> str:
+    """What ``python -m app`` prints once it serves: the addresses to open, and the token."""
+    lines = ["tsmc-lab is running (Ctrl+C stops it). Open in a browser:"]
+    lines += [f"    {a}" for a in app.addresses()]
+    if generated:
+        lines.append(f"The access token was made for this run; set {TOKEN_ENV} or pass --token to keep one.")
+    elif app.token is None and open_to_others:
+        lines.append(f"No access token: anyone who can reach port {app.port} can use this server.")
+    return "\n".join(lines)
+
+
+class Stopped(BaseException):
+    """Raised in the main thread by the SIGTERM handler (``docker stop``), like
+    KeyboardInterrupt for Ctrl+C: a BaseException so no ``except Exception`` swallows it."""
+
+
+def _on_sigterm(signum: int, _frame: object) -> None:
+    raise Stopped(signum)
+
+
+def serve_until_stopped(app: App) -> None:
+    """Block until Ctrl+C or SIGTERM, then stop ``app`` (sessions, workers, dask, server).
+
+    Without the SIGTERM handler ``docker stop`` kills the process after its grace period
+    instead of letting the worker processes and the dask cluster shut down.
+    """
+    in_main = threading.current_thread() is threading.main_thread()  # signal.signal needs it
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        while True:
+            time.sleep(3600)
+    except (KeyboardInterrupt, Stopped):
+        pass
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
+        try:
+            app.stop()
+        finally:
+            if in_main:
+                signal.signal(signal.SIGTERM, previous)
