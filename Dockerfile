@@ -1,4 +1,6 @@
-# tsmc-lab: docker build -t tsmc-lab . && docker run --rm -p 8080:8080 tsmc-lab
+# tsmc-lab: docker build -t tsmc-lab . && docker run --rm -p 8080:8080 -e TSMC_LAB_TOKEN=SECRET tsmc-lab
+# Without TSMC_LAB_TOKEN the app makes a token for the run and prints the address to open
+# (docker logs). `docker stop` sends SIGTERM: the app stops its workers and exits 0.
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
@@ -11,5 +13,5 @@ RUN pip install -e .
 USER tsmc
 EXPOSE 8080
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
-  CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8080/', timeout=4)"
+  CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8080/healthz', timeout=4)"
 CMD ["python", "-m", "app", "--host", "0.0.0.0", "--port", "8080"]

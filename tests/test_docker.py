@@ -1,18 +1,19 @@
 """No Docker engine runs here: run the Dockerfile's install and start commands in a fresh
-virtual environment instead, and check that the server answers HTTP and the health check."""
+virtual environment instead, and check what `docker run` and `docker stop` would see: the
+server answers the printed address (with the token of ``-e TSMC_LAB_TOKEN``) and nothing
+without it, the health check passes, SIGTERM stops it with exit code 0."""
 import json
-import pathlib
 import re
-import shlex
-import socket
+import signal
 import subprocess
-import sys
-import time
+import urllib.error
 import urllib.request
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+from serving import ROOT, READY, Served, free_port, fresh_venv, run_pip
+
+TOKEN = "token-given-with-docker-run-e"
 
 
 def dockerfile():
@@ -33,40 +34,31 @@ def test_dockerfile_is_slim_non_root_and_binds_all_interfaces():
     assert "slim" in d["from"] and d["user"] not in ("root", "0")
     assert d["expose"] == ["8080"]
     assert d["cmd"] == ["python", "-m", "app", "--host", "0.0.0.0", "--port", "8080"]
-    assert "CMD python" in d["health"]
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    assert "CMD python" in d["health"] and "127.0.0.1:8080/healthz" in d["health"]  # needs no token
+    assert "-e TSMC_LAB_TOKEN=" in (ROOT / "Dockerfile").read_text()
 
 
 @pytest.mark.slow
 def test_dockerfile_commands_install_and_serve(tmp_path):
     d = dockerfile()
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    py = str(venv / "bin" / "python")
+    py = fresh_venv(tmp_path)
     for cmd in d["run"]:
         if cmd.startswith("pip "):
-            subprocess.run([py, "-m", *shlex.split(cmd)], cwd=ROOT, check=True, capture_output=True, timeout=900)
+            run_pip(py, cmd)
     port = free_port()
     cmd = [py if c == "python" else c for c in d["cmd"]]
     cmd[cmd.index("--port") + 1] = str(port)
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    served = Served(cmd, cwd=tmp_path, env={"PATH": "/usr/bin:/bin", "TSMC_LAB_TOKEN": TOKEN})
     try:
-        body = None
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline and body is None:
-            try:
-                body = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read()
-            except OSError:
-                assert proc.poll() is None, proc.stdout.read()
-                time.sleep(0.5)
-        assert body is not None and b"<html" in body.lower()
+        served.wait_for(READY)
+        printed = f"http://127.0.0.1:{port}/?token={TOKEN}"
+        assert printed in served.stdout.splitlines()[-1], served.stdout
+        assert b"<html" in urllib.request.urlopen(printed, timeout=10).read().lower()
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10)
+        assert refused.value.code == 403
         health = re.search(r'CMD python -c "(.*)"', d["health"]).group(1).replace(":8080", f":{port}")
         subprocess.run([py, "-c", health], check=True, timeout=10)
     finally:
-        proc.terminate()
-        proc.wait(10)
+        code = served.stop(signal.SIGTERM)  # what `docker stop` sends
+    assert code == 0 and "Traceback" not in served.stderr, served.stderr
