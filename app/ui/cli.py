@@ -29,6 +29,7 @@ TOKEN_ENV = "TSMC_LAB_TOKEN"
 
 
 def parser() -> argparse.ArgumentParser:
+    """The options of ``python -m app``."""
     p = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0: every interface, as in Docker)")
     p.add_argument("--port", type=port_number, default=8080, help="port 0 to 65535 (default 8080; fails if taken; 0: any free one)")
@@ -57,6 +58,8 @@ def choose_token(args: argparse.Namespace, env: dict[str, str]) -> tuple[str | N
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the server until Ctrl+C or SIGTERM; 0 then, 2 for an unusable option or address
+    (the message on stderr, no traceback)."""
     args = parser().parse_args(argv)
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://")):
         print(f"error: --scheduler: expected tcp://host:port or tls://host:port, got {args.scheduler!r}", file=sys.stderr)
@@ -67,18 +70,20 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(banner(app, generated=generated, open_to_others=not app.policy.loopback or app.public is not None), flush=True)
+    print(banner(app, generated), flush=True)
     serve_until_stopped(app)
     return 0
 
 
-def banner(app: App, generated: bool, open_to_others: bool) -> str:
-    """What ``python -m app`` prints once it serves: the addresses to open, and the token."""
+def banner(app: App, generated: bool) -> str:
+    """What ``python -m app`` prints once it serves: the addresses to open (each with the
+    token), and a word on the token when it was made for this run or when there is none
+    although other machines can reach the server."""
     lines = ["tsmc-lab is running (Ctrl+C stops it). Open in a browser:"]
     lines += [f"    {a}" for a in app.addresses()]
     if generated:
         lines.append(f"The access token was made for this run; set {TOKEN_ENV} or pass --token to keep one.")
-    elif app.token is None and open_to_others:
+    elif app.token is None and (not app.policy.loopback or app.public is not None):
         lines.append(f"No access token: anyone who can reach port {app.port} can use this server.")
     return "\n".join(lines)
 

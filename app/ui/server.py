@@ -11,6 +11,7 @@ import tempfile
 import threading
 import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import rich
 import viser
@@ -223,7 +224,7 @@ class App:
             if not self.tabs.built(tab, session) and session is not None:
                 session.close()
 
-    def study_client(self):
+    def study_client(self) -> Any:
         """The dask client of robustness studies, made on first use (shared by every tab)."""
         with self._dask_lock:
             if self._dask is None:
@@ -237,13 +238,17 @@ class App:
             session.close()
 
     def stop(self) -> None:
-        for s in self.tabs.close_all():
-            s.close()
-        self.scheduler.close()
-        if self._dask is not None:
-            cluster = getattr(self._dask, "cluster", None)
-            self._dask.close()
-            if cluster is not None:
-                cluster.close()
-        self.server.stop()
-        shutil.rmtree(self.scratch, ignore_errors=True)
+        """Close every session, the worker pool and the dask client (and its LocalCluster),
+        then the server, and remove the scratch directory (the last two even if a close fails)."""
+        try:
+            for s in self.tabs.close_all():
+                s.close()
+            self.scheduler.close()
+            if self._dask is not None:
+                cluster = getattr(self._dask, "cluster", None)
+                self._dask.close()
+                if cluster is not None:
+                    cluster.close()
+        finally:
+            self.server.stop()
+            shutil.rmtree(self.scratch, ignore_errors=True)
