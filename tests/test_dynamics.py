@@ -13,7 +13,7 @@ G = 9.81
 
 def planar_closed_form(q, v, m1, m2, l1=1.0, l2=0.85, J=(5.0, 5.0), dI=0.0):
     """Paper Appendix A (eqs. 20-21), with the corrected second row of C(q,q̇)q̇
-    (m2·l1·l2·sin q2·q̇1², NOTES.md print error 2) and a load inertia dI about link 2's CoM."""
+    (m2·l1·l2·sin q2·q̇1², docs/paper-notes.md print error 2) and a load inertia dI about link 2's CoM."""
     c2, s2 = np.cos(q[1]), np.sin(q[1])
     a11 = (m1 + m2) * l1**2 + m2 * l2**2 + 2 * m2 * l1 * l2 * c2 + J[0] + dI
     a12 = m2 * l2**2 + m2 * l1 * l2 * c2 + dI

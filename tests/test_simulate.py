@@ -102,7 +102,7 @@ def test_noise_variance_and_seed():
 def test_dt_convergence_of_paper_presets(robot):
     """Halving dt changes IAE by < 0.5 %; so also t_sigma, t_e (to one step) and, for the
     2-link arm, the torque 2-norm. NOT dt-converged in continuous mode: TV (and for the PUMA
-    the 2-norm) — the loop is stiff near σ = 0 (NOTES.md, Numerics) and the integrator's
+    the 2-norm) — the loop is stiff near σ = 0 (docs/paper-notes.md, Numerics) and the integrator's
     spurious fast oscillation of τ changes with dt."""
     sc = paper_scenario(robot)
     coarse, fine = simulate(sc), simulate(dataclasses.replace(sc, dt=sc.dt / 2))

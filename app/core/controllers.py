@@ -5,7 +5,7 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 (11) and (13). With e = q − q_d, ė = q̇ − q̇_d (per joint, rad and rad/s):
 
 * :class:`ContinuousTSM` — surface (8) σ = e + b·sig(ė)^γ, reaching law (12) σ̇ = −k1σ − k2·sig(σ)^ρ,
-  torque (13) *as corrected* (NOTES.md, print error 1): the paper prints |ė|^(2−γ), but only the
+  torque (13) *as corrected* (docs/paper-notes.md, print error 1): the paper prints |ė|^(2−γ), but only the
   sign-preserving sig(ė)^(2−γ) makes σ̇ = −bγ|ė|^(γ−1)·(k1σ + k2·sig(σ)^ρ) (the form of eq. 14):
   a_cmd = q̈_d − k1σ − k2·sig(σ)^ρ − sig(ė)^(2−γ)/(bγ).
 * :class:`DiscontinuousTSM` — same surface, reaching law (10) generalised to
@@ -16,7 +16,7 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 * :class:`ComputedTorquePD` — a_cmd = q̈_d − kd·ė − kp·e; its "σ" is recorded as ė + (kp/kd)·e.
 
 ``b`` is β for the ``printed`` convention σ = e + β·sig(ė)^γ and β⁻¹ for the ``inverse`` one,
-σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; NOTES.md, print error 3).
+σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; docs/paper-notes.md, print error 3).
 
 Each formula is written once as a ``*_accel`` function that works on Python floats (one joint;
 :meth:`law` evaluates it joint by joint) and on NumPy arrays (the batch engine of

@@ -4,7 +4,9 @@ Each note has a ``text``, the scenario changes to ``try`` (applied to the paper 
 optional ``base`` (changes that give the comparison case; default: the paper preset) and a
 ``check`` that states what the app shows, so ``tests/test_notes.py`` can hold every note to it:
 ``finite``/``base_finite`` (is the metric of joint ``joint`` finite in the tried/base run) or
-``ratio_at_least`` (tried / base ≥ x).
+``ratio_at_least`` (tried / base ≥ x). :func:`measure` gives the metrics a check reads: a
+continuous-control run's torque metrics (TV, 2-norm) come from the accurate integrator, since
+the fixed-step values are integrator artefacts (docs/paper-notes.md, "Numerics").
 """
 from __future__ import annotations
 
@@ -33,6 +35,16 @@ def notes(robot: str) -> list[Note]:
         base = dataclasses.replace(paper, **raw.get("base", {}))
         out.append(Note(raw["text"], base, dataclasses.replace(paper, **raw["try"]), raw["check"]))
     return out
+
+
+def measure(sc: Scenario, metric: str) -> list[dict]:
+    """The metrics of ``sc`` that a check of ``metric`` may rely on (see the module docstring)."""
+    from .accurate import simulate_accurate
+    from .simulate import simulate
+
+    if metric in ("tv", "l2") and sc.control == "continuous":
+        return simulate_accurate(sc).metrics
+    return simulate(sc).metrics
 
 
 def holds(note: Note, base_metrics: list[dict], tried_metrics: list[dict]) -> bool:

@@ -181,6 +181,16 @@ def paper_scenario(robot: str) -> Scenario:
     return Scenario(robot=robot, uncertainty=1.0, surface=preset.get("surface", "printed"))
 
 
+def opening_scenario(robot: str) -> Scenario:
+    """The case the app opens on for ``robot``: its ``opening`` preset in ``robot.json`` (the
+    paper's robots: gains tuned so that every joint converges in finite time at the paper's
+    uncertainty and noise, the reason in ``opening.why``), else the paper's or the arm's preset."""
+    spec = robot_spec(check_robot_name(robot))
+    opening = dict(spec.raw.get("opening", {}))
+    opening.pop("why", None)
+    return dataclasses.replace(paper_scenario(robot), **opening)
+
+
 def preset_noise(robot: str) -> Vector:
     """The noise power P per joint of ``robot``'s preset (N²·m²·s)."""
     return paper_scenario(robot).noise_power  # type: ignore[return-value]

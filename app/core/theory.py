@@ -34,7 +34,10 @@ and it does so at the error e* where v(e*, 0) = v_eq — for the TSM k1·e* + k2
 (σ = e* since ė = 0). :func:`predict` gives e* at the end of the run without noise (``offset``:
 the steady offset a converged run shows, e.g. joint 2 of the 2-link arm at u = 1; the
 mismatch is evaluated at q_d + e*, by fixed-point iteration) and, as ``bound``, |e*|
-for |v_eq| + the worst noise Σ_k |M̂⁻¹_jk|·3·sqrt(P_k/Ts) (3 standard deviations). A law whose
+for |v_eq| + the worst noise Σ_k |M̂⁻¹_jk|·3·sqrt(P_k/Ts) (3 standard deviations) and, with
+the PUMA's friction on, its Coulomb level Σ_k |M̂⁻¹_jk|·|G_k|·Tc_k (at rest the friction holds the
+arm wherever the law's torque is below it: a dead band; the smoothed tanh model lets it creep on
+slowly instead, so a run sits inside this bound). A law whose
 v(·, 0) is bounded below |v_eq| (sat or sign with k1 = 0) cannot hold the arm: bound ∞; sign
 switching with k2 > |v_eq| holds e* = 0 exactly (in continuous time).
 """
@@ -113,7 +116,7 @@ def _settling(sc: Scenario, j: int, horizon: float) -> dict[str, float]:
 
 
 def _equivalent_accel(sc: Scenario, t: float, noise: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(v_eq without noise, the worst |v| the noise adds) per joint, rad/s² (part 2), at the
+    """(v_eq without noise, the worst |v| the noise and stiction add) per joint, rad/s² (part 2), at the
     reference of time t displaced by the error ``e`` (q = q_d + e, q̇ = q̇_d, q̈ = q̈_d)."""
     arm = load_arm(sc.robot)
     plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(arm.nominal.model.copy())
@@ -123,7 +126,10 @@ def _equivalent_accel(sc: Scenario, t: float, noise: np.ndarray, e: np.ndarray |
     friction = np.array([act.friction(float(x), j) for j, x in enumerate(vd)])
     mismatch = plant.inverse_dynamics(q, vd, ad) + friction - arm.nominal.inverse_dynamics(q, vd, ad)
     m_inv = np.linalg.inv(arm.nominal.mass_matrix(q))
-    return m_inv @ mismatch, np.abs(m_inv) @ noise
+    stiction = np.zeros(sc.dof)  # at rest Coulomb friction holds the arm wherever the law pushes less
+    if act.has_friction:
+        stiction = np.maximum(np.array(act.coulomb_pos), np.array(act.coulomb_neg))
+    return m_inv @ mismatch, np.abs(m_inv) @ (noise + stiction)
 
 
 def steady_offset(sc: Scenario, v_eq: np.ndarray) -> np.ndarray:

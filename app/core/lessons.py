@@ -1,0 +1,215 @@
+"""The guided lessons of the 2-link arm: each one click, each claim checked against its runs.
+
+A :class:`Lesson` sets up case A (and, for most, a case B to compare with), says in one or two
+sentences what to look at, and names what the app highlights (a plot, a metric, the log scale).
+Its :attr:`Lesson.claims` are functions of the runs the lesson sets up (:class:`Runs`): the
+tests (``tests/test_lessons.py``) run them and require every one to hold, so no lesson says what
+the app does not show. Claims about chattering (TV) rest on sampled-control runs, whose TV is
+converged in dt, never on a continuous-mode fixed-step TV (an integrator artefact,
+docs/paper-notes.md, "Numerics").
+
+The lessons start from the opening case (:func:`~app.core.scenario.opening_scenario`: the
+paper's arm, β read as 1/β, k2 = 30) and change only what they are about.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .compare import effort, match_effort, same_conditions
+from .scenario import Scenario, opening_scenario, paper_scenario, switch_controller
+from .simulate import Result, simulate
+from .theory import predict
+
+ROBOT = "planar_rr"
+
+
+@dataclass
+class Runs:
+    """The runs a lesson sets up (A, and B in A's situation, effort-matched when the lesson says
+    so) and the model's predictions for both; made by :meth:`Lesson.run`."""
+
+    a: Result
+    b: Result | None
+    pred_a: list[dict]
+    pred_b: list[dict] | None
+
+
+@dataclass(frozen=True)
+class Claim:
+    text: str
+    holds: Callable[[Runs], bool]
+
+
+@dataclass(frozen=True)
+class Lesson:
+    key: str
+    title: str
+    text: str  # what to look at, one or two sentences (Markdown)
+    a: Scenario
+    b: Scenario | None = None  # B's controller side (run in A's situation)
+    equal_effort: str | None = None  # "peak" or "rms": B's gains scaled to A's torque
+    highlight: tuple[str, ...] = ()  # plots ("e", "sigma", "tau", "q") and metrics ("metric:tv", ...)
+    log: bool = False  # |e| and |σ| on a log scale
+    claims: tuple[Claim, ...] = field(default=())
+
+    def b_scenario(self, a: Result) -> Scenario | None:
+        """B in A's situation, scaled to A's effort if the lesson asks for it."""
+        if self.b is None:
+            return None
+        b = same_conditions(self.b, self.a)
+        if self.equal_effort:
+            b, _ = match_effort(b, effort(a.metrics, self.a.duration, self.equal_effort), self.equal_effort)
+        return b
+
+    def run(self) -> Runs:
+        a = simulate(self.a)
+        b_sc = self.b_scenario(a)
+        b = simulate(b_sc) if b_sc is not None else None
+        return Runs(a, b, predict(self.a), predict(b_sc) if b_sc is not None else None)
+
+    def verify(self) -> list[tuple[str, bool]]:
+        """(claim, whether it holds) for every claim, against fresh runs."""
+        runs = self.run()
+        return [(c.text, bool(c.holds(runs))) for c in self.claims]
+
+
+def first_entry(t: np.ndarray, x: np.ndarray, band: float) -> float:
+    """The first time |x| ≤ band (not "for good", unlike t_σ and t_e), s; ∞ if never."""
+    inside = np.flatnonzero(np.abs(x) <= band)
+    return float(t[inside[0]]) if inside.size else math.inf
+
+
+def _first_below(res: Result, j: int, level: float) -> float:
+    below = np.flatnonzero(np.abs(res.e[:, j]) < level)
+    return float(res.t[below[0]]) if below.size else math.inf
+
+
+def _te(res: Result | None, j: int) -> float:
+    assert res is not None
+    return res.metrics[j]["t_e"]
+
+
+def _metric(res: Result | None, j: int, key: str) -> float:
+    assert res is not None
+    return res.metrics[j][key]
+
+
+def lessons() -> list[Lesson]:
+    """The lessons, in order."""
+    open_ = opening_scenario(ROBOT)
+    ideal = dataclasses.replace(open_, uncertainty=0.0, noise_power=0.0)
+    model_error = dataclasses.replace(open_, noise_power=0.0)
+    at200 = dataclasses.replace(open_, control=200.0)
+    paper = paper_scenario(ROBOT)
+    return [
+        Lesson(
+            "finite-time",
+            "Finite time, not exponential",
+            "Exact model, no noise: the TSM (A) against a conventional SMC (B, dashed) scaled to the same peak torque. "
+            "On the log scale the TSM's |e| **plunges** below 10⁻⁵ within about 0.5 s (finite time) while the SMC's "
+            "decays like an exponential, and settles later (t_e).",
+            ideal, dataclasses.replace(ideal, controller="smc"), equal_effort="peak", highlight=("e", "metric:t_e"), log=True,
+            claims=(
+                Claim("B's peak torque equals A's (within 2 %)",
+                      lambda r: abs(effort(r.b.metrics, 10.0) - effort(r.a.metrics, 10.0)) <= 0.02 * effort(r.a.metrics, 10.0)),
+                Claim("the TSM settles first on every joint", lambda r: all(_te(r.a, j) < _te(r.b, j) for j in range(2))),
+                Claim("the TSM's |e1| is below 1e-5 within 2 × its t_e", lambda r: _first_below(r.a, 0, 1e-5) <= 2 * _te(r.a, 0)),
+            ),
+        ),
+        Lesson(
+            "chattering",
+            "Chattering: continuous against discontinuous",
+            "Both sampled at 200 Hz, as a real robot runs them: the discontinuous TSM (B, eq. 10-11, sign σ) flips its "
+            "torque at every sample. Look at τ and at TV, hundreds of times larger for about the same IAE: the "
+            "continuous law (12) removes the chattering.",
+            at200, switch_controller(at200, "tsm_discontinuous"), highlight=("tau", "metric:tv"),
+            claims=(
+                Claim("B's TV is over 100 × A's on joint 1", lambda r: _metric(r.b, 0, "tv") > 100 * _metric(r.a, 0, "tv")),
+                Claim("their IAE is within a factor 2", lambda r: 0.5 < _metric(r.b, 0, "iae") / _metric(r.a, 0, "iae") < 2.0),
+            ),
+        ),
+        Lesson(
+            "beta",
+            "β: how fast e slides once σ = 0",
+            "The paper's own gains, β = 15 **as printed** (A: σ = e + 15·sig(ė)^γ) and **read as 1/15** (B). As printed, "
+            "σ enters the band within 0.02 s but e then slides for about 16 s (the predicted t_e), so t_e = ∞ within "
+            "the run: a large β slows the sliding phase.",
+            paper, dataclasses.replace(paper, surface="inverse"), highlight=("e", "sigma", "metric:t_e"),
+            claims=(
+                Claim("A's σ enters the band within 0.02 s", lambda r: all(first_entry(r.a.t, r.a.sigma[:, j], 0.01) < 0.02 for j in range(2))),
+                Claim("A never settles within 10 s and its predicted t_e is over 10 s",
+                      lambda r: all(math.isinf(_te(r.a, j)) and r.pred_a[j]["t_e"] > 10.0 for j in range(2))),
+                Claim("B's joint 1 settles within 3 s", lambda r: _te(r.b, 0) < 3.0),
+            ),
+        ),
+        Lesson(
+            "k1-k2",
+            "k1 and k2: who holds the model error",
+            "The paper's load (u = 1), no noise, k1 + k2 = 35 in both: A (k2 = 30) holds joint 2 within 0.0005 rad, "
+            "B (k1 = 30, k2 = 5) keeps the offset where k1·e + k2·sig(e)^ρ balances the load's gravity (dashed bound "
+            "lines), above the band. Near e = 0, k2·sig(e)^ρ does the work, not k1·e.",
+            model_error, dataclasses.replace(model_error, k1=30.0, k2=5.0), highlight=("e", "metric:t_e"),
+            claims=(
+                Claim("the predicted offsets match the runs (within 5 % or 5e-5 rad)",
+                      lambda r: all(abs(float(res.e[-1, j]) - p[j]["offset"]) <= max(0.05 * abs(p[j]["offset"]), 5e-5)
+                                    for res, p in ((r.a, r.pred_a), (r.b, r.pred_b)) for j in range(2))),
+                Claim("A's joint 2 offset is below 0.001 rad and B's above the band",
+                      lambda r: abs(r.pred_a[1]["offset"]) < 1e-3 and abs(r.pred_b[1]["offset"]) > 0.01),
+                Claim("A settles on both joints, B's joint 2 never", lambda r: _te(r.a, 1) < 1.0 and math.isinf(_te(r.b, 1))),
+            ),
+        ),
+        Lesson(
+            "rho",
+            "ρ: the finite-time exponent",
+            "The same load, ρ = 0.2 (A) against ρ = 0.7 (B): the smaller ρ, the stronger k2·sig(σ)^ρ near σ = 0 and "
+            "the smaller the error the model mismatch leaves (bound lines on e). Then move γ: a larger γ shortens "
+            "the sliding phase (predicted t_slide in the table).",
+            dataclasses.replace(model_error, rho=0.2), dataclasses.replace(model_error, rho=0.7), highlight=("e", "metric:t_e"),
+            claims=(
+                Claim("A's joint 2 offset is under a tenth of B's",
+                      lambda r: abs(r.pred_a[1]["offset"]) < 0.1 * abs(r.pred_b[1]["offset"])
+                      and abs(float(r.a.e[-1, 1])) < 0.1 * abs(float(r.b.e[-1, 1]))),
+                Claim("B's joint 2 never settles, A's does", lambda r: math.isinf(_te(r.b, 1)) and _te(r.a, 1) < 1.0),
+                Claim("the predicted sliding time falls as γ rises (1.05, 11/9, 1.6, 1.9)",
+                      lambda r: _sliding_falls_with_gamma(ideal)),
+            ),
+        ),
+        Lesson(
+            "robustness",
+            "Robustness: twice the model error, three times the noise",
+            "u = 2 (twice the paper's bounds of eq. 17) and noise × 3: every joint still settles within about 0.3 s, "
+            "and |e| stays within the predicted ultimate bound (dashed lines on e): convergence to a bound, not to 0.",
+            dataclasses.replace(open_, uncertainty=2.0, noise_power=tuple(3 * p for p in open_.noise_power)),
+            highlight=("e", "metric:t_e"),
+            claims=(
+                Claim("every joint settles within 1 s", lambda r: all(_te(r.a, j) < 1.0 for j in range(2))),
+                Claim("after 5 s |e| stays within the predicted bound",
+                      lambda r: all(np.max(np.abs(r.a.e[r.a.t > 5.0, j])) <= r.pred_a[j]["bound"] for j in range(2))),
+            ),
+        ),
+    ]
+
+
+def _sliding_falls_with_gamma(base: Scenario) -> bool:
+    slides = [predict(dataclasses.replace(base, gamma=g))[0]["t_slide"] for g in (1.05, 11 / 9, 1.6, 1.9)]
+    return all(a > b for a, b in zip(slides, slides[1:]))
+
+
+def paper_claims() -> list[tuple[str, bool]]:
+    """The sentence ``paper_why`` of the 2-link arm's robot.json, checked (tests/test_lessons.py)."""
+    paper = paper_scenario(ROBOT)
+    printed, inverse = simulate(paper), simulate(dataclasses.replace(paper, surface="inverse"))
+    pred_p, pred_i = predict(paper), predict(dataclasses.replace(paper, surface="inverse"))
+    return [
+        ("printed: σ enters the band within 0.02 s", all(first_entry(printed.t, printed.sigma[:, j], 0.01) < 0.02 for j in range(2))),
+        ("printed: e slides for about 16 s (predicted t_e 14-18 s), t_e = ∞ within 10 s",
+         all(14.0 < p["t_e"] < 18.0 and math.isinf(m["t_e"]) for p, m in zip(pred_p, printed.metrics))),
+        ("inverse: joint 1 settles in about 2.1 s", 1.8 < inverse.metrics[0]["t_e"] < 2.4),
+        ("inverse: joint 2 keeps an offset of about 0.034 rad", abs(pred_i[1]["offset"] - 0.034) < 0.002
+         and math.isinf(inverse.metrics[1]["t_e"])),
+    ]
