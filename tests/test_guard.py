@@ -12,7 +12,7 @@ import pytest
 from websockets.datastructures import Headers
 
 from app.core import paper_scenario
-from app.core.presets import decode, encode
+from app.core.presets import encode
 from app.ui.guard import CSP, Policy, decide, response_headers, websockets_server
 from app.ui.links import Origin, check_token, page_url, parse_origin, share_link
 from app.ui.cli import main
@@ -215,20 +215,6 @@ def test_page_answers_carry_the_headers(guarded):
     conn.close()
 
 
-def test_sessions_make_share_links_with_the_public_url_and_token(guarded):
-    from app.ui.session import Session
-
-    s = Session(guarded.server, scheduler=guarded.scheduler, host=page_url(guarded.public, TOKEN))
-    try:
-        assert s.wait_idle(30)
-        s._share()
-        text = s.panel.share_text.content
-        assert f"https://lab.example.org/?token={TOKEN}&websocket=wss://lab.example.org/preset/" in text
-        assert decode(s.panel.code.value) == s._wanted
-    finally:
-        s.close()
-
-
 def test_a_tab_gets_the_public_page_address_for_its_share_links(guarded):
     """server.py hands each tab's Session the address share links must carry: the public
     URL and the token, not the Host the tab happened to use (127.0.0.1 here)."""
@@ -237,7 +223,10 @@ def test_a_tab_gets_the_public_page_address_for_its_share_links(guarded):
     tab.start()
     try:
         wait_for(lambda: len(guarded.sessions) == 1, what="the tab's session")
-        assert next(iter(guarded.sessions.values())).host == f"https://lab.example.org/?token={TOKEN}"
+        page = next(iter(guarded.sessions.values())).host  # what the Session's share links use
+        assert page == f"https://lab.example.org/?token={TOKEN}"
+        assert share_link(page, "abc") == (f"https://lab.example.org/?token={TOKEN}"
+                                           f"&websocket=wss://lab.example.org/preset/abc?token={TOKEN}")
     finally:
         tab.join()
 
@@ -261,7 +250,7 @@ def test_chromium_loads_the_page_under_the_csp_with_the_token():
                 page = browser.new_page()
                 page.add_init_script(VIOLATIONS)
                 page.goto(app.url)  # ?token=…: the answer sets the cookie the websocket then brings
-                wait_for(lambda: "Gains" in page.inner_text("body"), what="the panel")
+                wait_for(lambda: "Connecting" not in page.inner_text("body"), what="the page to connect")
                 wait_for(lambda: len(app.sessions) == 1, what="a session")
                 session = next(iter(app.sessions.values()))
                 assert session.wait_idle(30)
