@@ -39,8 +39,22 @@ def test_batch_refuses_mixed_situations():
     a = paper_scenario("planar_rr")
     with pytest.raises(ValueError, match="uncertainty: every scenario of a batch must share it"):
         check_batch([a, dataclasses.replace(a, uncertainty=0.5)])
-    with pytest.raises(ValueError, match="control: the batch engine runs continuous control only"):
-        check_batch([dataclasses.replace(a, control=200.0)])
+    with pytest.raises(ValueError, match="q_noise: the batch engine does not model measurement noise"):
+        check_batch([dataclasses.replace(a, control=200.0, q_noise=1e-3)])
+
+
+@pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
+def test_batch_sampled_runs_equal_single_runs(robot):
+    """Sampled control (200 Hz, torque held through the stages): the batch engine's metrics equal
+    simulate()'s, TV included (sampled TV is a physical, dt-converged quantity)."""
+    base = dataclasses.replace(paper_scenario(robot), duration=1.0, control=200.0, surface="inverse")
+    scs = [dataclasses.replace(base, k2=k) for k in (5.0, 30.0)]
+    batch = simulate_batch(scs)
+    for sc, metrics in zip(scs, batch.metrics):
+        single = simulate(sc)
+        for mb, ms in zip(metrics, single.metrics):
+            for key in ("iae", "tv", "l2", "max_tau"):
+                assert mb[key] == pytest.approx(ms[key], rel=1e-6), key
 
 
 def test_gain_map_grid_and_best_cell():

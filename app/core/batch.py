@@ -5,7 +5,8 @@ evaluated on whole arrays, Pinocchio's ``rneaInParallel`` / ``abaInParallel`` on
 ``ModelPool`` evaluate the nominal inverse dynamics and the plant for every run in one call
 (the planar arm's state-dependent load of eq. 17 needs its parameters per run, so its plant is
 called run by run). Integration, noise, actuators and reference are those of :func:`app.core.simulate`:
-RK4, the controller inside every stage (``continuous`` only), noise held over each step. The
+RK4 with the controller inside every stage (``continuous``) or sampled at a rate with the torque
+held through the stages, noise held over each step (measurement noise is not modelled here). The
 metrics are accumulated step by step (:class:`~app.core.metrics.Accumulator`), so a batch keeps
 no time series: its memory is O(runs × joints) whatever the horizon.
 
@@ -76,8 +77,8 @@ def check_batch(scenarios: list[Scenario]) -> None:
         for name in CONDITIONS + ("controller", "switching", "surface", "control"):
             if getattr(s, name) != getattr(sc0, name):
                 raise ValueError(f"{name}: every scenario of a batch must share it")
-    if sc0.control != "continuous":
-        raise ValueError("control: the batch engine runs continuous control only")
+    if sc0.q_noise > 0.0 or sc0.velocity == "filtered":
+        raise ValueError("q_noise: the batch engine does not model measurement noise or a filtered velocity")
 
 
 def simulate_batch(
@@ -120,6 +121,20 @@ def simulate_batch(
         acc, tau = accel(Q, V, A_cmd, w)
         return acc, S, tau
 
+    def held_accel(Q, V, tau, w):
+        """The plant under the held τ (sampled control): the actuators at the stage's velocity."""
+        _, net = act.applied_arrays(tau, w[None, :], V)
+        if plant_pool is not None:
+            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T
+        out = np.empty((runs, n))
+        net = np.ascontiguousarray(net)
+        for r in range(runs):
+            plant.state_hook(Q[r])
+            out[r] = pin.aba(plant.model, plant.data, Q[r], V[r], net[r])
+        return out
+
+    sampled, hold = sc0.control != "continuous", sc0.hold_steps
+    held = np.zeros((runs, n))
     Q = np.tile(np.array(sc0.q0), (runs, 1))
     V = np.tile(np.array(sc0.v0), (runs, 1))
     acc = Accumulator(runs, n, h, sc0.band, setup.limits)
@@ -136,14 +151,24 @@ def simulate_batch(
             qdm, vdm, adm = traj(t0[:-1] + h2)
             for i in range(stop - k):
                 w = noise[int((k + i) / per_noise + 1e-9)]
-                a1, S, tau = stage(Q, V, qd0[i], vd0[i], ad0[i], w)
+                if sampled:  # σ at every step, τ every ``hold`` steps and held through the stages
+                    A_cmd, S = law(Q - qd0[i], V - vd0[i], ad0[i])
+                    if (k + i) % hold == 0:
+                        raw = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
+                        held = act.applied_arrays(raw, np.zeros(n)[None, :], V)[0]
+                    tau = held
+                    f = lambda Qs, Vs, *_ref: held_accel(Qs, Vs, held, w)  # noqa: E731
+                    a1 = f(Q, V)
+                else:
+                    f = lambda Qs, Vs, qd, vd, ad: stage(Qs, Vs, qd, vd, ad, w)[0]  # noqa: E731
+                    a1, S, tau = stage(Q, V, qd0[i], vd0[i], ad0[i], w)
                 acc.add(k + i, Q - qd0[i], S, tau, V, alive)
                 Q2, V2 = Q + h2 * V, V + h2 * a1
-                a2 = stage(Q2, V2, qdm[i], vdm[i], adm[i], w)[0]
+                a2 = f(Q2, V2, qdm[i], vdm[i], adm[i])
                 Q3, V3 = Q + h2 * V2, V + h2 * a2
-                a3 = stage(Q3, V3, qdm[i], vdm[i], adm[i], w)[0]
+                a3 = f(Q3, V3, qdm[i], vdm[i], adm[i])
                 Q4, V4 = Q + h * V3, V + h * a3
-                a4 = stage(Q4, V4, qd0[i + 1], vd0[i + 1], ad0[i + 1], w)[0]
+                a4 = f(Q4, V4, qd0[i + 1], vd0[i + 1], ad0[i + 1])
                 Qn = Q + h6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
                 Vn = V + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
                 bad = alive & ~(np.all(np.abs(Qn) <= Q_LIMIT, axis=1) & np.all(np.abs(Vn) <= V_LIMIT, axis=1))
@@ -159,11 +184,13 @@ def simulate_batch(
                 break
             if progress is not None:
                 progress(k / steps)
-    if k >= steps:  # the final sample t = T
+    if k >= steps:  # the final sample t = T (sampled: a fresh τ only when a sample is due)
         qd, vd, ad = (x[0] for x in traj(np.array([steps * h])))
         A_cmd, S = law(Q - qd, V - vd, ad)
-        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
-        tau = act.applied_arrays(tau, np.zeros(n)[None, :], V)[0]
+        tau = held
+        if not sampled or steps % hold == 0:
+            tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
+            tau = act.applied_arrays(tau, np.zeros(n)[None, :], V)[0]
         acc.add(steps, Q - qd, S, tau, V, alive)
     metrics = [acc.metrics(r, status[r]) for r in range(runs)]
     return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start)

@@ -214,6 +214,13 @@ def nominal_model(spec: RobotSpec) -> pin.Model:
     return model
 
 
+@lru_cache(maxsize=None)
+def joint_limits(name: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(effort limits in N·m, velocity limits in rad/s) of robot ``name``'s joints (its URDF)."""
+    model = _urdf_model(robot_spec(name).name)
+    return tuple(float(x) for x in model.effortLimit), tuple(float(x) for x in model.velocityLimit)
+
+
 def load_arm(name: str) -> Arm:
     """Fresh :class:`Arm` for one of the known robots (``ValueError`` for an unknown name)."""
     spec = robot_spec(name)

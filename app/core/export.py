@@ -33,14 +33,16 @@ def _clean(x):
     return x
 
 
-def to_json(res: Result) -> str:
-    """Scenario, status, metrics and theory; non-finite times are written as "inf"."""
+def to_json(res: Result, predictions: list[dict] | None = None) -> str:
+    """Scenario, status, metrics and the model's predictions (:func:`app.core.theory.predict`,
+    if given); non-finite times are written as "inf"."""
     doc = {
         "scenario": res.scenario.to_dict(),
         "status": res.status,
         "message": res.message,
+        "method": res.method,
         "t_end": res.t_end,
         "metrics": res.metrics,
-        "theory": res.theory,
+        "predictions": predictions if predictions is not None else res.theory,
     }
     return json.dumps(_clean(doc), indent=1)

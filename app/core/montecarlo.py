@@ -90,6 +90,32 @@ class Study:
                 "finite": float(fin.size / x.size)}
 
 
+def check_study(base: Scenario, controllers: dict[str, Scenario], count: int) -> None:
+    """``ValueError`` unless the study fits its budget (cases × controllers × joint-steps)."""
+    if not controllers:
+        raise ValueError("controllers: at least one is needed")
+    if not 1 <= count <= MAX_CASES:
+        raise ValueError(f"count: must be 1 to {MAX_CASES}, got {count}")
+    work = count * len(controllers) * base.duration / base.dt * base.dof
+    if work > MAX_STUDY_WORK:
+        raise ValueError(f"count: cases × controllers × duration/dt × joints = {work:.3g} exceeds the study budget of "
+                         f"{MAX_STUDY_WORK:.0e}; use fewer cases or a shorter run")
+
+
+def equal_effort(controllers: dict[str, Scenario], kind: str) -> dict[str, Scenario]:
+    """The controllers with their gains scaled (:func:`app.core.compare.match_effort`) so that each
+    uses the first one's ``kind`` effort ("peak" or "rms") on its own base case."""
+    from .compare import effort, match_effort
+
+    labels = list(controllers)
+    first = controllers[labels[0]]
+    target = effort(simulate(first).metrics, first.duration, kind)
+    out = {labels[0]: first}
+    for label in labels[1:]:
+        out[label] = match_effort(controllers[label], target, kind)[0]
+    return out
+
+
 def study(
     base: Scenario,
     controllers: dict[str, Scenario],
@@ -101,12 +127,7 @@ def study(
     cancel: Callable[[], bool] | None = None,
 ) -> Study:
     """Run every controller on the same ``count`` cases (through ``client`` if given)."""
-    work = count * len(controllers) * base.duration / base.dt * base.dof
-    if work > MAX_STUDY_WORK:
-        raise ValueError(f"count: cases × controllers × duration/dt × joints = {work:.3g} exceeds the study budget of "
-                         f"{MAX_STUDY_WORK:.0e}; use fewer cases or a shorter run")
-    if not controllers:
-        raise ValueError("controllers: at least one is needed")
+    check_study(base, controllers, count)
     cases = draw_cases(base, count, seed, u_max)
     jobs = [(label, i, with_controller(case, ctrl)) for label, ctrl in controllers.items() for i, case in enumerate(cases)]
     rows: dict[str, list] = {label: [None] * count for label in controllers}

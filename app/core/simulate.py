@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from .actuators import Actuation, actuation
 from .controllers import ComputedTorquePD, ContinuousTSM, Controller, ConventionalSMC, DiscontinuousTSM, sig
-from .dynamics import ArmDynamics, load_arm
+from .dynamics import ArmDynamics, joint_limits, load_arm
 from .kernel import make_loop
 from .metrics import Limits, joint_metrics
 from .noise import band_limited_noise, measurement_noise
@@ -130,7 +130,6 @@ def prepare(sc: Scenario, power: Callable[[float, float], float] = sig) -> Setup
     nominal = arm.nominal
     plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(nominal.model.copy())
     n = sc.dof
-    model = nominal.model
     measurement, gains = None, (0.0, 0.0)
     if sc.control != "continuous" and (sc.q_noise > 0.0 or sc.velocity == "filtered"):
         samples = int(round(sc.duration * float(sc.control))) + 2
@@ -145,8 +144,8 @@ def prepare(sc: Scenario, power: Callable[[float, float], float] = sig) -> Setup
         traj=ExpTrajectory.from_spec(arm.spec),
         controller=make_controller(sc, power),
         noise=band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed),
-        actuation=actuation(arm.spec, model.effortLimit, bool(sc.saturate), sc.friction),
-        limits=Limits(tuple(float(x) for x in model.effortLimit), tuple(float(x) for x in model.velocityLimit)),
+        actuation=actuation(arm.spec, joint_limits(sc.robot)[0], bool(sc.saturate), sc.friction),
+        limits=Limits(*joint_limits(sc.robot)),
         measurement=measurement,
         filter_gains=gains,
     )

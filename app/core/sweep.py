@@ -98,6 +98,21 @@ def check_axes(x_field: str, y_field: str) -> None:
         raise ValueError("gain: the two axes must be different gains")
 
 
+def check_map(base: Scenario, x_values, y_values) -> None:
+    """``ValueError`` unless a map of these axes around ``base`` fits the budget (cells per axis,
+    cells × joint-steps) and the batch engine (no measurement noise)."""
+    from .batch import check_batch
+
+    for name, values in (("x", x_values), ("y", y_values)):
+        if not 2 <= len(values) <= MAX_CELLS:
+            raise ValueError(f"grid: must have 2 to {MAX_CELLS} cells per axis, got {len(values)} on {name}")
+    work = len(x_values) * len(y_values) * base.duration / base.dt * base.dof
+    if work > MAX_MAP_WORK:
+        raise ValueError(f"grid: cells × duration/dt × joints = {work:.3g} exceeds the gain-map budget of {MAX_MAP_WORK:.0e}; "
+                         "use fewer cells or a shorter run")
+    check_batch([base])
+
+
 def with_gains(sc: Scenario, x_field: str, x: float, y_field: str, y: float) -> Scenario:
     return dataclasses.replace(sc, **{x_field: x, y_field: y})
 
@@ -113,13 +128,7 @@ def gain_map(
 ) -> GainMap:
     """Run the grid (rows: y values, columns: x values) as one batch."""
     check_axes(x_field, y_field)
-    for name, values in (("x", x_values), ("y", y_values)):
-        if not 2 <= len(values) <= MAX_CELLS:
-            raise ValueError(f"grid: must have 2 to {MAX_CELLS} cells per axis, got {len(values)} on {name}")
-    work = len(x_values) * len(y_values) * base.duration / base.dt * base.dof
-    if work > MAX_MAP_WORK:
-        raise ValueError(f"grid: cells × duration/dt × joints = {work:.3g} exceeds the gain-map budget of {MAX_MAP_WORK:.0e}; "
-                         "use fewer cells or a shorter run")
+    check_map(base, x_values, y_values)
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
     res = simulate_batch(scenarios, progress=progress, cancel=cancel)
     shape = (len(y_values), len(x_values))
