@@ -4,6 +4,7 @@ import pathlib
 import shutil
 import time
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.browser
@@ -38,11 +39,12 @@ def browser():
 
 
 @pytest.fixture()
-def app_page(browser):
+def app_page(browser, request):
     from app.ui.server import App
 
     app = App(port=0)
-    page = browser.new_page(viewport={"width": 1500, "height": 950})
+    size = getattr(request, "param", (1500, 950))
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     page.goto(app.url)
     wait_for(lambda: "Connecting" not in page.inner_text("body"), what="the page to connect")
     wait_for(lambda: len(app.sessions) == 1, what="a session")
@@ -83,37 +85,133 @@ def shot(page, name, settle=1.0):
     page.screenshot(path=str(OUT / name))
 
 
-def test_page_loads_with_canvas_and_panel(app_page):
+def box_of(page, locator):
+    """The box of the first element of ``locator`` in viewport pixels, as the page lays it out
+    (getBoundingClientRect: nothing is scrolled into view)."""
+    assert locator.count() >= 1, "element not rendered"
+    return locator.first.evaluate("e => { const r = e.getBoundingClientRect(); return {x: r.x, y: r.y, width: r.width, height: r.height}; }")
+
+
+def inside(b, width, height):
+    return b["x"] >= 0 and b["y"] >= 0 and b["x"] + b["width"] <= width + 1 and b["y"] + b["height"] <= height + 1
+
+
+def plot(page, title):
+    """The uPlot chart whose title starts with ``title``."""
+    return page.locator(".uplot", has=page.get_by_text(title, exact=False))
+
+
+def canvas_visible(page, width, height):
+    """The 3D canvas is what lies at the middle of the gap between the two docked columns."""
+    panels = page.evaluate("""() => {
+        const c = document.querySelector('canvas'); const r = c.getBoundingClientRect();
+        return {x: r.x, w: r.width, y: r.y, h: r.height};
+    }""")
+    assert panels["w"] > 300, "the 3D view is squeezed"
+    x = panels["x"] + panels["w"] / 2
+    y = panels["y"] + panels["h"] * 0.35
+    return page.evaluate(f"document.elementFromPoint({x}, {y}).tagName") == "CANVAS"
+
+
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_lab_bench_at_1280x720_shows_slider_plots_and_metrics_at_once(app_page):
+    """A classroom projector: the β1 slider, the metric row, the e plot and the σ plot are all in
+    the viewport together, without scrolling or switching tabs, and the 3D arm is not covered."""
     app, page, session = app_page
-    assert page.locator("canvas").count() >= 1
+    wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
+    time.sleep(1.0)
+    parts = {
+        "β1 slider": row(page, "β1"),
+        "metric row": page.locator(".tsmc-metrics table"),
+        "e plot": plot(page, "Tracking error"),
+        "σ plot": plot(page, "Sliding variable"),
+    }
+    for name, locator in parts.items():
+        assert inside(box_of(page, locator), 1280, 720), f"{name} is outside the 1280x720 viewport: {box_of(page, locator)}"
+    metrics = page.locator(".tsmc-metrics").inner_text()
+    for head in ("IAE", "t_e", "TV", "peak |τ|", "joint 2"):
+        assert head in metrics
+    assert canvas_visible(page, 1280, 720)
+    shot(page, "lab_1280x720.png", settle=2.5)
+
+
+@pytest.mark.parametrize("app_page", [(1920, 1080)], indirect=True)
+def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
+    app, page, session = app_page
+    wait_for(lambda: "More: phase portraits" in page.inner_text("body"), timeout=30, what="the second column")
+    assert session.wait_checked(120)
+    time.sleep(1.5)
+    titles = ("Tracking error", "Sliding variable", "Torque τ", "Joint angle q", "Phase portrait, joint 1", "Phase portrait, joint 2")
+    for title in titles:
+        assert inside(box_of(page, plot(page, title)), 1920, 1080), f"{title} is outside the 1920x1080 viewport"
+    table = page.locator("table", has=page.get_by_text("2-norm", exact=False))
+    assert inside(box_of(page, table), 1920, 1080), "the full table is outside the viewport"
+    assert "Accuracy check" in page.inner_text("body") and "Predicted" in page.inner_text("body")
+    assert canvas_visible(page, 1920, 1080)
+    shot(page, "lab_1920x1080.png", settle=2.5)
+
+
+def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(app_page):
+    app, page, session = app_page
     body = page.inner_text("body")
-    for text in ("Robot & controller", "Gains", "Uncertainty & noise", "Reset to paper", "Status:"):
-        assert text in body
-    shot(page, "app_tune.png", settle=1.5)
-    page.get_by_text("Results", exact=True).click()
-    wait_for(lambda: "IAE" in page.inner_text("body"), what="the metrics table")
-    shot(page, "app_results.png")
+    assert "Move a gain: the plots and the table on the right follow." in body
+    assert "Opening case" in body and "settle in about 0.31 s" in body
+    assert all(m["t_e"] < 1.0 for m in session.result.metrics)
+    page.get_by_text("Load the paper's own gains", exact=True).click()
+    wait_for(lambda: session.result is not None and session.result.scenario.k2 == (5.0, 5.0), what="the paper's gains")
+    wait_for(lambda: "do not converge within 10 s" in page.inner_text("body"), what="the sentence on why")
+    wait_for(lambda: "∞" in page.locator(".tsmc-metrics").inner_text(), what="t_e = ∞ in the metric row")
 
 
-def test_beta_number_box_updates_the_metrics_table(app_page):
+def test_the_plots_carry_markers_bands_and_axis_labels(app_page):
     app, page, session = app_page
-    page.get_by_text("Results", exact=True).click()
-    wait_for(lambda: "Table I" in page.inner_text("body"), what="the paper rows")
-    page.get_by_text("Tune", exact=True).click()
-    type_number(page, "β1", "3")
-    wait_for(lambda: session.result is not None and session.result.scenario.beta[0] == 3.0, what="a run with β1 = 3")
-    iae = f"{session.result.metrics[0]['iae']:.4g}"
-    page.get_by_text("Results", exact=True).click()
-    wait_for(lambda: iae in page.inner_text("body") and "Table I" not in page.inner_text("body"), what="the new IAE")
+    assert session.wait_checked(60)
+    legend = page.locator(".tsmc-legend").first.inner_text()
+    for entry in ("joint 1", "t measured", "predicted", "±band", "±bound"):
+        assert entry in legend
+    axes = session.results.plots.handles["e"].axes  # uPlot draws the axis labels on its canvas
+    assert axes[0]["label"] == "t (s)" and axes[1]["label"] == "e (rad)"
+    assert "--" not in page.locator(".uplot").first.inner_text()  # no value placeholders in legends
+    labels = session.results.plots.extra["e"]
+    data = session.results.plots.handles["e"].data
+    for name in ("t_e measured", "t_e predicted"):
+        assert np.isfinite(data[1 + 2 + labels.index(name)]).sum() == 4  # a marker per joint
+    page.get_by_text("log |e|, |σ|", exact=True).click()
+    wait_for(lambda: "log scale" in plot(page, "Tracking error").inner_text(), what="the log scale")
 
 
-def test_switching_to_the_puma_loads_its_preset(app_page):
+def test_same_gains_on_every_joint_for_a_seven_joint_arm(app_page):
     app, page, session = app_page
-    choose(page, "Robot", "PUMA 560 joints 1–3 (paper §4.2)")
-    wait_for(lambda: session.result is not None and session.result.scenario.robot == "puma560", what="the PUMA run")
-    wait_for(lambda: "β3" in page.inner_text("body"), what="the third joint's sliders")
-    assert number_box(page, "β1").input_value() == "21"
-    shot(page, "app_puma.png", settle=1.5)
+    choose(page, "Robot", "Franka Panda, fingers locked (example-robot-data)")
+    wait_for(lambda: session.result is not None and session.result.scenario.robot == "panda", timeout=60, what="the Panda")
+    wait_for(lambda: "β (every joint)" in page.inner_text("body"), what="one set of gains")
+    assert "β7" not in page.inner_text("body")
+    type_number(page, "k2 (every joint)", "120")
+    wait_for(lambda: session.result is not None and session.result.scenario.k2 == (120.0,) * 7, what="k2 on all joints")
+    page.get_by_text("Same gains on every joint", exact=True).click()
+    wait_for(lambda: "k2 joint 7" in page.inner_text("body"), what="per-joint sliders")
+    shot(page, "app_panda.png", settle=2.0)
+
+
+def test_a_rejected_value_returns_the_box_and_says_so(app_page):
+    app, page, session = app_page
+    shown = session.result.scenario
+    type_number(page, "β1", "999")
+    wait_for(lambda: "not run: β1: 999 is outside the slider's range" in page.inner_text("body"), what="the refusal")
+    wait_for(lambda: number_box(page, "β1").input_value() == "15", what="the box back at the value on show")
+    assert session.result.scenario == shown
+    type_number(page, "k1 joint 2", "-1")
+    wait_for(lambda: "not run: k1 joint 2: -1" in page.inner_text("body"), what="the second refusal")
+    assert session.result.scenario == shown
+
+
+def test_a_lesson_is_one_click(app_page):
+    app, page, session = app_page
+    page.get_by_text("next ▶", exact=True).click()
+    wait_for(lambda: "Lesson 1 of 6" in page.inner_text("body"), what="the lesson's callout")
+    wait_for(lambda: session.result_b is not None, timeout=120, what="the lesson's case B")
+    assert "log scale" in plot(page, "Tracking error").inner_text()
+    shot(page, "app_lesson1.png", settle=2.0)
 
 
 def test_closing_the_tab_releases_its_session(browser):
@@ -125,17 +223,38 @@ def test_closing_the_tab_releases_its_session(browser):
         page.goto(app.url)
         wait_for(lambda: len(app.sessions) == 1, what="a session")
         session = next(iter(app.sessions.values()))
-        session.panel.duration.value = 20.0  # a run is going when the tab closes
+        session.controls.duration.value = 20.0  # a run is going when the tab closes
         page.close()
         wait_for(lambda: not app.sessions, what="the session to be released")
         assert session._closed.is_set()
-        wait_for(lambda: not session._animator.is_alive(), timeout=10, what="the animation thread to end")
+        wait_for(lambda: not session.playback.thread.is_alive(), timeout=10, what="the animation thread to end")
         assert not app.scheduler.busy(session)
         other = browser.new_page()  # the server keeps serving
         other.goto(app.url)
         wait_for(lambda: len(app.sessions) == 1, what="a new session")
         assert next(iter(app.sessions.values())).wait_idle(30)
         other.close()
+    finally:
+        app.stop()
+
+
+def test_the_page_is_there_before_the_first_result(browser):
+    """Issue "newcomer": the panel and the scene show at once, "simulating…" in place of results."""
+    from app.ui.server import App
+
+    app = App(port=0)
+    try:
+        page = browser.new_page(viewport={"width": 1280, "height": 720})
+        start = time.monotonic()
+        page.goto(app.url)
+        wait_for(lambda: "Move a gain" in page.inner_text("body"), what="the header")
+        header = time.monotonic() - start
+        session = next(iter(app.sessions.values()))
+        assert session.wait_idle(30)
+        first = time.monotonic() - start
+        print(f"\npage: header after {header:.2f} s, first result after {first:.2f} s")
+        assert header < 3.0
+        page.close()
     finally:
         app.stop()
 
@@ -165,32 +284,29 @@ def test_a_share_link_opens_the_prepared_case(browser):
 
 def test_compare_mode_in_the_page(app_page):
     app, page, session = app_page
-    page.get_by_text("Compare A vs B", exact=True).click()
+    page.get_by_text("Compare A with B", exact=True).click()
     choose(page, "B controller", "conventional SMC (linear surface)")
     wait_for(lambda: session.result_b is not None, what="case B")
-    page.get_by_text("Results", exact=True).click()
-    wait_for(lambda: "Better values: A" in page.inner_text("body"), what="the A/B table")
-    assert "B: smc" in page.inner_text("body")
-    shot(page, "app_compare.png")
-    title = page.get_by_text("Phase portrait joint 1", exact=False)
+    wait_for(lambda: " / " in page.locator(".tsmc-metrics").inner_text(), what="the A / B metric row")
+    shot(page, "app_compare.png", settle=2.0)
+    title = page.get_by_text("Phase portrait, joint 1", exact=False)
     title.scroll_into_view_if_needed()
     legend = page.locator(".uplot", has=title).inner_text()
     assert "σ = 0 (A)" in legend and "σ = 0 (B)" in legend  # the compare-mode phase portrait
-    shot(page, "app_compare_phase.png")
 
 
 def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
     app, page, session = app_page
     choose(page, "Robot", "UR5 (example-robot-data)")
     wait_for(lambda: session.result is not None and session.result.scenario.robot == "ur5", what="the UR5 run")
-    wait_for(lambda: "β6" in page.inner_text("body") and "Reset to preset" in page.inner_text("body"), what="six joints")
+    wait_for(lambda: "Load this arm's preset" in page.inner_text("body"), what="the arm's preset button")
     shot(page, "app_ur5.png", settle=2.0)
 
 
 def run_background_tab(page, session, tab, field, handle, value, button, done, timeout, what):
     """On 1 s runs: open ``tab``, type ``value`` into ``field`` (until ``handle`` has it), click
     ``button`` and wait for the text ``done``."""
-    session.panel.duration.value = 1.0
+    session.controls.duration.value = 1.0
     assert session.wait_idle(30)
     page.get_by_text(tab, exact=True).click()
     type_number(page, field, str(value))
@@ -199,19 +315,21 @@ def run_background_tab(page, session, tab, field, handle, value, button, done, t
     wait_for(lambda: done in page.inner_text("body"), timeout=timeout, what=what)
 
 
-def test_gain_map_tab_runs_and_a_tile_click_loads_gains(app_page):
+def test_gain_map_tab_runs_and_the_best_cell_loads(app_page):
     app, page, session = app_page
-    run_background_tab(page, session, "Gain map", "Cells per axis", session.gainmap.size, 3, "Run gain map", "Best Σ IAE", 120, "the gain map")
-    gm = session.gainmap.map
+    gm_view = session.longjobs.gainmap
+    run_background_tab(page, session, "Gain map", "Cells per axis", gm_view.size, 3, "Run gain map", "Best Σ IAE", 120, "the gain map")
+    gm = gm_view.map
     assert gm is not None and gm.maps["iae"].shape == (3, 3)
+    assert page.locator(".tsmc-heat table").count() == 3
     page.get_by_text("Load the best cell (lowest Σ IAE)", exact=True).click()
     i, j = gm.best("iae")
     wait_for(lambda: session.result is not None and session.result.scenario == gm.scenario(i, j), what="the best cell's run")
-    shot(page, "app_gainmap.png", settle=0.0)
+    shot(page, "app_gainmap.png", settle=0.5)
 
 
 def test_robustness_tab_runs_a_study_through_dask(app_page):
     app, page, session = app_page
-    run_background_tab(page, session, "Robustness", "Cases", session.robust.count, 10, "Run study", "controllers done", 180, "the study")
+    run_background_tab(page, session, "Study", "Cases", session.longjobs.robust.count, 10, "Run study", "controllers done", 180, "the study")
     assert "settled" in page.inner_text("body") and app._dask is not None
-    shot(page, "app_robustness.png", settle=0.0)
+    shot(page, "app_robustness.png", settle=0.5)

@@ -65,14 +65,15 @@ def test_the_app_sends_a_study_to_its_dask_cluster():
     app = App(port=0)
     try:
         s = Session(app.server, scheduler=app.scheduler, study_client=app.study_client)
-        s.panel.duration.value = 1.0
+        s.controls.duration.value = 1.0
         assert s.wait_idle(30)
-        s.robust.count.value = 10
-        s.robust.run.value = True
+        robust = s.longjobs.robust
+        robust.count.value = 10
+        robust.run.value = True
         deadline = time.monotonic() + 180
-        while s.robust.study is None and time.monotonic() < deadline:
+        while robust.study is None and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert s.robust.study is not None and len(s.robust.study.cases) == 10
+        assert robust.study is not None and len(robust.study.cases) == 10
         assert app._dask is not None and len(app._dask.scheduler_info()["workers"]) == app.scheduler.workers
         s.close()
     finally:

@@ -55,12 +55,13 @@ def test_a_session_opened_with_a_code_runs_that_case():
     try:
         s = Session(app.server, scheduler=app.scheduler, preset_code=encode(CASE))
         assert s.wait_idle(30) and s.result.scenario == CASE
-        assert s.panel.control.value == "200 Hz" and s.panel.surface.value == "inverse"
+        assert s.controls.control.value == "200 Hz" and s.controls.surface.value.startswith("1/β")
+        assert "Opened from a link" in s.controls.case_line.content
         s._share()
-        assert decode(s.panel.code.value) == CASE and "/preset/" in s.panel.share_text.content
-        s._load_code("garbage")
-        assert "preset not loaded" in s.panel.status.content
-        s._load_preset(to_preset_json(paper_scenario("planar_rr")).encode())
+        assert decode(s.controls.code.value) == CASE and "/preset/" in s.controls.share_text.content
+        s._load(decode, "garbage")
+        assert "preset not loaded" in s.results.status.content
+        s._load(from_preset_json, to_preset_json(paper_scenario("planar_rr")).encode())
         assert s.wait_idle(30) and s.result.scenario == paper_scenario("planar_rr")
         s.close()
     finally:
@@ -68,19 +69,22 @@ def test_a_session_opened_with_a_code_runs_that_case():
 
 
 def test_note_buttons_apply_the_note(tmp_path):
+    """The PUMA's "what to try" notes (the 2-link arm has lessons instead: no notes shown)."""
     app = App(port=0)
     try:
         s = Session(app.server, scheduler=app.scheduler)
+        assert s.wait_idle(30) and not s.controls.notes_folder.visible
+        s.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
         assert s.wait_idle(30)
-        assert s.panel.note_buttons[0].visible and "inverse" in s.panel.notes.content
-        s.panel.note_buttons[0].value = True  # a click
-        assert s.wait_idle(30) and s.result.scenario == notes("planar_rr")[0].tried
+        assert s.controls.notes_folder.visible and s.controls.note_buttons[0].visible and "inverse" in s.controls.notes.content
+        s.controls.note_buttons[0].value = True  # a click
+        assert s.wait_idle(30) and s.result.scenario == notes("puma560")[0].tried
         s.close()
     finally:
         app.stop()
 
 
 def test_holds_can_fail():
-    note = notes("planar_rr")[1]  # TV ratio ≥ 10
-    assert not holds(note, [{"tv": 100.0}] * 2, [{"tv": 200.0}] * 2)
-    assert holds(note, [{"tv": 100.0}] * 2, [{"tv": 2000.0}] * 2)
+    note = notes("puma560")[1]  # TV ratio ≥ 100
+    assert not holds(note, [{"tv": 100.0}] * 3, [{"tv": 2000.0}] * 3)
+    assert holds(note, [{"tv": 100.0}] * 3, [{"tv": 20000.0}] * 3)

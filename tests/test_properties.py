@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from app.core import CONTROLLERS, Scenario, simulate
 from app.ui.plots import thin
-from app.ui.table import metrics_markdown
+from app.ui.table import full_table, metric_row_html
 
 
 def gains(lo, hi):
@@ -77,8 +77,8 @@ def test_any_scenario_finishes_or_stops_cleanly(sc):
                     assert math.isfinite(value), key
         idx = thin(len(res.t))
         assert np.all(np.isfinite(res.q[idx]))
-        table = metrics_markdown(res)
-        assert "nan" not in table.lower()
+        for table in (full_table(res), metric_row_html(res)):
+            assert "nan" not in table.lower()
 
 
 def teardown_module(module):

@@ -4,7 +4,7 @@ import pathlib
 import pytest
 
 from app.core import ROBOT_NAMES, robot_spec
-from app.ui.panel import ROBOT_TITLES
+from app.ui.controls import ROBOT_TITLES
 from app.ui.cli import main
 from app.ui.server import App
 

@@ -33,10 +33,10 @@ def test_soak_five_sessions_two_hundred_changes_each():
         before = rss_mb()
         for i in range(200):
             for j, s in enumerate(sessions):
-                s.panel.k1[0].value = round(1.0 + 0.1 * ((i * 7 + j) % 97), 3)
+                s.controls.k1[0].value = round(1.0 + 0.1 * ((i * 7 + j) % 97), 3)
         for j, s in enumerate(sessions):
-            assert s.wait_idle(120), (j, s.panel.status.content, app.scheduler.busy(s), s.result and s.result.scenario.k1,
-                                      s._wanted.k1, app.scheduler.running(), app.scheduler.failed)
+            assert s.wait_idle(120), (j, s.results.status.content, app.scheduler.busy(s), s.result and s.result.scenario.k1,
+                                      s.runs.wanted.k1, app.scheduler.running(), app.scheduler.failed)
             assert s.result.scenario.k1[0] == round(1.0 + 0.1 * ((199 * 7 + j) % 97), 3)
             assert s.result.status == "ok"
         assert len(live("sim-")) == app.scheduler.workers <= len(sessions)

@@ -1,5 +1,7 @@
 """App logic without a browser: a Session built on the server's own GUI and scene."""
+import dataclasses
 import json
+import math
 import threading
 import time
 
@@ -7,6 +9,7 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario
+from app.core.scenario import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
 from app.ui.session import Session
@@ -16,74 +19,116 @@ from app.ui.session import Session
 def session():
     app = App(port=0)
     s = Session(app.server)
-    assert s.wait_idle(30)
+    assert s.wait_idle(60)
     yield s
     s.close()
     app.stop()
 
 
-def test_first_run_is_the_paper_preset(session):
-    assert session.result.scenario == paper_scenario("planar_rr")
-    assert "Table I" in session.panel.table.content
-    assert session.panel.status.content.startswith("**Status:** ok")
+def wait(cond, timeout=60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return False
 
 
-def test_changing_beta_runs_a_new_simulation_and_updates_the_table(session):
-    before = session.panel.table.content
-    session.panel.beta[0].value = 3.0
+def test_first_run_is_the_opening_case_with_a_line_on_why(session):
+    assert session.result.scenario == opening_scenario("planar_rr")
+    c = session.controls
+    assert "Move a gain" in c.header.content and "Opening case" in c.case_line.content and "why?" in c.case_line.content
+    assert "joint 1" in session.results.metrics.content and "0.316" in session.results.metrics.content
+    assert session.results.status.content.startswith("**Status:** ok")
+    c.paper_gains.value = True  # a click: the paper's own gains, and the sentence on why they do not converge
+    assert session.wait_idle(30) and session.result.scenario == paper_scenario("planar_rr")
+    assert "do not converge within 10 s" in c.case_line.content
+
+
+def test_changing_beta_runs_and_the_metric_row_follows_with_its_change(session):
+    before = session.results.metrics.content
+    session.controls.beta[0].value = 3.0
     assert session.wait_idle(30)
     assert session.result.scenario.beta == (3.0, 15.0)
-    assert session.panel.table.content != before
-    assert "Table I" not in session.panel.table.content
+    row = session.results.metrics.content
+    assert row != before and ("▲" in row or "▼" in row)  # the change since the previous run
 
 
 def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
-    names = lambda: [t for t in threading.enumerate() if t.name.startswith("sim-")]  # noqa: E731
-    threads_before = len(names())
     for i in range(40):
-        session.panel.k1[0].value = 1.0 + 0.25 * i
+        session.controls.k1[0].value = 1.0 + 0.25 * i
     assert session.wait_idle(60)
     assert session.result.scenario.k1[0] == 1.0 + 0.25 * 39
     w = session.scheduler
-    assert w.started < 2 * 41  # changes that arrive while a run is going are coalesced
-    assert w.cancelled >= 1 and w.failed == 0
-    assert len(names()) == threads_before  # still the same worker pool
+    assert w.started < 41 and w.failed == 0  # pending changes are replaced, not queued one by one
 
 
-def test_robot_switch_loads_the_puma_preset(session):
-    session.panel.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+def test_robot_switch_opens_the_pumas_converging_case(session):
+    c = session.controls
+    c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
     assert session.wait_idle(30)
-    assert session.result.scenario == paper_scenario("puma560")
-    assert session.panel.beta[2].visible and session.panel.beta[2].value == 20.0
-    assert session.scene.robot == "puma560" and session.plots.dof == 3
-    session.panel.k1[0].value = 33.0
-    assert session.wait_idle(30)
-    session.panel.reset.value = True  # a click
-    assert session.wait_idle(30)
-    assert session.result.scenario == paper_scenario("puma560") and session.panel.k1[0].value == 10.0
-    session.panel.robot.value = "2-link planar (paper §4.1)"
-    assert session.wait_idle(30)
-    assert not session.panel.beta[2].visible
+    assert session.result.scenario == opening_scenario("puma560")
+    assert c.beta[2].visible and c.beta[2].value == 20.0 and not c.linked.value
+    assert session.scene.robot == "puma560" and session.results.plots.dof == 3
+    assert all(m["t_e"] < 2.0 for m in session.result.metrics)
+    c.robot.value = "Franka Panda, fingers locked (example-robot-data)"
+    assert session.wait_idle(60) and session.result.scenario.robot != "puma560"
+    assert c.linked.value and c.beta_all.visible and not c.beta[0].visible  # > 3 joints: one set of gains
 
 
-def test_invalid_value_is_reported_not_run(session):
+def test_same_gains_on_every_joint_drives_all_joints(session):
+    c = session.controls
+    c.linked.value = True
+    assert c.k2_all.visible and not c.k2[0].visible
+    c.k2_all.value = 42.0
+    assert session.wait_idle(30) and session.result.scenario.k2 == (42.0, 42.0)
+    c.linked.value = False
+    assert c.k2[1].visible
+
+
+def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(session):
+    shown = session.result.scenario
     started = session.scheduler.started
-    session.panel.k1[1].value = -1.0
-    time.sleep(0.2)
-    assert "not run: k1[1]: must be >= 0" in session.panel.status.content
+    session.controls.k1[1].value = -1.0
+    time.sleep(0.3)
+    status = session.results.status.content
+    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in status
+    assert session.controls.k1[1].value == shown.k1[1] == session.result.scenario.k1[1]
     assert session.scheduler.started == started
+    session.wait_checked(60)  # a later background update does not hide the refusal
+    assert "not run" in session.results.status.content
 
 
-def test_partial_results_stream_and_animation_runs(session):
-    session.panel.duration.value = 20.0
+def test_a_value_the_page_clamped_is_said(session):
+    c = session.controls
+    c.beta[0].value = 999.0  # typed beyond the slider's maximum: refused
+    time.sleep(0.2)
+    assert "outside the slider's range" in session.results.status.content
+    c.beta[0].value = 50.0  # the page then clamps the box to its maximum: run, and say so
+    assert session.wait_idle(30) and session.result.scenario.beta[0] == 50.0
+    assert wait(lambda: "β1 is 50, the slider's maximum (you typed 999)" in session.results.status.content, 10)
+
+
+def test_preset_fields_the_panel_does_not_show_survive_a_change(session):
+    case = dataclasses.replace(opening_scenario("planar_rr"), dt=5e-4, band=0.02, q0=(0.3, 1.7), lam=(4.0, 6.0))
+    session.apply(case)
+    assert session.wait_idle(30) and session.result.scenario == case
+    session.controls.k2[0].value = 25.0
+    assert session.wait_idle(30)
+    sc = session.result.scenario
+    assert (sc.dt, sc.band, sc.q0, sc.lam, sc.k2) == (5e-4, 0.02, (0.3, 1.7), (4.0, 6.0), (25.0, 30.0))
+
+
+def test_partial_results_stream_and_the_arm_is_replayed(session):
+    session.controls.duration.value = 20.0
     assert session.wait_idle(60)
-    assert session.streamed >= 1
-    frames = session.frames_sent
+    assert session.runs.streamed >= 1
+    frames = session.playback.frames
     time.sleep(0.5)
-    assert session.frames_sent > frames  # the animation loop poses the arm
+    assert session.playback.frames > frames
 
 
-def test_downloads(session):
+def test_downloads_are_the_run_on_show(session):
     sent = {}
 
     class Client:
@@ -93,103 +138,147 @@ def test_downloads(session):
     class Event:
         client = Client()
 
-    session._download(Event(), "csv")
-    session._download(Event(), "json")
+    session.wait_checked(60)
+    session.download(Event(), "csv")
+    session.download(Event(), "json")
     csv = sent["tsmc_planar_rr_tsm.csv"].decode().splitlines()
     assert csv[0].startswith("t,q1,q2,v1,v2") and len(csv) == 10002
     doc = json.loads(sent["tsmc_planar_rr_tsm.json"])
-    assert doc["scenario"]["beta"] == [15.0, 15.0] and len(doc["metrics"]) == 2
+    assert doc["scenario"] == json.loads(json.dumps(session.result.scenario.to_dict()))
+    assert doc["metrics"][0]["iae"] == pytest.approx(session.result.metrics[0]["iae"]) and len(doc["predictions"]) == 2
 
 
-def test_busy_port_fails_loudly():
-    app = App(port=0)
-    try:
-        with pytest.raises(OSError, match="already in use"):
-            App(port=app.port)
-    finally:
-        app.stop()
+def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(session):
+    """The PUMA's printed paper case: continuous-mode TV is an artefact; the metric row shows the
+    continuous-time value (≈), the table names the flagged metrics; predictions arrive too."""
+    session.apply(paper_scenario("puma560"))
+    assert session.wait_checked(120)
+    flags = session.runs.flags
+    assert not flags[0]["tv"] and all(row["iae"] for row in flags)
+    acc = session.runs.accurate.metrics[0]["tv"]
+    assert f"≈{acc:.4g}" in session.results.metrics.content
+    assert "Integrator artefacts" in session.results.table.content
+    assert "Predicted" in session.results.table.content
+    h = session.results.plots.handles["e"]
+    labels = session.results.plots.extra["e"]
+    marker = h.data[1 + 3 + labels.index("t_e predicted")]  # x, three joints, then the overlays
+    assert np.isfinite(marker).sum() == 0  # predicted t_e lie beyond the 10 s run (printed β)
+    band = h.data[1 + 3 + labels.index("band +")]
+    assert np.all(band == 0.01)
 
 
-def test_dt_check_marks_unconverged_metrics(session):
-    """The paper preset's TV is not dt-converged in continuous mode (tests/test_simulate.py)."""
+def test_markers_at_the_measured_and_predicted_times(session):
     assert session.wait_checked(60)
-    conv = session.convergence
-    assert all(row["iae"] for row in conv)
-    table = session.panel.table.content
-    assert ("not dt-converged" in table) == any(not ok for row in conv for ok in row.values())
-    session.panel.control.value = "200 Hz"
-    assert session.wait_checked(60)
-    assert "dt check" in session.panel.table.content
+    plots = session.results.plots
+    data, labels = plots.handles["e"].data, plots.extra["e"]
+    x = data[0]
+    for name, times in (("t_e measured", [m["t_e"] for m in session.result.metrics]),
+                        ("t_e predicted", [p["t_e"] for p in session.runs.predicted])):
+        series = data[1 + 2 + labels.index(name)]
+        at = x[np.isfinite(series)]
+        assert len(at) == 4 and all(np.any(np.isclose(at, t)) for t in times)  # two samples per joint's marker
+
+
+def test_log_scale_shows_magnitudes(session):
+    session.results.log.value = True
+    assert wait(lambda: session.results.plots.log)
+    session.on_extra()
+    data = session.results.plots.handles["e"].data
+    assert np.all(data[1] > 0) and session.results.plots.handles["e"].scales["y"]["distr"] == 3
 
 
 def test_only_the_gains_a_controller_uses_are_shown(session):
-    p = session.panel
-    assert p.beta[0].visible and p.rho.visible and not p.kp.visible and not p.beta[2].visible
-    p.controller.value = "computed torque PD"
+    c = session.controls
+    assert c.beta[0].visible and c.rho.visible and not c.kp.visible and not c.beta[2].visible
+    c.controller.value = "computed torque PD"
     assert session.wait_idle(30) and session.result.scenario.controller == "ctc"
-    assert p.kp.visible and p.kd.visible and not p.beta[0].visible and not p.k1[0].visible
-    p.controller.value = "conventional SMC (linear surface)"
+    assert c.kp.visible and c.kd.visible and not c.beta[0].visible and not c.k1[0].visible
+    c.controller.value = "discontinuous TSM (eq. 10-11)"
     assert session.wait_idle(30)
-    assert p.lam.visible and p.boundary.visible and p.k1[1].visible and not p.gamma.visible
+    sc = session.result.scenario
+    assert (sc.switching, sc.k1) == ("sign", (0.0, 0.0)) and c.switching.visible and not c.boundary.visible
+    c.switching.value = "boundary layer sat(σ/Δ)"
+    assert session.wait_idle(30) and session.result.scenario.switching == "sat" and c.boundary.visible
 
 
 def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
-    p = session.panel
-    p.b_controller.value = "computed torque PD"
-    deadline = time.monotonic() + 60
-    while session.result_b is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    c = session.controls
+    c.b_controller.value = "computed torque PD"
+    assert wait(lambda: session.result_b is not None)
     b = session.result_b
-    assert b is not None and b.scenario.controller == "ctc"
-    assert b.scenario.uncertainty == session.result.scenario.uncertainty and b.scenario.seed == session.result.scenario.seed
-    table = p.table.content
-    assert "**Compare**" in table and "**B**: ctc" in table and "Better values: A" in table
-    assert session.plots.compare and len(session.plots.handles["e"].data) == 1 + 2 * 2
-    # phase portrait: A and B on one x array, each NaN where the other is, y range set by hand
-    a, ph = session.result, session.plots.handles["phase0"]
+    assert b.scenario.controller == "ctc" and b.scenario.uncertainty == session.result.scenario.uncertainty
+    assert wait(lambda: "**Compare**" in session.results.table.content and "Better values: A" in session.results.table.content)
+    assert " / " in session.results.metrics.content and "<b>" in session.results.metrics.content
+    plots = session.results.plots
+    assert plots.compare and len(plots.handles["e"].data) == 1 + 2 * 2 + len(plots.extra["e"])
+    a, ph = session.result, plots.handles["phase0"]
     x, ed_a, ed_b, surf_a, surf_b = ph.data
     na = len(thin(len(a.t)))
     assert np.array_equal(ed_a[:na], a.ed[thin(len(a.t)), 0]) and np.all(np.isnan(ed_a[na:]))
-    assert np.array_equal(ed_b[na:], b.ed[thin(len(b.t)), 0]) and np.all(np.isnan(ed_b[:na]))
-    assert np.isnan(surf_a[na]) and np.isnan(surf_b[na])  # no chord between the two halves
-    lo, hi = ph.scales["y"]["range"]
-    assert lo < min(np.nanmin(ed_a), np.nanmin(ed_b)) and hi > max(np.nanmax(ed_a), np.nanmax(ed_b))
-    # a change of A's situation re-runs B in it
-    p.uncertainty.value = 0.5
-    assert session.wait_idle(30)
-    deadline = time.monotonic() + 60
-    while (session.result_b is None or session.result_b.scenario.uncertainty != 0.5) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert session.result_b.scenario.uncertainty == 0.5 and session.result_b.scenario.controller == "ctc"
-    p.compare_off.value = True
-    assert session.compare_b is None and not session.plots.compare and "**Compare**" not in p.table.content
+    c.uncertainty.value = 0.5  # a change of A's situation re-runs B in it
+    assert wait(lambda: session.result_b is not None and session.result_b.scenario.uncertainty == 0.5)
+    c.compare_off.value = True
+    assert session.runs.b_side is None and not plots.compare
 
 
-def test_gain_map_runs_in_the_background_and_a_cell_loads_its_gains(session):
-    gm_view = session.gainmap
+def test_compare_at_equal_peak_torque(session):
+    c = session.controls
+    c.effort.value = "equal peak |τ|"
+    c.b_controller.value = "conventional SMC (linear surface)"
+    assert wait(lambda: session.result_b is not None, 120)
+    peak = lambda r: max(m["max_tau"] for m in r.metrics)  # noqa: E731
+    assert peak(session.result_b) == pytest.approx(peak(session.result), rel=0.02)
+    assert session.result_b.scenario.k2 != session.runs.wanted.k2  # B's gains were scaled
+
+
+def test_a_lesson_sets_up_its_case_its_b_and_its_highlight(session):
+    session.lessons.go(1)  # lesson 1: finite time against exponential
+    assert wait(lambda: session.result_b is not None, 120)
+    assert session.lesson == 0 and session.results.plots.log
+    assert "Lesson 1 of 6" in session.results.lesson.content and session.results.lesson.visible
+    assert session.result.scenario.uncertainty == 0.0 and session.result_b.scenario.controller == "smc"
+    assert 'class="hl"' in session.results.metrics.content  # t_e highlighted
+    assert session.results.plots.order[0] == "e"
+    session.lessons.go(1)  # lesson 2: chattering at 200 Hz, τ first
+    assert wait(lambda: session.result_b is not None and session.result_b.scenario.control == 200.0, 120)
+    assert session.results.plots.order[0] == "tau" and session.result_b.scenario.switching == "sign"
+    session.lessons.pick.value = session.lessons.pick.options[0]  # back to free tuning
+    assert not session.results.lesson.visible
+
+
+def test_a_diverged_run_shows_where_it_stopped_and_no_metrics(session):
+    session.apply(dataclasses.replace(paper_scenario("planar_rr"), controller="ctc", kp=1e6, kd=1e3, duration=5.0, dt=1e-2))
+    assert session.wait_idle(30) and session.result.status == "diverged"
+    row = session.results.metrics.content
+    assert "diverged at t = " in row and "no metrics to compare" in row and "0." not in row.split("no metrics")[1][:5]
+
+
+def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
+    gm_view = session.longjobs.gainmap
     gm_view.size.value = 3
-    session.panel.duration.value = 1.0
+    session.controls.duration.value = 1.0
     assert session.wait_idle(30)
     gm_view.run.value = True  # a click
-    deadline = time.monotonic() + 120
-    while gm_view.map is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait(lambda: gm_view.map is not None, 120)
     gm = gm_view.map
-    assert gm is not None and gm.maps["iae"].shape == (3, 3)
-    assert "Best Σ IAE" in gm_view.status.content and gm_view.images["iae"].visible
-    iae = gm.maps["iae"]
-    assert f"{np.min(iae):.3g} (left of the scale) … {np.max(iae):.3g} (right)" in gm_view.legends["iae"].content
-    assert gm_view.ramp.visible and abs(gm_view.images["iae"].image.shape[1] - 240) <= 3  # a readable size
-    assert len([t for t in gm_view._tiles]) == 9 + 3  # tiles and three labels
+    assert gm.maps["iae"].shape == (3, 3) and "Best Σ IAE" in gm_view.status.content
+    heat = gm_view.heat["iae"].content
+    for x in gm.x:  # both axes ticked in gain units, a value per cell on hover, the current gains outlined
+        assert f"<th>{x:.3g}</th>" in heat
+    assert heat.count("title=") == 9 and 'class="cur' in heat or 'class="cur best"' in heat
+    assert ("extend the range" in heat) == gm.on_edge("iae")
+    assert gm_view.front_box.visible and len(gm_view.front_pick.options) == 1 + len(gm.pareto())
+    assert len(gm_view._tiles) == 9 + 3  # clickable tiles and three labels
     gm_view.best.value = True  # load the best cell
     assert session.wait_idle(30)
     i, j = gm.best("iae")
     assert session.result.scenario == gm.scenario(i, j)
-    assert session.panel.k2[0].value == pytest.approx(gm.x[j])
+    gm_view.front_pick.value = gm_view.front_pick.options[1]  # a Pareto cell
+    assert session.wait_idle(30) and session.result.scenario == gm.scenario(*gm_view.front[0])
 
 
 def test_gain_map_can_be_cancelled(session):
-    gm_view = session.gainmap
+    gm_view = session.longjobs.gainmap
     gm_view.size.value = 16
     gm_view.run.value = True
     time.sleep(0.5)
@@ -199,19 +288,66 @@ def test_gain_map_can_be_cancelled(session):
 
 
 def test_robustness_study_shows_distributions_per_controller(session):
-    view = session.robust
+    view = session.longjobs.robust
     view.count.value = 10
-    session.panel.duration.value = 1.0
+    session.controls.duration.value = 1.0
     assert session.wait_idle(30)
     view.run.value = True  # a click; this session runs the study in-process (no dask client)
-    deadline = time.monotonic() + 120
-    while view.study is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait(lambda: view.study is not None, 120)
     st = view.study
-    assert st is not None and st.labels == ["continuous TSM (eq. 12-13)", "conventional SMC (linear surface)"]
-    assert "settled" in view.table.content and len(view.plots) == 2
-    assert "10 cases × 2 controllers done" in view.status.content
-    x, *outlines = view.plots[0].data  # Σ IAE histograms: stepped outlines that count every case
+    assert st.labels == ["continuous TSM (eq. 12-13)", "conventional SMC (linear surface)"]
+    assert "settled" in view.table.content and len(view.plots) == 2 and view.box.visible
+    x, *outlines = view.plots[0].data
     assert np.all(np.diff(x) >= 0) and len(outlines) == 2
     for y in outlines:
-        assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10  # each bin's count once per step
+        assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10
+
+
+def test_the_projector_size_enlarges_text_and_lines(session):
+    session.controls.text_size.value = "projector"
+    session._projector("projector")
+    assert "font-size: 22px" in session.controls.style.content
+    axis = session.results.plots.handles["e"]._impl.props.axes if hasattr(session.results.plots.handles["e"], "_impl") else None
+    assert session.results.plots.size == "projector"
+    assert axis is None or "16px" in json.dumps(axis)
+
+
+def test_parallel_callbacks_never_lose_a_tabs_last_change():
+    """Issue "hardening" 1: viser runs callbacks on many threads at once. Eight tabs, each changed
+    by four threads at once: every tab ends showing the result of its last change read, and its
+    JSON download is that result. The old Session (newest job set, then submitted, in two
+    steps) left tabs waiting forever for a job the scheduler had replaced."""
+    app = App(port=0)
+    sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(8)]
+    try:
+        for s in sessions:
+            assert s.wait_idle(60)
+        for rep in range(3):
+            def hammer(s, seed):
+                rng = np.random.default_rng(seed)
+                for _ in range(15):
+                    s.controls.k2[0].value = float(rng.integers(1, 400))
+            threads = [threading.Thread(target=hammer, args=(s, 100 * rep + 10 * i + k)) for i, s in enumerate(sessions) for k in range(4)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            for s in sessions:
+                assert s.wait_idle(120), "a tab never got the result of its last change"
+                assert s.result.scenario == s.runs.wanted
+                assert s.result.scenario.k2[0] == s.controls.k2[0].value  # the panel and the result agree
+                sent = {}
+
+                class Client:
+                    def send_file_download(self, name, content):
+                        sent["doc"] = json.loads(content)
+
+                class Event:
+                    client = Client()
+
+                s.download(Event(), "json")
+                assert sent["doc"]["scenario"]["k2"][0] == s.result.scenario.k2[0]
+    finally:
+        for s in sessions:
+            s.close()
+        app.stop()

@@ -186,8 +186,7 @@ def opening_scenario(robot: str) -> Scenario:
     paper's robots: gains tuned so that every joint converges in finite time at the paper's
     uncertainty and noise, the reason in ``opening.why``), else the paper's or the arm's preset."""
     spec = robot_spec(check_robot_name(robot))
-    opening = dict(spec.raw.get("opening", {}))
-    opening.pop("why", None)
+    opening = {k: v for k, v in spec.raw.get("opening", {}).items() if k not in ("why", "short")}
     return dataclasses.replace(paper_scenario(robot), **opening)
 
 

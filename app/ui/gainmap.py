@@ -1,25 +1,30 @@
-"""The gain-map tab of a session: sweep two gains in the background, show heat maps, load a cell.
+"""The gain-map tab: sweep two gains in the background, show readable heat maps, load a cell.
 
-The three maps (Σ IAE, Σ TV, slowest t_e) are GUI images; the map chosen in "Shown in 3D" is
-also laid out as clickable tiles beside the arm: clicking a tile loads those gains into the
-panel (and runs them). Computation is :func:`app.core.sweep.gain_map`, as a ``sweep`` job of the
-shared scheduler, so it waits its turn and can be cancelled.
+Each map (Σ IAE, Σ TV, slowest t_e) is an HTML table (:func:`heat_html`): both axes ticked in
+gain units, a colour bar with its range, every cell's value on hover, the current gains
+outlined, the best cell starred and a warning when it lies on the grid's edge ("extend the
+range"). Under them, the trade-off between accuracy and effort: Σ TV against Σ IAE for every
+cell with its Pareto front (uPlot), which also loads a front cell. The map chosen in "Shown in
+3D" is laid out as clickable tiles beside the arm: clicking a tile loads those gains. Computation
+is :func:`app.core.sweep.gain_map` as a long job of the shared scheduler (it waits its turn and
+can be cancelled).
 """
 from __future__ import annotations
 
+import html
 from typing import Any, Callable
 
 import numpy as np
+import viser.uplot as uplot
 
 from ..core import Scenario, robot_spec
-from ..core.sweep import GAINS, SUMMARY, GainMap, axis, check_axes, gain_map
+from ..core.sweep import GAINS, MAX_CELLS, SUMMARY, GainMap, axis, check_axes, check_map, gain_map
 from .background import BackgroundView, short
 
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
 # a perceptual ramp (dark blue → teal → yellow), low = good
 RAMP = np.array([[48, 18, 59], [70, 107, 227], [40, 187, 236], [50, 241, 152], [164, 252, 60], [251, 185, 56], [240, 93, 30]], float)
 NONE = np.array([170, 170, 170], float)  # ∞: never settled or diverged
-WIDTH = 240  # px, width of a heat-map image whatever the number of cells
 TILE = 0.09  # m, size of a 3D tile
 
 
@@ -38,39 +43,53 @@ def colors(values: np.ndarray) -> np.ndarray:
     return out
 
 
-def heat_image(values: np.ndarray) -> np.ndarray:
-    """A uint8 RGB image of square cells (≈ WIDTH px wide), the lowest y row at the bottom, thin grid."""
-    px = max(4, WIDTH // max(values.shape[1], 1))
-    rgb = colors(values)[::-1]
-    img = np.repeat(np.repeat(rgb, px, axis=0), px, axis=1)
-    img[::px, :, :] = 255
-    img[:, ::px, :] = 255
-    return img.astype(np.uint8)
+def _hex(rgb: np.ndarray) -> str:
+    return "#" + "".join(f"{int(c):02x}" for c in rgb)
 
 
-def ramp_image(height: int = 12) -> np.ndarray:
-    """The colour scale as a WIDTH × height strip, low (left) → high (right)."""
-    x = np.linspace(0.0, 1.0, WIDTH) * (len(RAMP) - 1)
-    i = np.minimum(x.astype(int), len(RAMP) - 2)
-    f = (x - i)[:, None]
-    row = RAMP[i] * (1 - f) + RAMP[i + 1] * f
-    return np.repeat(row[None], height, axis=0).astype(np.uint8)
-
-
-def legend(values: np.ndarray) -> str:
-    """The ends of a map's colour scale: its lowest and highest finite value, and the ∞ count."""
+def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str:
+    """The heat map of ``key`` as an HTML table: rows = y gain (top = largest), columns = x gain,
+    ticks in gain units, hover values, ``current`` = (x, y) gains outlined, the best cell ★."""
+    values = gm.maps[key]
+    rgb = colors(values)
+    ny, nx = values.shape
+    bi, bj = gm.best(key)
+    ci = cj = None
+    if current is not None:
+        cj = int(np.argmin(np.abs(np.log(gm.x) - np.log(current[0])))) if GAINS[gm.x_field][2] else int(np.argmin(np.abs(gm.x - current[0])))
+        ci = int(np.argmin(np.abs(np.log(gm.y) - np.log(current[1])))) if GAINS[gm.y_field][2] else int(np.argmin(np.abs(gm.y - current[1])))
+    rows = []
+    for i in range(ny - 1, -1, -1):
+        cells = [f"<th>{short(gm.y[i])}</th>"]
+        for j in range(nx):
+            classes = [c for c, on in (("cur", (i, j) == (ci, cj)), ("best", (i, j) == (bi, bj))) if on]
+            tip = f"{gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}: {TITLES[key]} = {short(values[i, j])}"
+            if gm.status[i, j] != "ok":
+                tip += f" ({gm.status[i, j]})"
+            mark = "★" if (i, j) == (bi, bj) else ""
+            cells.append(f'<td class="{" ".join(classes)}" style="background:{_hex(rgb[i, j])}" title="{html.escape(tip)}">{mark}</td>')
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    ticks = "<tr><th></th>" + "".join(f"<th>{short(x)}</th>" for x in gm.x) + "</tr>"
     finite = values[np.isfinite(values) & (values > 0)]
-    never = int((~np.isfinite(values)).sum())
-    span = f"{short(finite.min())} (left of the scale) … {short(finite.max())} (right)" if finite.size else "no finite value"
-    return f"{span}, log scale" + (f"; {never} grey cell{'s' * (never != 1)} = ∞" if never else "")
+    span = f"{short(finite.min())} … {short(finite.max())}" if finite.size else "no finite value"
+    bar = ("linear-gradient(to right, " + ", ".join(_hex(c) for c in RAMP) + ")")
+    edge = ""
+    if gm.on_edge(key):
+        edge = '<div class="tsmc-note bad">★ is on the edge of the grid: the best gains may lie outside — extend the range.</div>'
+    return (f'<div class="tsmc-heat"><b>{TITLES[key]}</b> — rows: {gm.y_field} ↑, columns: {gm.x_field} →'
+            f"<table>{''.join(rows)}{ticks}</table>"
+            f'<div class="tsmc-note"><span style="display:inline-block;width:8em;height:0.7em;background:{bar}"></span> '
+            f"low (better) → high, log scale: {span}; grey = ∞ (never settled or diverged); ★ best; outlined: the current gains</div>"
+            f"{edge}</div>")
 
 
 class GainMapView(BackgroundView):
-    """Controls, images and 3D tiles of the gain map; ``load`` applies a cell's scenario."""
+    """Controls, heat maps, Pareto front and 3D tiles of the gain map; ``load`` applies a cell."""
 
     def __init__(self, gui: Any, scene: Any, load: Callable[[Scenario], None]):
         self.gui, self.scene, self.load = gui, scene, load
         self.map: GainMap | None = None
+        self.current: Scenario | None = None  # the scenario the map was made around
         self._tiles: list[Any] = []
         fields = tuple(GAINS)
         self.x_field = gui.add_dropdown("X gain", fields, initial_value="k2")
@@ -79,57 +98,110 @@ class GainMapView(BackgroundView):
         self.y_field = gui.add_dropdown("Y gain", fields, initial_value="beta")
         self.y_low = gui.add_number("Y from", GAINS["beta"][0])
         self.y_high = gui.add_number("Y to", GAINS["beta"][1])
-        self.size = gui.add_slider("Cells per axis", 3, 16, 1, 12)
+        self.size = gui.add_slider("Cells per axis", 3, MAX_CELLS, 1, 12)
         self.shown = gui.add_dropdown("Shown in 3D", tuple(TITLES.values()), initial_value=TITLES["iae"])
         self._controls(
             gui,
             "Run gain map",
-            "Sweeps two gains of the current scenario on a grid, all cells in one batch. "
-            "Colours: log scale, dark = low (better); grey = ∞ (never settled, or diverged). "
-            "Click a tile in the 3D view to load its gains.",
+            "Sweeps two gains of the current scenario on a grid (all cells in one batch, the current control "
+            "mode; in continuous mode Σ TV is the fixed-step value, see the accuracy check). Hover a cell for its "
+            "value; click a tile in the 3D view, or a front point below, to load its gains.",
         )
         self.best = gui.add_button("Load the best cell (lowest Σ IAE)", visible=False)
-        self.ramp = gui.add_image(ramp_image(), label="Colour scale: low → high", visible=False)
-        self.images, self.legends = {}, {}
-        for key in SUMMARY:
-            self.images[key] = gui.add_image(np.zeros((2, 2, 3), np.uint8), label=TITLES[key], visible=False)
-            self.legends[key] = gui.add_markdown("", visible=False)
+        self.heat = {key: gui.add_html("", visible=False) for key in SUMMARY}
+        self.front_box = gui.add_folder("Accuracy against effort (Pareto front)", visible=False)
+        self.front_plot: Any = None
+        with self.front_box:
+            self.front_pick = gui.add_dropdown("Load a front cell", ("—",), initial_value="—",
+                                               hint="the cells no other cell beats on both Σ IAE and Σ TV")
+        self.front: list[tuple[int, int]] = []
         for field, low, high in ((self.x_field, self.x_low, self.x_high), (self.y_field, self.y_low, self.y_high)):
             field.on_update(lambda _e, f=field, lo=low, hi=high: self._defaults(f, lo, hi))
         self.shown.on_update(lambda _e: self.draw_tiles())
         self.best.on_click(lambda _e: self.map and self.load(self.map.scenario(*self.map.best("iae"))))
+        self.front_pick.on_update(lambda _e: self._load_front())
 
     def _defaults(self, field: Any, low: Any, high: Any) -> None:
         low.value, high.value = GAINS[field.value][0], GAINS[field.value][1]
 
     def job_call(self, base: Scenario) -> tuple[Callable, tuple]:
         """What the scheduler runs (in a worker's child process): :func:`gain_map` of the
-        current settings around ``base``, as (function, arguments)."""
+        current settings around ``base``, as (function, arguments). ``ValueError`` at once for a
+        grid the core refuses (the user hears before anything is queued)."""
         n = int(self.size.value)
         xf, yf = self.x_field.value, self.y_field.value
-        check_axes(xf, yf)  # before queueing: the user hears at once
+        check_axes(xf, yf)
         x = axis(xf, float(self.x_low.value), float(self.x_high.value), n)
         y = axis(yf, float(self.y_low.value), float(self.y_high.value), n)
+        check_map(base, x, y)
+        self.current = base
         return gain_map, (base, xf, x, yf, y)
 
     def show(self, gm: GainMap) -> None:
-        """Images, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""
-        for key, image in self.images.items():
-            image.image = heat_image(gm.maps[key])
-            self.legends[key].content = legend(gm.maps[key])
-            image.visible = self.legends[key].visible = True
-        self.ramp.visible = True
+        """Heat maps, front, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""
+        base = self.current or gm.base
+        current = (_gain(base, gm.x_field), _gain(base, gm.y_field))
+        for key, handle in self.heat.items():
+            handle.content = heat_html(gm, key, current)
+            handle.visible = True
+        self._draw_front(gm)
         i, j = gm.best("iae")
-        best = gm.maps["iae"][i, j]
         self.stopped(
-            f"**{gm.y_field}** (rows, {short(gm.y[0])} → {short(gm.y[-1])}, bottom → top) × **{gm.x_field}** "
-            f"(columns, {short(gm.x[0])} → {short(gm.x[-1])}, left → right): {gm.maps['iae'].size} runs in "
-            f"{gm.elapsed:.1f} s. Best Σ IAE {short(best)} at {gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}; "
-            f"{int((gm.status != 'ok').sum())} cells diverged."
+            f"**{gm.y_field}** (rows, {short(gm.y[0])} → {short(gm.y[-1])}) × **{gm.x_field}** "
+            f"(columns, {short(gm.x[0])} → {short(gm.x[-1])}): {gm.maps['iae'].size} runs in {gm.elapsed:.1f} s. "
+            f"Best Σ IAE {short(gm.maps['iae'][i, j])} at {gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}"
+            + (" — on the edge of the grid: extend the range" if gm.on_edge("iae") else "")
+            + f"; {int((gm.status != 'ok').sum())} cells diverged."
         )
         self.best.visible = True
         self.draw_tiles(gm)
         self.map = gm
+
+    def _draw_front(self, gm: GainMap) -> None:
+        """Σ TV against Σ IAE for every finite cell (points) and the Pareto front (a line)."""
+        if self.front_plot is not None:
+            self.front_plot.remove()
+            self.front_plot = None
+        cells = [(float(gm.maps["iae"][i, j]), float(gm.maps["tv"][i, j]), i, j) for i in range(gm.maps["iae"].shape[0])
+                 for j in range(gm.maps["iae"].shape[1]) if np.isfinite(gm.maps["iae"][i, j]) and np.isfinite(gm.maps["tv"][i, j])]
+        self.front = gm.pareto("iae", "tv")
+        if len(cells) < 2:
+            self.front_box.visible = False
+            return
+        cells.sort()
+        x = np.array([c[0] for c in cells])
+        every = np.array([c[1] for c in cells])
+        on_front = {(i, j) for i, j in self.front}
+        front = np.array([c[1] if (c[2], c[3]) in on_front else np.nan for c in cells])
+        # points only for "every cell": a NaN after each point keeps uPlot from joining them
+        xs = np.repeat(x, 2)
+        xs[1::2] = xs[::2] * (1 + 1e-9)
+        ys = np.repeat(every, 2)
+        ys[1::2] = np.nan
+        fr = np.repeat(front, 2)
+        fr[1::2] = np.nan
+        series = (uplot.Series(label="Σ IAE (rad·s)"),
+                  uplot.Series(label="cells: Σ TV (N·m)", stroke="#888", width=0, points={"show": True, "size": 5}),
+                  uplot.Series(label="Pareto front", stroke="#e4572e", width=2, points={"show": True, "size": 7}, spanGaps=True))
+        with self.front_box:  # this runs in a worker thread: say where the plot goes
+            self.front_plot = self.gui.add_uplot(
+                (xs, ys, fr), series, title="Σ TV against Σ IAE (log scales; lower left is better)",
+                scales={"x": uplot.Scale(time=False, distr=3, log=10), "y": uplot.Scale(distr=3, log=10)},
+                axes=(uplot.Axis(label="Σ IAE (rad·s)"), uplot.Axis(label="Σ TV (N·m)", size=70)), aspect=1.3,
+                order=self.front_pick.order - 0.5,
+            )
+        labels = [f"Σ IAE {short(gm.maps['iae'][i, j])}, Σ TV {short(gm.maps['tv'][i, j])}: "
+                  f"{gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}" for i, j in self.front]
+        self.front_pick.options = ("—", *labels)
+        self.front_pick.value = "—"
+        self.front_box.visible = True
+
+    def _load_front(self) -> None:
+        value, gm = self.front_pick.value, self.map
+        if value == "—" or gm is None or value not in self.front_pick.options:
+            return
+        i, j = self.front[list(self.front_pick.options).index(value) - 1]
+        self.load(gm.scenario(i, j))
 
     def draw_tiles(self, gm: GainMap | None = None) -> None:
         """Lay the chosen map out as clickable tiles in the x-z plane, left of the robot."""
@@ -160,7 +232,16 @@ class GainMapView(BackgroundView):
         for tile in self._tiles:
             tile.remove()
         self._tiles = []
-        for key, image in self.images.items():
-            image.visible = self.legends[key].visible = False
-        self.ramp.visible = False
+        for handle in self.heat.values():
+            handle.visible = False
+        if self.front_plot is not None:
+            self.front_plot.remove()
+            self.front_plot = None
+        self.front_box.visible = False
         self.best.visible = False
+
+
+def _gain(sc: Scenario, field: str) -> float:
+    value = getattr(sc, field)
+    return float(value[0]) if isinstance(value, tuple) else float(value)
+

@@ -1,21 +1,40 @@
-"""The plots of one session (uPlot): q vs q_d, e, σ, τ and a phase portrait e–ė per joint
-(in compare mode with B dashed, and each case's surface σ = 0).
+"""The plots of one tab (uPlot): e, σ, τ and q against time, and a phase portrait e–ė per joint.
 
-Every series is thinned to at most :data:`MAX_POINTS` samples (min/max-preserving would be
-nicer for chattering; a uniform stride keeps the payload ≈ 8 B × points × series).
+What each plot carries, so that it teaches (issue "plots that teach"): axis labels with units;
+the ±band of t_σ and t_e (grey, dotted); vertical markers at the measured t_σ / t_e (grey) and the
+predicted ones (purple, :mod:`app.core.theory`); the predicted ultimate bound (purple, dashed);
+the effort limits on τ when the arm saturates; in compare mode case B dashed. A log scale shows
+|e| and |σ| instead (finite time shows as a plunge, exponential decay as a straight slope).
+
+uPlot draws every series over one shared x array, so a vertical marker at time m is two extra
+samples at x = m (the other series interpolated there) holding (y_min, y_max) in the marker
+series and NaN elsewhere; NaN also separates the markers of several joints in one series.
+Every series is thinned to at most :data:`MAX_POINTS` samples (≈ 8 bytes × points × series).
 """
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+import math
+import threading
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 import viser.uplot as uplot
 
 from ..core import Result
 from ..core.metrics import manifold_for
+from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
 
 MAX_POINTS = 400
-COLORS = ("#e4572e", "#2e86ab", "#3bb273", "#7768ae", "#f0a202", "#17becf", "#8c564b")
+LOG_FLOOR = 1e-10  # |e|, |σ| below this are drawn at it on the log scale
+KINDS = ("e", "sigma", "tau", "q")
+TITLES = {
+    "e": ("Tracking error e = q − q_d", "e (rad)", "|e| (rad, log)"),
+    "sigma": ("Sliding variable σ", "σ (rad)", "|σ| (rad, log)"),
+    "tau": ("Torque τ of the actuators", "τ (N·m)", "τ (N·m)"),
+    "q": ("Joint angle q and reference q_d (dashed)", "q (rad)", "q (rad)"),
+}
 
 
 def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -25,96 +44,253 @@ def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.unique(np.linspace(0, k - 1, max_points).astype(int))
 
 
-def _on(t: np.ndarray, res: Result | None, name: str, j: int) -> np.ndarray:
-    """Signal ``name`` of joint ``j`` of ``res`` at times ``t`` (held last value; 0 if no run)."""
-    if res is None or len(res.t) == 0:
-        return np.zeros_like(t)
-    return np.interp(t, res.t, getattr(res, name)[:, j])
+@dataclass
+class Overlay:
+    """What a plot draws besides the signals: marker times per joint, horizontal levels."""
+
+    measured: list[float]  # measured t_σ or t_e per joint (∞ = none)
+    predicted: list[float]  # predicted ones (∞ or NaN = none)
+    band: float | None
+    bound: list[float]  # predicted |e| bound per joint (∞ / NaN = none)
+    limits: list[float] | None = None  # effort limits (τ plot, when saturating)
 
 
-def _series(labels: list[str], dashed: set[int] = frozenset()) -> tuple:
-    out = [uplot.Series(label="t (s)")]
-    for i, label in enumerate(labels):
-        s = uplot.Series(label=label, stroke=COLORS[(i // (2 if dashed else 1)) % len(COLORS)], width=1.5)
-        if i in dashed:
-            s["dash"] = [6, 4]
-        out.append(s)
-    return tuple(out)
+def _series(label: str, color: str, width: float, dash: list[int] | None = None) -> uplot.Series:
+    s = uplot.Series(label=label, stroke=color, width=width, points={"show": False})
+    if dash:
+        s["dash"] = dash
+    return s
+
+
+def _axes(ylabel: str, size: str) -> tuple[uplot.Axis, uplot.Axis]:
+    font, label_font, _ = plot_font(size)
+    return (uplot.Axis(label="t (s)", font=font, labelFont=label_font, labelSize=22),
+            uplot.Axis(label=ylabel, font=font, labelFont=label_font, size=70, labelSize=22))
+
+
+def legend_html(dof: int, compare: bool) -> str:
+    """One legend for the e, σ and τ plots (their own legends would take two lines each)."""
+    joints = " ".join(swatch(COLORS[j % len(COLORS)], text=f"joint {j + 1}") for j in range(dof))
+    if compare:
+        joints += " " + swatch("#666", text="A") + " " + swatch("#666", dashed=True, text="B")
+    marks = " ".join((swatch(MARK, True, "t measured"), swatch(PREDICTED, True, "predicted"),
+                      swatch(BAND, True, "±band"), swatch(PREDICTED, True, "±bound"), swatch("#b00020", True, "τ limit")))
+    return f'<div class="tsmc-legend tsmc-note">{joints} {marks}</div>'
+
+
+def signal_labels(kind: str, dof: int, compare: bool) -> list[str]:
+    """The legend of a signal plot's curves (no "--" placeholders: every label names a curve)."""
+    name = {"e": "e", "sigma": "σ", "tau": "τ", "q": "q"}[kind]
+    out = []
+    for j in range(dof):
+        out.append(f"{name}{j + 1}" + (" A" if compare else ""))
+        if compare:
+            out.append(f"{name}{j + 1} B")
+        elif kind == "q":
+            out.append(f"q_d{j + 1}")
+    return out
 
 
 class Plots:
-    """uPlot handles in a GUI container; rebuilt when the number of joints changes."""
+    """uPlot handles in a GUI container; rebuilt when the joints, compare mode, log scale or
+    size change (:meth:`build`), refreshed with :meth:`update`."""
 
     def __init__(self, gui: Any):
         self.gui = gui
         self.dof = 0
         self.compare = False
+        self.log = False
+        self.size = "normal"
         self.handles: dict[str, Any] = {}
+        self.extra: dict[str, list[str]] = {}  # plot -> the labels of its overlay series
+        self.order: tuple[str, ...] = KINDS
+        self.height: int | None = None
+        self.lock = threading.RLock()  # builds (GUI threads) and updates (workers) do not overlap
 
-    def build(self, dof: int, compare: bool = False) -> None:
-        """Plots for ``dof`` joints; with ``compare`` every curve of case B is added, dashed."""
+    def build(self, dof: int, compare: bool = False, log: bool | None = None, size: str | None = None,
+              order: tuple[str, ...] | None = None, highlight: tuple[str, ...] = (), first: float = 0.0,
+              where: Callable[[str], Any] | None = None, height: int | None = None) -> None:
+        """Plots for ``dof`` joints; with ``compare`` every curve of case B is added, dashed;
+        ``order`` puts some plots first; ``highlight`` marks a lesson's plots in their title;
+        ``first`` is the GUI order of the first plot (the others follow); ``where(name)`` is the
+        container a plot goes in (a context manager; default: the caller's); ``height`` (px) that of
+        every plot (default: by size)."""
+        with self.lock:
+            self.height = height
+            self._build(dof, compare, log, size, order, highlight, first, where or (lambda _name: contextlib.nullcontext()))
+
+    def _build(self, dof: int, compare: bool, log: bool | None, size: str | None, order: tuple[str, ...] | None,
+               highlight: tuple[str, ...], first: float, place: Callable[[str], Any]) -> None:
         for h in self.handles.values():
-            h.remove()
-        self.handles = {}
+            if not h._impl.removed:  # the second results column may have taken it along
+                h.remove()
+        self.handles, self.extra = {}, {}
         self.dof, self.compare = dof, compare
-        zero = np.zeros(2)
-        x = {"x": uplot.Scale(time=False, auto=True)}
-        axes = (uplot.Axis(), uplot.Axis(size=64))  # room for "-0.015"-wide tick labels
-        joints = [str(j + 1) for j in range(dof)]
-        second = "B" if compare else "ref"  # the dashed partner of each joint's curve
-        pair = lambda name: [lab for j in joints for lab in (f"{name}{j}" + (" A" if compare else ""), f"{name}{j} {second}")]  # noqa: E731
-        single = lambda name: pair(name) if compare else [f"{name}{j}" for j in joints]  # noqa: E731
-        dashed = {2 * j + 1 for j in range(dof)}
-        specs = {
-            "q": ("Joint angle q (rad): " + ("A solid, B dashed" if compare else "dashed: reference q_d"), pair("q"), dashed),
-            "e": ("Tracking error e = q − q_d (rad)", single("e"), dashed if compare else set()),
-            "sigma": ("Sliding variable σ", single("σ"), dashed if compare else set()),
-            "tau": ("Commanded torque τ (N·m)", single("τ"), dashed if compare else set()),
-        }
-        for key, (title, labels, dash) in specs.items():
-            data = (zero,) + (zero,) * len(labels)
-            self.handles[key] = self.gui.add_uplot(data, _series(labels, dash), title=title, scales=x, axes=axes, aspect=1.6)
+        self.log = self.log if log is None else log
+        self.size = self.size if size is None else size
+        self.order = order or KINDS
+        _, _, width = plot_font(self.size)
+        for kind in self.order:
+            title, ylabel, log_label = TITLES[kind]
+            logged = self.log and kind in ("e", "sigma")
+            labels = signal_labels(kind, dof, compare)
+            series = [uplot.Series(label="t (s)")]
+            for i, label in enumerate(labels):
+                j = i // 2 if (compare or kind == "q") else i
+                dashed = (compare or kind == "q") and i % 2 == 1
+                series.append(_series(label, COLORS[j % len(COLORS)], width, [6, 4] if dashed else None))
+            extra = self._overlay_labels(kind, logged)
+            for label, color, dash in extra:
+                series.append(_series(label, color, 1.2, dash))
+            self.extra[kind] = [label for label, _, _ in extra]
+            scales = {"x": uplot.Scale(time=False, auto=True)}
+            if logged:
+                scales["y"] = uplot.Scale(distr=3, log=10)
+            zero = np.zeros(2) if not logged else np.ones(2)
+            mark = "▶ " if kind in highlight else ""
+            with place(kind):
+                self.handles[kind] = self.gui.add_uplot(
+                    (zero,) * len(series), tuple(series), title=mark + title + (" — log scale" if logged else ""),
+                    scales=scales, axes=_axes(log_label if logged else ylabel, self.size), height=self.height or (150 if self.size == "normal" else 240),
+                    legend=uplot.Legend(show=kind == "q" or compare, live=False),  # the others: one HTML legend (legend_html)
+                    order=first + len(self.handles),
+                )
         for j in range(dof):
-            line = lambda label, color, dash=None, width=1.5: uplot.Series(  # noqa: E731
-                label=label, stroke=color, width=width, points={"show": False}, **({"dash": dash} if dash else {}))
+            line = lambda label, color, dash=None, w=width: _series(label, color, w, dash)  # noqa: E731
             if compare:  # A and B share the x array: concatenated, each NaN where the other is
-                series = (uplot.Series(label=f"e{j + 1} (rad)"), line("A", COLORS[j]), line("B", COLORS[j], [6, 4]),
+                series = (uplot.Series(label="e (rad)"), line("ė A", COLORS[j]), line("ė B", COLORS[j], [6, 4]),
                           line("σ = 0 (A)", "#888", [2, 3], 1.0), line("σ = 0 (B)", "#bbb", [8, 4], 1.0))
             else:
-                series = (uplot.Series(label=f"e{j + 1} (rad)"), line("run", COLORS[j]), line("σ = 0", "#888", [6, 4], 1.0))
-            self.handles[f"phase{j}"] = self.gui.add_uplot(
-                (zero,) * len(series), series, title=f"Phase portrait joint {j + 1}: ė vs e (rad/s)", scales=x,
-                axes=axes, aspect=1.3, cursor={"show": False},
-            )
+                series = (uplot.Series(label="e (rad)"), line("ė", COLORS[j]), line("σ = 0", "#888", [6, 4], 1.0))
+            font, label_font, _ = plot_font(self.size)
+            axes = (uplot.Axis(label="e (rad)", font=font, labelFont=label_font, labelSize=22),
+                    uplot.Axis(label="ė (rad/s)", font=font, labelFont=label_font, size=70, labelSize=22))
+            with place("phase"):
+                self.handles[f"phase{j}"] = self.gui.add_uplot(
+                    (np.zeros(2),) * len(series), series, title=f"Phase portrait, joint {j + 1}: ė against e",
+                    scales={"x": uplot.Scale(time=False, auto=True)}, axes=axes, height=self.height or (170 if self.size == "normal" else 240),
+                    cursor={"show": False}, legend=uplot.Legend(live=False), order=first + len(self.handles),
+                )
 
-    def update(self, res: Result, other: Result | None = None) -> None:
-        """Show ``res`` (case A); in compare mode ``other`` is case B (resampled onto A's time)."""
-        if len(res.t) < 2 or self.dof != res.scenario.dof:
+    def _overlay_labels(self, kind: str, logged: bool) -> list[tuple[str, str, list[int] | None]]:
+        if kind == "e" or kind == "sigma":
+            name = "t_e" if kind == "e" else "t_σ"
+            out = [(f"{name} measured", MARK, [2, 3]), (f"{name} predicted", PREDICTED, [2, 3])]
+            out += [("band", BAND, [1, 3])] if logged else [("band +", BAND, [1, 3]), ("band −", BAND, [1, 3])]
+            out += [("bound (predicted)", PREDICTED, [8, 4])] if logged else [("bound +", PREDICTED, [8, 4]),
+                                                                                ("bound −", PREDICTED, [8, 4])]
+            return out
+        if kind == "tau":
+            return [("limit +", "#b00020", [4, 4]), ("limit −", "#b00020", [4, 4])]
+        return []
+
+    def update(self, res: Result, other: Result | None = None, overlays: dict[str, Overlay] | None = None) -> None:
+        """Show ``res`` (case A); in compare mode ``other`` is case B (resampled onto A's time);
+        ``overlays`` (per plot kind) the markers and levels to draw."""
+        with self.lock:
+            self._update(res, other, overlays)
+
+    def _update(self, res: Result, other: Result | None, overlays: dict[str, Overlay] | None) -> None:
+        if len(res.t) < 2 or self.dof != res.scenario.dof or not self.handles:
             return
         idx = thin(len(res.t))
         t = res.t[idx]
-        n = self.dof
-        if self.compare:
-            b = lambda name, j: _on(t, other, name, j)  # noqa: E731
-            partner = {"q": b, "e": b, "sigma": b, "tau_cmd": b}
-        else:
-            partner = {"q": lambda name, j: res.q_ref[idx, j]}
-        for key, name in (("q", "q"), ("e", "e"), ("sigma", "sigma"), ("tau", "tau_cmd")):
-            series = []
-            for j in range(n):
-                series.append(getattr(res, name)[idx, j])
-                if name in partner:
-                    series.append(partner[name](name, j))
-            self.handles[key].data = (t, *series)
+        overlays = overlays or {}
+        for kind in self.order:
+            name = {"e": "e", "sigma": "sigma", "tau": "tau_cmd", "q": "q"}[kind]
+            logged = self.log and kind in ("e", "sigma")
+            curves = []
+            for j in range(self.dof):
+                curves.append(getattr(res, name)[idx, j])
+                if self.compare:
+                    curves.append(_on(t, other, name, j))
+                elif kind == "q":
+                    curves.append(res.q_ref[idx, j])
+            if logged:
+                curves = [np.maximum(np.abs(c), LOG_FLOOR) for c in curves]
+            data = with_overlay(t, curves, self.extra.get(kind, []), overlays.get(kind), logged)
+            # uPlot's automatic range breaks on NaN (the markers' gaps): set it from the data
+            y = uplot.Scale(auto=False, range=y_range(data[1:], log=logged))
+            if logged:
+                y.update(distr=3, log=10)
+            handle = self.handles[kind]
+            end = max(float(t[-1]), res.scenario.duration if res.status == "running" else float(t[-1]))
+            handle.scales = {"x": uplot.Scale(time=False, auto=False, range=(0.0, end)), "y": y}
+            handle.data = data
         for j in range(self.dof):
-            e, ed = res.e[idx, j], res.ed[idx, j]
             handle = self.handles[f"phase{j}"]
             if not self.compare:
+                e, ed = res.e[idx, j], res.ed[idx, j]
                 handle.data = (e, ed, manifold_for(res.scenario, j, e))
                 continue
             data = phase_pair(res, other, j, idx)
             handle.scales = {"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=False, range=y_range(data[1:]))}
             handle.data = data
+
+
+def _on(t: np.ndarray, res: Result | None, name: str, j: int) -> np.ndarray:
+    """Signal ``name`` of joint ``j`` of ``res`` at times ``t`` (NaN where B has no sample)."""
+    if res is None or len(res.t) == 0:
+        return np.full_like(t, np.nan)
+    values = np.interp(t, res.t, getattr(res, name)[:, j])
+    return np.where(t <= res.t[-1], values, np.nan)
+
+
+def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], overlay: Overlay | None,
+                 logged: bool) -> tuple[np.ndarray, ...]:
+    """The data tuple of a plot: x, the curves, then one array per overlay series of ``labels``
+    (markers as duplicated x samples holding (y_min, y_max), levels as constant series)."""
+    finite = np.concatenate([c[np.isfinite(c)] for c in curves]) if curves else np.zeros(0)
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if logged:
+        lo = max(lo, LOG_FLOOR)
+    times: list[tuple[str, float]] = []
+    if overlay is not None:
+        for label in labels:
+            if label.endswith("measured"):
+                times += [(label, m) for m in overlay.measured if math.isfinite(m) and t[0] <= m <= t[-1]]
+            elif label.endswith("predicted"):
+                times += [(label, m) for m in overlay.predicted if math.isfinite(m) and t[0] <= m <= t[-1]]
+    # two samples per marker, inserted in time order
+    x = t.copy()
+    ys = [c.copy() for c in curves]
+    marks = {label: np.full(len(t), np.nan) for label in labels}
+    for label, m in sorted(times, key=lambda p: p[1]):
+        k = int(np.searchsorted(x, m, side="right"))
+        x = np.insert(x, k, [m, m])
+        ys = [np.insert(y, k, [_interp(x, y, k, m)] * 2) for y in ys]
+        for name in marks:
+            marks[name] = np.insert(marks[name], k, [np.nan, np.nan])
+        marks[label][k], marks[label][k + 1] = lo, hi  # NaN before and after: a lone segment
+    out = [x, *ys]
+    for label in labels:
+        if label.endswith("measured") or label.endswith("predicted"):
+            out.append(marks[label])
+        elif label.startswith("band"):
+            level = overlay.band if overlay is not None and overlay.band else np.nan
+            out.append(np.full(len(x), -level if label.endswith("−") else level))
+        elif label.startswith("bound"):
+            b = [v for v in (overlay.bound if overlay is not None else []) if math.isfinite(v)]
+            level = max(b) if b else np.nan
+            if logged and not level > 0:
+                level = np.nan
+            out.append(np.full(len(x), -level if label.endswith("−") else level))
+        elif label.startswith("limit"):
+            lim = max(overlay.limits) if overlay is not None and overlay.limits else np.nan
+            out.append(np.full(len(x), -lim if label.endswith("−") else lim))
+    return tuple(np.asarray(a, dtype=float) for a in out)
+
+
+def _interp(x: np.ndarray, y: np.ndarray, k: int, m: float) -> float:
+    """y at time m between samples k − 1 and k of (x, y) (before the insertion at k)."""
+    if k == 0:
+        return float(y[0])
+    if k >= len(y):
+        return float(y[-1])
+    x0, x1 = x[k - 1], x[k]
+    if x1 == x0:
+        return float(y[k])
+    return float(y[k - 1] + (y[k] - y[k - 1]) * (m - x0) / (x1 - x0))
 
 
 def phase_pair(a: Result, b: Result | None, j: int, idx: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -136,10 +312,17 @@ def phase_pair(a: Result, b: Result | None, j: int, idx: np.ndarray) -> tuple[np
     return x, np.concatenate([ed_a, gap_b]), np.concatenate([gap_a, ed_b]), surf_a, surf_b
 
 
-def y_range(series: tuple[np.ndarray, ...], pad: float = 0.05) -> tuple[float, float]:
-    """(low, high) over the finite values of ``series``, padded by ``pad`` of the span: uPlot's
-    automatic range fails on NaN, which the compare-mode phase portraits use as gaps."""
+def y_range(series: tuple[np.ndarray, ...], pad: float = 0.05, log: bool = False) -> tuple[float, float]:
+    """(low, high) over the finite values of ``series``, padded by ``pad`` of the span (a factor
+    on a log scale): uPlot's automatic range fails on NaN, which the markers and the
+    compare-mode phase portraits use as gaps."""
     values = np.concatenate([v[np.isfinite(v)] for v in series])
+    if log:
+        values = values[values > 0]
+        if values.size == 0:
+            return LOG_FLOOR, 1.0
+        lo, hi = float(values.min()), float(values.max())
+        return lo / 2.0, hi * 2.0 if hi > lo else lo * 10.0
     if values.size == 0:
         return -1.0, 1.0
     lo, hi = float(values.min()), float(values.max())

@@ -14,7 +14,8 @@ import numpy as np
 import viser.uplot as uplot
 
 from ..core import CONTROLLERS, Scenario
-from ..core.montecarlo import Study, study
+from ..core.montecarlo import Study, check_study, equal_effort, study
+from ..core.scenario import switch_controller
 from .background import BackgroundView, short
 from .plots import COLORS
 
@@ -55,15 +56,25 @@ class RobustnessView(BackgroundView):
             "Each case draws u in [0, u_max], which bounds of eq. (17)/(19) are hit and a noise seed; "
             "every chosen controller runs on the same cases (its gains from the panel). Runs go to dask.",
         )
+        self.equal = gui.add_dropdown("Controllers' effort", ("as set", "equal peak |τ|", "equal RMS τ"), initial_value="as set",
+                                      hint="scale every controller's gains to the first one's torque on the base case before the study")
         self.table = gui.add_markdown("")
+        self.box = gui.add_folder("Distributions", visible=False)  # the histograms (added from a worker thread)
         self.plots: list[Any] = []
 
     def runner(self, base: Scenario, client: Callable[[], Any]) -> Callable:
-        chosen = {CONTROLLERS[k]: dataclasses.replace(base, controller=k) for k, box in self.pick.items() if box.value}
+        chosen = {CONTROLLERS[k]: switch_controller(base, k) for k, box in self.pick.items() if box.value}
         if not chosen:
             raise ValueError("controllers: tick at least one")
         count, u_max, seed = int(self.count.value), float(self.u_max.value), int(self.seed.value)
-        return lambda progress, cancel: study(base, chosen, count, seed, u_max, client=client(), progress=progress, cancel=cancel)
+        effort = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}.get(self.equal.value)
+        check_study(base, chosen, count)  # the budget, before anything is queued
+
+        def run(progress: Callable[[float], None], cancel: Callable[[], bool]) -> Study:
+            matched = equal_effort(chosen, effort) if effort else chosen
+            return study(base, matched, count, seed, u_max, client=client(), progress=progress, cancel=cancel)
+
+        return run
 
     def show(self, st: Study) -> None:
         """Table and histograms of ``st``; ``self.study`` is set last (tests wait for it)."""
@@ -85,7 +96,9 @@ class RobustnessView(BackgroundView):
             ]
             outlines = [steps(edges, histogram(st.values(label, key), edges)) for label in st.labels]
             data = (outlines[0][0], *(y for _, y in outlines))
-            self.plots.append(self.gui.add_uplot(data, tuple(series), title=title, aspect=1.5,
-                                                 scales={"x": uplot.Scale(time=False, distr=3)}))
+            with self.box:  # this runs in a worker thread: say where the plot goes
+                self.plots.append(self.gui.add_uplot(data, tuple(series), title=title, aspect=1.5,
+                                                     scales={"x": uplot.Scale(time=False, distr=3)}))
+        self.box.visible = True
         self.stopped(f"{len(st.cases)} cases × {len(st.labels)} controllers done.")
         self.study = st

@@ -1,4 +1,10 @@
-"""The 3D view of one session: the arm, a translucent ghost on q_d(t), end-effector trails."""
+"""The 3D view of one session: the arm, a translucent ghost on q_d(t), end-effector trails, and
+in compare mode arm B beside A (offset by the robot's ``compare_offset``, so it never hides A).
+
+The ghost is drawn 1.5 % smaller than the arm (``GHOST_SCALE``): at the same pose their surfaces
+would coincide and flicker (z-fighting) wherever the arm tracks well; a little inside the arm
+it is hidden where the arm is on its reference and shows wherever the arm is not.
+"""
 from __future__ import annotations
 
 import threading
@@ -10,14 +16,19 @@ import numpy as np
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from ..core import Result, load_arm
+from ..core import Result, load_arm, robot_spec
 from ..core.robots import RobotSpec
+
+# ViserUrdf.remove() removes a robot's nodes, then each nested one again: viser warns about the
+# second removal (it has no effect). Only that message, from viser, is silenced.
+warnings.filterwarnings("ignore", message="Attempted to remove already removed node", category=UserWarning, module="viser")
 
 GHOST_COLOR = (0.30, 0.62, 1.0, 0.35)
 COMPARE_COLOR = (0.20, 0.80, 0.35, 0.55)  # case B of compare mode
 TRAIL_ACTUAL = (230, 90, 30)
 TRAIL_REF = (60, 140, 255)
 TRAIL_POINTS = 400
+GHOST_SCALE = 0.985
 PACKAGE = "package://example-robot-data/robots/"
 
 
@@ -78,6 +89,8 @@ class ArmScene:
         self._grid: Any = None
         self._urdf: Any = None  # the robot's shared URDF and its lock, set by load()
         self._urdf_lock: Any = None
+        self._b_frame: Any = None
+        self._b_label: Any = None
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -89,7 +102,8 @@ class ArmScene:
         self._urdf, self._urdf_lock = shared_urdf(spec)
         with self._urdf_lock:
             self._arm = ViserUrdf(self.target, self._urdf, root_node_name="/arm")
-            self._ghost = ViserUrdf(self.target, self._urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR)
+            self._ghost = ViserUrdf(self.target, self._urdf, root_node_name="/ghost", mesh_color_override=GHOST_COLOR,
+                                    scale=GHOST_SCALE)
         # display configuration = the model's joints plus the locked ones (at 0)
         shown = self._arm.get_actuated_joint_names()
         self._index = [spec.joints.index(j) if j in spec.joints else -1 for j in shown]
@@ -107,7 +121,7 @@ class ArmScene:
     def clear(self) -> None:
         with warnings.catch_warnings():  # ViserUrdf.remove() warns about its nested nodes
             warnings.simplefilter("ignore", UserWarning)
-            for node in (self._arm, self._ghost, self._b):
+            for node in (self._arm, self._ghost, self._b, self._b_frame, self._b_label):
                 if node is not None:
                     node.remove()
             for trail in self._trails:
@@ -115,20 +129,27 @@ class ArmScene:
             if self._grid is not None:
                 self._grid.remove()
                 self._grid = None
-        self._arm = self._ghost = self._b = None
+        self._arm = self._ghost = self._b = self._b_frame = self._b_label = None
         self._trails = []
         self.robot = None
 
     def show_b(self, on: bool) -> None:
         """Add (or remove) the green arm of compare mode's case B."""
         if on and self._b is None and self.robot is not None:
+            offset = tuple(robot_spec(self.robot).raw.get("compare_offset", (0.0, 0.8, 0.0)))
+            self._b_frame = self.target.scene.add_frame("/compare_b", position=offset, show_axes=False)
             with self._urdf_lock:
                 self._b = ViserUrdf(self.target, self._urdf, root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
+            self._b_label = self.target.scene.add_label("/compare_b_label", "B", position=tuple(
+                o + d for o, d in zip(offset, (0.0, 0.0, robot_spec(self.robot).floor_z + 0.15))))
         elif not on and self._b is not None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 self._b.remove()
-            self._b = None
+                for node in (self._b_frame, self._b_label):
+                    if node is not None:
+                        node.remove()
+            self._b = self._b_frame = self._b_label = None
 
     def pose(self, q: np.ndarray, q_ref: np.ndarray, q_b: np.ndarray | None = None) -> None:
         """Show the arm at q, the ghost at q_ref and, in compare mode, arm B at q_b (rad)."""

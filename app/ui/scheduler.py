@@ -6,9 +6,14 @@
   pending job (newest parameters win), cancels its running one and joins the back of the queue:
   round-robin across sessions, so a session that keeps dragging a slider cannot starve others
   and none starves (its last request is served once it stops changing).
-* Four kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
-  compare mode), ``sweep`` (a gain map) and ``check`` (the background dt/2 re-run of a
-  finished result). A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
+* Five kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
+  compare mode), ``predict`` (the model's predictions for it, :mod:`app.core.theory`), ``sweep``
+  (a gain map or a robustness study: *long* jobs) and ``check`` (the accurate integrator's
+  solution of a finished run). ``sweep`` and ``check`` are *background* kinds: with more than
+  one worker they may hold at most ``workers − 1`` workers together, so that interactive runs
+  always have one, whatever long jobs are running; at most :data:`MAX_LONG` long jobs run at
+  once across all tabs (one per tab, as every kind), the others wait and are told their position
+  (``on_queued``). A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
   module-level ``fn(*args, progress=, cancel=)``, or ``run(progress, cancel)``, a closure run in
   the worker thread. Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
@@ -33,7 +38,9 @@ from typing import Any, Callable
 from ..core import Result, Scenario, simulate
 from ..core.isolated import ChildStartError, IsolatedSimulator
 
-KINDS = ("main", "compare", "sweep", "check")  # priority order
+KINDS = ("main", "compare", "predict", "sweep", "check")  # priority order
+BACKGROUND = ("sweep", "check")  # at most workers − 1 workers run these together
+MAX_LONG = 1  # long jobs (gain maps, studies) running at once across all tabs
 
 @dataclass(eq=False)
 class Job:
@@ -125,16 +132,28 @@ class Scheduler:
 
     def _announce(self) -> None:
         with self._cond:
-            waiting = list(self._queues["main"].values())
-        for ahead, job in enumerate(waiting):
+            waiting = list(self._queues["main"].values()) + list(self._queues["sweep"].values())
+            long_running = sum(1 for job in self._running.values() if job.kind == "sweep")
+        for job in waiting:
             if job.on_queued is not None:
+                same = [j for j in waiting if j.kind == job.kind]
+                ahead = same.index(job) + (long_running if job.kind == "sweep" else 0)
                 self._safe(job, job.on_queued, job, ahead)
+
+    def _allowed(self, kind: str) -> bool:
+        """Whether a free worker may start a job of ``kind`` now (see the module docstring)."""
+        if kind not in BACKGROUND:
+            return True
+        running = list(self._running.values())
+        if kind == "sweep" and sum(1 for j in running if j.kind == "sweep") >= MAX_LONG:
+            return False
+        return self.workers == 1 or sum(1 for j in running if j.kind in BACKGROUND) < self.workers - 1
 
     def _next(self) -> Job | None:
         with self._cond:
             while not self._closed:
                 for kind in KINDS:  # in priority order
-                    if self._queues[kind]:
+                    if self._queues[kind] and self._allowed(kind):
                         _, job = self._queues[kind].popitem(last=False)
                         self._running[(job.key, job.kind)] = job
                         self.peak_running = max(self.peak_running, len(self._running))
@@ -209,3 +228,5 @@ class Scheduler:
                 with self._cond:
                     if self._running.get((job.key, job.kind)) is job:
                         del self._running[(job.key, job.kind)]
+                    self._cond.notify_all()  # a background slot may have freed
+                self._announce()

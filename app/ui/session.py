@@ -1,38 +1,45 @@
-"""One browser tab: its panel, 3D scene, plots, metrics table, worker and animation loop.
+"""One browser tab: a thin composition of its views, and the wiring between them.
 
-Threads: viser runs GUI callbacks in a pool; they only read the controls and submit a job to
-the shared :class:`Scheduler` (newest parameters win). A worker streams partial results
-(≤ 4 plot updates/s) and the final one; results of any job but the newest are dropped. Each
-finished run is re-run at dt/2 in the background and the table marks metrics that change by
-more than 2 %. A small animation thread poses the arm at ~30 frames/s.
+Where things are:
+
+* :mod:`app.ui.controls` — the left column (header, lessons, every control ↔ the scenario);
+* :mod:`app.ui.results` — the right column (status, metric row, plots, full table, long-job tabs);
+* :mod:`app.ui.scene` and :mod:`app.ui.playback` — the 3D arm, its legend and the replay;
+* :mod:`app.ui.lessons` — the lesson navigator; :mod:`app.ui.longjobs` — gain map and study;
+* :mod:`app.ui.runs` — the runs of the tab: newest wins, and what belongs to the result on show.
+
+A control's effect: :meth:`Session._changed` → :meth:`Runs.submit` → (worker) →
+:meth:`Session.on_result` / :meth:`Session.on_extra` → :meth:`Results.show`. The page is built result
+column first, so the tab shows "simulating…" at once while the first run goes.
 """
 from __future__ import annotations
 
 import contextlib
-import dataclasses
+import html
 import threading
 import time
 from typing import Any, Callable
 
-
 from ..core import Result, Scenario, paper_scenario, robot_spec
-from ..core.compare import same_conditions
-from ..core.accuracy import compare
-from ..core.accurate import simulate_accurate
 from ..core.export import to_csv, to_json
+from ..core.lessons import lessons
 from ..core.notes import notes
 from ..core.presets import decode, encode, from_preset_json, to_preset_json
-from .gainmap import GainMapView
+from ..core.scenario import opening_scenario, switch_controller
+from .controls import CONTROLLER_TITLES, Controls
+from .lessons import LessonsView, callout
 from .links import share_link
-from .robustness import RobustnessView
-from .panel import CONTROLLER_TITLES, Panel
-from .plots import Plots
+from .longjobs import LongJobs
+from .playback import Playback
+from .results import WIDE, Results
+from .runs import Runs
 from .scene import ArmScene
-from .scheduler import Job, Scheduler
-from .table import compare_markdown, describe, metrics_markdown, status_line
+from .scheduler import Scheduler
+from .style import stylesheet
+from .table import describe, status_line
 
-FPS = 30.0
-STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
+EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
+EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
 
 
 class Session:
@@ -45,315 +52,277 @@ class Session:
         preset_code: str | None = None,
         study_client: Callable[[], Any] | None = None,
     ):
-        """``host`` is how the browser reached us (for share links); ``preset_code`` a code from
-        the tab's link (see :mod:`app.ui.links`), applied instead of the paper preset;
-        ``study_client()`` gives the dask client of robustness studies (None: run in-process)."""
-        self.study_client = study_client or (lambda: None)
-        self.target = target
-        self.host = host
+        """``host``: the page's address as the browser reached it (for share links);
+        ``preset_code``: a code from the tab's link (see :mod:`app.ui.links`), applied instead of
+        the opening case; ``study_client()``: the dask client of studies (None: in-process)."""
+        self.target, self.host = target, host
+        self.gui = target.gui
         self._own_scheduler = scheduler is None
         self.scheduler = scheduler if scheduler is not None else Scheduler(workers=1)
-        self._job: Job | None = None  # the newest main job
-        self._check: Job | None = None  # the dt/2 check of the shown result
-        self._wanted: Scenario | None = None
-        self.convergence: list[dict[str, bool]] | None = None
-        self._queued_at: int | None = None
-        self.gui = target.gui
-        self.panel = Panel(self.gui)
-        self.plots = Plots(self.gui)
-        self.scene = ArmScene(target)
-        with self.panel.map_tab:
-            self.gainmap = GainMapView(self.gui, target.scene, self.apply)
-        with self.panel.robust_tab:
-            self.robust = RobustnessView(self.gui)
-        self._long: Job | None = None  # the running gain map or study
-        self._long_view: Any = None
-        self.result: Result | None = None
-        self.compare_b: Scenario | None = None  # compare mode: case B's controller side
-        self.result_b: Result | None = None
-        self._job_b: Job | None = None
-        self.frames_sent = 0
-        self.streamed = 0  # partial results pushed to the plots
-        self._quiet = threading.local()  # per thread: setting a handle from Python runs its
-        # callbacks synchronously in *that* thread, so only that thread's callbacks are muted
-        self._last_stream = 0.0
-        self._play_t = 0.0
+        self._quiet = threading.local()  # setting a handle from Python runs its callbacks in *this* thread
         self._closed = threading.Event()
+        self.lesson: int | None = None
+        self.drawn = -1  # the Runs.version the results column shows
+        self._canvas = 0  # the 3D canvas's last reported width (px)
+        self._born = time.monotonic()
+        self._layout_timer: threading.Timer | None = None
+        self._notice = ""  # said with the status until the next run is shown
+        self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
+        self.controls = Controls(self.gui)
+        self.controls.style.content = stylesheet("normal")
+        self.gui.main_panel.dock_left()
+        self.gui.main_panel.set_width(360)
+        with self.controls.lesson_slot:
+            self.lessons = LessonsView(self.gui, self.start_lesson)
+        self.scene = ArmScene(target)
+        self.playback = Playback(self.gui, self.scene)
+        self.runs = Runs(self.scheduler, self, self)
+        self.longjobs = LongJobs(self.gui, target.scene, self.results.map_tab, self.results.study_tab, self.scheduler, self,
+                                 self.apply, study_client or (lambda: None))
+        self.longjobs.current = lambda: self.runs.wanted
         self._wire()
-        first = paper_scenario(robot)
+        camera = getattr(target, "camera", None)
+        if camera is not None:  # the canvas's size tells how wide the window is
+            camera.on_update(lambda cam: self._viewport(int(getattr(cam, "image_width", 0) or 0)))
+            self._viewport(int(getattr(camera, "image_width", 0) or 0))  # it may have reported already
+        first, case = opening_scenario(robot), "opening"
         if preset_code:
             try:
-                first = decode(preset_code)
+                first, case = decode(preset_code), "link"
             except ValueError as exc:
-                self._notify("Preset link not loaded", str(exc), "red")
-        self.apply(first)
-        self._animator = threading.Thread(target=self._animate, name="animate", daemon=True)
-        self._animator.start()
+                self.on_error("Preset link not loaded", str(exc))
+        self.apply(first, case)
 
-    # ---- wiring -------------------------------------------------------------------------
+    # ---- wiring -----------------------------------------------------------------------------
     def _wire(self) -> None:
-        p = self.panel
-        for handle in p.inputs():
-            handle.on_update(lambda _event: self._changed())
-        p.robot.on_update(lambda _event: None if self._muted() else self.apply(paper_scenario(p.robot_name())))
-        p.reset.on_click(lambda _event: self.apply(paper_scenario(p.robot_name())))
-        p.time.on_update(lambda _event: self._scrub())
-        p.download_csv.on_click(lambda event: self._download(event, "csv"))
-        p.save_preset.on_click(lambda event: self._save_preset(event))
-        p.load_preset.on_upload(lambda event: self._load_preset(event.target.value.content))
-        p.share.on_click(lambda _event: self._share())
-        p.apply_code.on_click(lambda _event: self._load_code(p.code.value))
-        for i, button in enumerate(p.note_buttons):
-            button.on_click(lambda _event, i=i: self._try_note(i))
-        p.download_json.on_click(lambda event: self._download(event, "json"))
-        p.freeze_b.on_click(lambda _event: self._wanted and self.start_compare(self._wanted))
-        p.b_controller.on_update(lambda _event: self._pick_b())
-        p.compare_off.on_click(lambda _event: self.stop_compare())
-        self.gainmap.run.on_click(lambda _event: self.start_sweep())
-        self.gainmap.cancel.on_click(lambda _event: self.cancel_long())
-        self.robust.run.on_click(lambda _event: self.start_study())
-        self.robust.cancel.on_click(lambda _event: self.cancel_long())
+        c = self.controls
+        c.on_change(lambda handle: self._changed(handle))
+        c.robot.on_update(lambda _e: None if self._muted() else self.apply(opening_scenario(c.robot_name()), "opening"))
+        c.paper_gains.on_click(lambda _e: self.apply(paper_scenario(c.robot_name()), "paper"))
+        c.download_csv.on_click(lambda event: self.download(event, "csv"))
+        c.download_json.on_click(lambda event: self.download(event, "json"))
+        c.save_preset.on_click(lambda event: self._save_preset(event))
+        c.load_preset.on_upload(lambda event: self._load(from_preset_json, event.target.value.content))
+        c.share.on_click(lambda _e: self._share())
+        c.apply_code.on_click(lambda _e: self._load(decode, c.code.value))
+        for i, button in enumerate(c.note_buttons):
+            button.on_click(lambda _e, i=i: self._try_note(i))
+        c.freeze_b.on_click(lambda _e: self.runs.wanted and self.start_compare(self.runs.wanted))
+        c.b_controller.on_update(lambda _e: self._pick_b())
+        c.effort.on_update(lambda _e: None if self._muted() else self._restart_compare())
+        c.compare_off.on_click(lambda _e: self.stop_compare())
+        self.results.log.on_update(lambda _e: self._rebuild())
+        c.text_size.on_click(lambda event: self._projector(event.target.value))
 
-    def apply(self, sc: Scenario) -> None:
-        """Show ``sc`` in the panel (without one run per control) and run it."""
+    def apply(self, sc: Scenario, case: str = "") -> None:
+        """Show ``sc`` in the panel (without one run per control) and run it; ``case`` says where
+        it comes from ("opening", "paper", "link", "" = a preset, a cell, a lesson…)."""
+        robot_changed = self.scene.robot != sc.robot
         with self._silently():
-            self.panel.show(sc)
-        if self.scene.robot != sc.robot:
-            if self.compare_b is not None:  # B's per-joint gains do not fit another robot
+            self.controls.show(sc, self._case_line(sc, case))
+        if robot_changed:
+            if self.runs.b_side is not None:  # B's per-joint gains do not fit another robot
                 self.stop_compare()
-            self.cancel_long()
-            self.gainmap.clear()
-            self.result = None  # the old arm's motion does not fit the new one
-            self.panel.show_notes([n.text for n in notes(sc.robot)])
-            self.panel.reset.label = "Reset to paper" if robot_spec(sc.robot).from_paper else "Reset to preset"
+            self.longjobs.clear()
+            self.playback.show(None)
+            self.controls.show_notes([n.text for n in notes(sc.robot)])
+            self.controls.paper_gains.label = ("Load the paper's own gains" if robot_spec(sc.robot).from_paper
+                                               else "Load this arm's preset")
+            self.results.build(sc.dof, compare=self.runs.b_side is not None)
             self.scene.load(sc.robot)
-            with self.panel.plots_folder:
-                self.plots.build(sc.dof)
-        self.submit(sc)
+        self._submit(lambda: sc)
 
-    def _changed(self) -> None:
+    def _case_line(self, sc: Scenario, case: str) -> str:
+        """One visible line on the case on show (the longer reason in its tooltip)."""
+        spec = robot_spec(sc.robot)
+        if case == "opening" and "opening" in spec.raw:
+            short, why = spec.raw["opening"]["short"], spec.raw["opening"]["why"]
+            return f'<b>Opening case</b>: {short} <u title="{html.escape(why)}">why?</u>'
+        if case == "paper" and "paper_why" in spec.raw:
+            return f'<b>{spec.raw["paper_short"]}</b> <u title="{html.escape(spec.raw["paper_why"])}">why?</u>'
+        if case == "opening":
+            return "<b>This arm's preset</b>: every joint settles in about 0.2 s at u = 1 (payload + 10 % inertia)."
+        if case == "link":
+            return "<b>Opened from a link</b>: " + html.escape(describe(sc))
+        return ""
+
+    def _submit(self, read: Callable[[], Scenario]) -> None:
+        try:
+            self.runs.submit(read)
+        except ValueError as exc:  # the core (or a slider's range) names the field
+            self._refuse(str(exc))
+
+    def _changed(self, handle: Any) -> None:
         if self._muted():
             return
-        try:
-            sc = Scenario(**self.panel.scenario_kwargs())
-        except ValueError as exc:  # the core names the field and its range
-            self._status(f"not run: {exc}")
-            self._notify("Invalid parameter", str(exc), "red")
+        c = self.controls
+        if handle is c.controller:  # a controller in its textbook form (e.g. eq. 10-11: sign, k1 = 0)
+            def read() -> Scenario:
+                sc = switch_controller(c.read(), CONTROLLER_TITLES[c.controller.value])
+                with self._silently():
+                    c.show(sc)
+                return sc
+
+            self._submit(read)
             return
-        self.panel.time.max = sc.duration
-        self.panel.show_relevant(sc.controller, sc.dof)
-        self.submit(sc)
+        if handle in (c.control, c.switching, c.filtered):
+            c.show_relevant(_peek(c))
+        self._submit(self._read_and_say)
 
-    def submit(self, sc: Scenario) -> None:
-        """Ask the scheduler for a run of ``sc`` (replacing any older request of this tab)."""
-        job = Job(self, "main", sc, self._on_done, self._on_progress, self._on_error, self._on_queued)
-        self._job, self._wanted, self._check = job, sc, None
-        self._queued_at = None
-        self._status("running…")
-        self.scheduler.submit(job)
-        if self.compare_b is not None:
-            self._submit_b()
+    def _read_and_say(self) -> Scenario:
+        sc = self.controls.read()
+        self.controls.show_relevant(sc)
+        return sc
 
-    # ---- long jobs: gain map, robustness study (one at a time per tab) --------------------
-    def start_sweep(self) -> None:
-        """Sweep the gain map's two gains around the current scenario (continuous control)."""
-        if self._wanted is not None:
-            base = dataclasses.replace(self._wanted, control="continuous")
-            self._start_long(self.gainmap, lambda: {"remote": self.gainmap.job_call(base)}, base)
+    def _refuse(self, message: str) -> None:
+        """A bad value: the panel returns to the scenario on show and the status says why."""
+        wanted = self.runs.wanted
+        if wanted is not None:
+            with self._silently():
+                self.controls.show(wanted)
+        self.results.set_status(f"not run: {message} — the panel shows the last valid values again")
+        self.on_error("Invalid value", message)
 
-    def start_study(self) -> None:
-        """Monte Carlo of the chosen controllers around the current scenario, through dask."""
-        if self._wanted is not None:
-            self._start_long(self.robust, lambda: {"run": self.robust.runner(self._wanted, self.study_client)}, self._wanted)
-
-    def _start_long(self, view: Any, make_work: Callable[[], dict[str, Any]], base: Scenario) -> None:
-        """Queue a long job; ``make_work()`` gives its ``remote`` or ``run`` (see :class:`Job`)."""
-        try:
-            work = make_work()
-        except ValueError as exc:
-            view.stopped(f"not run: {exc}")
-            return
-        self.cancel_long()  # a new long job replaces the running one
-        job = Job(self, "sweep", base, self._on_long_done, self._on_long_progress, self._on_error, **work)
-        self._long, self._long_view = job, view
-        view.started()
-        self.scheduler.submit(job)
-
-    def cancel_long(self) -> None:
-        if self._long is not None:
-            self.scheduler.cancel(self, "sweep")
-            self._long_view.stopped("cancelled")
-            self._long = None
-
-    def _on_long_progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
-        if job is self._long:
-            self._long_view.progressed(fraction)
-
-    def _on_long_done(self, job: Job, result: Any) -> None:
-        if job is self._long and not self._closed.is_set():
-            self._long = None
-            self._long_view.show(result)
-
-    # ---- compare mode ---------------------------------------------------------------------
+    # ---- compare mode ------------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
         """Compare the panel's scenario (A) with ``b``'s controller and gains (B)."""
-        self.compare_b, self.result_b = b, None
-        with self.panel.plots_folder:
-            self.plots.build(b.dof, compare=True)
+        self.results.build(b.dof, compare=True)
         self.scene.show_b(True)
-        self.panel.compare_off.visible = True
-        self.panel.b_summary.content = f"**B**: {describe(b)}"
-        if self.result is not None:
-            self.plots.update(self.result, None)
-        self._submit_b()
+        self.controls.compare_off.visible = True
+        self.controls.b_summary.content = f"**B**: {describe(b)}"
+        self.runs.set_compare(b, EFFORTS.get(self.controls.effort.value))
+
+    def _restart_compare(self) -> None:
+        if self.runs.b_side is not None:
+            self.runs.set_compare(self.runs.b_side, EFFORTS.get(self.controls.effort.value))
 
     def stop_compare(self) -> None:
-        self.compare_b = self.result_b = self._job_b = None
+        self.runs.set_compare(None)
         self.scene.show_b(False)
-        with self.panel.plots_folder:
-            self.plots.build(self.plots.dof or (self._wanted.dof if self._wanted else 2))
-        self.panel.compare_off.visible = False
-        self.panel.b_summary.content = ""
+        dof = self.runs.wanted.dof if self.runs.wanted else 2
+        self.results.build(dof)
+        self.controls.compare_off.visible = False
+        self.controls.b_summary.content = ""
         with self._silently():
-            self.panel.b_controller.value = "—"
-        if self.result is not None:
-            self.plots.update(self.result)
-            self.panel.table.content = metrics_markdown(self.result, convergence=self.convergence)
+            self.controls.b_controller.value = "—"
+        self.on_extra()
 
     def _pick_b(self) -> None:
-        choice = self.panel.b_controller.value
-        if self._muted() or choice == "—" or self._wanted is None:
+        choice = self.controls.b_controller.value
+        if self._muted() or choice == "—" or self.runs.wanted is None:
             return
-        self.start_compare(dataclasses.replace(self._wanted, controller=CONTROLLER_TITLES[choice]))
+        self.start_compare(switch_controller(self.runs.wanted, CONTROLLER_TITLES[choice]))
 
-    def _submit_b(self) -> None:
-        try:
-            sc = same_conditions(self.compare_b, self._wanted)
-        except ValueError as exc:
-            self._notify("Compare stopped", str(exc), "red")
+    # ---- lessons -----------------------------------------------------------------------------
+    def start_lesson(self, index: int | None) -> None:
+        """Set up lesson ``index`` (None: back to free tuning)."""
+        self.lesson = index
+        if index is None:
+            self.results.set_lesson("", ())
+            self.results.build(self.runs.wanted.dof if self.runs.wanted else 2, compare=self.runs.b_side is not None)
+            self.on_extra()
+            return
+        items = lessons()
+        lesson = items[index]
+        self.results.set_lesson(callout(index, lesson, len(items)), lesson.highlight)
+        with self._silently():
+            self.results.log.value = lesson.log
+            self.controls.effort.value = {"peak": "equal peak |τ|", "rms": "equal RMS τ"}.get(lesson.equal_effort or "", "as set")
+        if self.runs.b_side is not None and lesson.b is None:
             self.stop_compare()
-            return
-        if self.result_b is not None and self.result_b.scenario == sc:
-            return  # B's situation did not change
-        self.result_b = None
-        self._job_b = Job(self, "compare", sc, self._on_done_b, on_error=self._on_error)
-        self.scheduler.submit(self._job_b)
-
-    def _on_done_b(self, job: Job, res: Result) -> None:
-        if job is not self._job_b or self._closed.is_set():
-            return
-        try:
-            if self.result is not None and self.result.scenario == self._wanted:
-                self.plots.update(self.result, res)
-                self.panel.table.content = compare_markdown(self.result, res)
-        finally:  # set last: who waits for result_b then finds the table written
-            self.result_b = res
-
-    # ---- worker callbacks (worker thread) -----------------------------------------------
-    def _on_queued(self, job: Job, ahead: int) -> None:
-        if job is self._job and not job.started and ahead != self._queued_at:
-            self._queued_at = ahead
-            self._status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
-
-    def _on_progress(self, job: Job, fraction: float, snapshot) -> None:
-        if job is not self._job:
-            return
-        self.panel.progress.value = 100.0 * fraction
-        now = time.perf_counter()
-        if now - self._last_stream >= STREAM_PERIOD or self._last_stream == 0.0:
-            self._last_stream = now
-            part = snapshot()
-            if job is self._job:
-                self.plots.update(part)
-                self.streamed += 1
-                self._status(f"running: t = {part.t_end:.2f} s of {part.scenario.duration:g} s")
-
-    def _on_done(self, job: Job, res: Result) -> None:
-        if job is not self._job or self._closed.is_set():
-            return
-        self._last_stream = 0.0
-        self.convergence = None
-        try:
-            if self.compare_b is not None:
-                self.plots.update(res, self.result_b)
-                self.panel.table.content = compare_markdown(res, self.result_b)
-            else:
-                self.plots.update(res)
-                self.panel.table.content = metrics_markdown(res, checking=res.status == "ok")
-            self.scene.trails(res)
-            self.panel.progress.value = 100.0
-            self._status(status_line(res))
-        finally:  # shown last (tests wait for it), kept even if a display update failed
-            self.result, self._play_t = res, 0.0
-        if res.status != "ok":
-            self._notify(f"Run {res.status}", res.message, "yellow")
-            return
-        self._check = Job(self, "check", res.scenario, self._on_check, on_error=self._on_error,
-                          remote=(simulate_accurate, (res.scenario,)))
-        self.scheduler.submit(self._check)
-
-    def _on_check(self, job: Job, fine: Result) -> None:
-        res = self.result
-        if job is not self._check or res is None or self._closed.is_set():
-            return
-        if fine.status != "ok":
-            self.convergence = [{k: False for k in m} for m in res.metrics]
+        self.apply(lesson.a)
+        if lesson.b is not None:
+            self.start_compare(lesson.b)
         else:
-            self.convergence = compare(res.metrics, fine.metrics, res.scenario.dt)
-        if self.compare_b is None:  # in compare mode the table compares A with B
-            self.panel.table.content = metrics_markdown(res, convergence=self.convergence)
+            self.results.build(lesson.a.dof)
+            self.on_extra()
 
-    def _on_error(self, job: Job, text: str) -> None:
-        if job is self._long:
-            self._long = None
-            self._long_view.stopped("error: " + text.strip().splitlines()[-1])
+    # ---- display (called by Runs, from worker threads) -----------------------------------------
+    def on_status(self, text: str) -> None:
+        if self.controls.notices:
+            self._notice = "; ".join(self.controls.notices)
+            self.controls.notices.clear()
+        self.results.set_status(text + (f" · {self._notice}" if self._notice else ""))
+
+    def on_progress(self, fraction: float) -> None:
+        self.results.progress.value = 100.0 * fraction
+
+    def on_stream(self, part: Result) -> None:
+        self.results.stream(part)
+
+    def on_result(self) -> None:
+        res = self.runs.result
+        if res is None or self._closed.is_set():
             return
-        if job is not self._job and job is not self._check and job is not self._job_b:
+        self.on_extra()
+        self.on_status(status_line(res))
+        self._notice = ""
+        self.scene.trails(res)
+        self.playback.show(res, self.runs.result_b)
+
+    def on_extra(self) -> None:
+        """Redraw the results column from the run state (a new check, prediction or case B)."""
+        r = self.runs
+        version = r.version
+        res = r.result
+        if res is None or self._closed.is_set() or res.scenario.robot != self.scene.robot:
             return
-        self._status("error inside the simulation; see the notification")
-        self._notify("Simulation error", text.strip().splitlines()[-1], "red")
+        compare = r.b_side is not None
+        if compare and self.results.plots.compare is False:
+            self.results.build(res.scenario.dof, compare=True)
+        self.results.show(res, r.result_b, r.accurate.metrics if r.accurate else None, r.flags, r.predicted,
+                          r.checking(), compare=compare)
+        if compare:
+            self.playback.show(res, r.result_b, restart=False)
+        self.drawn = max(self.drawn, version)
 
-    # ---- playback (animation thread) ----------------------------------------------------
-    def _animate(self) -> None:
-        """Send a pose every 1/FPS s of wall time: waits until the next frame's deadline, so the
-        time a frame takes to send does not lower the rate (a late frame is not made up)."""
-        last = time.perf_counter()
-        deadline = last
-        while True:
-            deadline = max(deadline + 1.0 / FPS, time.perf_counter())
-            if self._closed.wait(max(0.0, deadline - time.perf_counter())):
-                return
-            now = time.perf_counter()
-            res, wall_dt, last = self.result, now - last, now
-            if res is None or len(res.t) == 0 or not self.panel.playing.value:
-                continue
-            t = self._play_t + wall_dt * self.panel.speed.value
-            if t > res.t_end:
-                t = 0.0 if self.panel.loop.value else res.t_end
-            self._play_t = t
-            try:
-                self._pose(res, t)
-                with self._silently():
-                    self.panel.time.value = round(t, 2)
-            except Exception as exc:  # a disconnecting client must not kill the loop
-                self._status(f"animation: {exc}")
+    def on_error(self, title: str, text: str) -> None:
+        notify = getattr(self.target, "add_notification", None)
+        if notify is not None:
+            notify(title, text, color="red" if "rror" in title or "Invalid" in title else "yellow", auto_close_seconds=8.0)
 
-    def _pose(self, res: Result, t: float) -> None:
-        if res.scenario.robot != self.scene.robot:
+    # ---- display settings ---------------------------------------------------------------------
+    def _rebuild(self) -> None:
+        if self.runs.wanted is not None:
+            self.results.build(self.runs.wanted.dof, compare=self.runs.b_side is not None)
+            self.on_extra()
+
+    def _viewport(self, canvas: int) -> None:
+        """A wide window gets the second results column (see :mod:`app.ui.results`). The page
+        reports its canvas's width while the columns dock, so: during the first EARLY s the narrowest
+        report counts (the canvas with its columns docked), later the last one, 0.5 s after it
+        came (debounced), with a hysteresis of ±100 px."""
+        if canvas <= 0 or self._closed.is_set():
             return
-        k = min(int(round(t / res.scenario.dt)), len(res.t) - 1)
-        b = self.result_b
-        q_b = b.q[min(k, len(b.t) - 1)] if b is not None and len(b.t) and b.scenario.robot == res.scenario.robot else None
-        self.scene.pose(res.q[k], res.q_ref[k], q_b)
-        self.frames_sent += 1
+        early = time.monotonic() < self._born + EARLY
+        self._canvas = min(self._canvas, canvas) if early and self._canvas else canvas
+        if self._layout_timer is not None:
+            self._layout_timer.cancel()
+        settle = max(0.5, self._born + EARLY - time.monotonic())
+        self._layout_timer = threading.Timer(settle, self._relayout)
+        self._layout_timer.daemon = True
+        self._layout_timer.start()
 
-    def _scrub(self) -> None:
-        if self._muted() or self.result is None:
+    def _relayout(self) -> None:
+        if self._closed.is_set():
             return
-        self._play_t = float(self.panel.time.value)
-        self._pose(self.result, self._play_t)
+        window = self.results.window_width(self._canvas)
+        wide = window >= WIDE + 100 if not self.results.wide else window > WIDE - 100  # hysteresis
+        with self.results.lock:
+            changed = self.results.set_wide(wide)
+        if changed:
+            self._rebuild()
 
-    # ---- helpers -------------------------------------------------------------------------
+    def _projector(self, size: str) -> None:
+        """Text and lines for a projector (≥ 16 px) or a screen."""
+        size = "projector" if size.startswith("projector") else "normal"
+        self.results.size = size
+        self.controls.style.content = stylesheet(size)
+        self.results.set_size(size)
+        self._rebuild()
+
+    # ---- helpers ------------------------------------------------------------------------------
     @contextlib.contextmanager
     def _silently(self):
         """Set controls from Python without their callbacks starting runs (this thread only)."""
@@ -366,16 +335,9 @@ class Session:
     def _muted(self) -> bool:
         return getattr(self._quiet, "depth", 0) > 0
 
-    def _status(self, text: str) -> None:
-        self.panel.status.content = f"**Status:** {text}"
-
-    def _notify(self, title: str, body: str, color: str) -> None:
-        notify = getattr(self.target, "add_notification", None)
-        if notify is not None:
-            notify(title, body, color=color, auto_close_seconds=8.0)
-
-    def _download(self, event: Any, kind: str) -> None:
-        res = self.result
+    def download(self, event: Any, kind: str) -> None:
+        """The run on show as CSV or JSON (what the panel shows: the same Result object)."""
+        res = self.runs.result
         client = getattr(event, "client", None) or self.target
         if res is None or not hasattr(client, "send_file_download"):
             return
@@ -383,72 +345,72 @@ class Session:
         if kind == "csv":
             client.send_file_download(name + ".csv", to_csv(res).encode())
         else:
-            client.send_file_download(name + ".json", to_json(res).encode())
+            client.send_file_download(name + ".json", to_json(res, self.runs.predicted).encode())
 
-    # ---- presets and notes --------------------------------------------------------------
     def _save_preset(self, event: Any) -> None:
         client = getattr(event, "client", None) or self.target
-        if self._wanted is not None and hasattr(client, "send_file_download"):
-            client.send_file_download(f"tsmc_preset_{self._wanted.robot}.json", to_preset_json(self._wanted).encode())
-
-    def _load_preset(self, content: bytes) -> None:
-        self._load(from_preset_json, content)
-
-    def _load_code(self, code: str) -> None:
-        self._load(decode, code)
+        if self.runs.wanted is not None and hasattr(client, "send_file_download"):
+            client.send_file_download(f"tsmc_preset_{self.runs.wanted.robot}.json", to_preset_json(self.runs.wanted).encode())
 
     def _load(self, parse: Callable[[Any], Scenario], payload: Any) -> None:
         """Apply the scenario ``parse(payload)``, or say why it is not a preset."""
         try:
             sc = parse(payload)
         except ValueError as exc:
-            self._status(f"preset not loaded: {exc}")
-            self._notify("Preset not loaded", str(exc), "red")
+            self.results.set_status(f"preset not loaded: {exc}")
+            self.on_error("Preset not loaded", str(exc))
             return
         self.apply(sc)
 
     def _share(self) -> None:
-        if self._wanted is None:
+        if self.runs.wanted is None:
             return
-        code = encode(self._wanted)
-        self.panel.code.value = code
+        code = encode(self.runs.wanted)
+        self.controls.code.value = code
         link = share_link(self.host, code)
-        self.panel.share_text.content = f"Open this case: [{link[:48]}…]({link})\n\nor paste the preset code below."
+        self.controls.share_text.content = f"Open this case: [{link[:48]}…]({link})\n\nor paste the preset code below."
 
     def _try_note(self, index: int) -> None:
-        robot = self.scene.robot or "planar_rr"
-        items = notes(robot)
+        items = notes(self.scene.robot or "planar_rr")
         if index < len(items):
             self.apply(items[index].tried)
 
+    # ---- for tests and benchmarks -------------------------------------------------------------
+    @property
+    def result(self) -> Result | None:
+        return self.runs.result
+
+    @property
+    def result_b(self) -> Result | None:
+        return self.runs.result_b
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Until the newest run has finished and the results column shows it."""
+        return self.runs.wait_for(lambda: self.drawn >= self.runs.version, timeout)
+
+    def wait_checked(self, timeout: float = 60.0) -> bool:
+        """Until the newest result's accuracy check and predictions are in, and shown."""
+        return self.runs.wait_for(lambda: self.runs.flags is not None and self.runs.predicted is not None
+                                  and self.drawn >= self.runs.version, timeout)
+
     def close(self) -> None:
         self._closed.set()
-        self.scheduler.cancel(self)
+        if self._layout_timer is not None:
+            self._layout_timer.cancel()
+        self.runs.close()
+        self.longjobs.cancel()
         if self._own_scheduler:
             self.scheduler.close()
-        self._animator.join(5.0)
+        self.playback.close()
         try:
             self.scene.clear()
         except Exception:  # the client may already be gone
             pass
 
-    def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Block until the newest submitted run has finished (tests and benchmarks)."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            res = self.result
-            if not self.scheduler.busy(self) and res is not None and res.scenario == self._wanted:
-                return True
-            time.sleep(0.01)
-        return False
 
-    def wait_checked(self, timeout: float = 60.0) -> bool:
-        """Block until the dt/2 check of the newest result is in (tests)."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if self.wait_idle(max(0.0, end - time.monotonic())) and self.convergence is not None:
-                return True
-            time.sleep(0.01)
-        return False
-
-
+def _peek(controls: Controls) -> Scenario | None:
+    """The panel's scenario if it reads, else None (for showing the relevant controls)."""
+    try:
+        return controls.read()
+    except ValueError:
+        return None

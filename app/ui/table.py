@@ -1,22 +1,101 @@
-"""The metrics table (Markdown) of one session: ours, the paper's printed values, theory."""
+"""The numbers of a run as the panel shows them: the compact metric row (HTML), the full table
+(Markdown: every metric, the accurate values, the predictions, the paper's printed numbers), the
+compare table and the status line. Formatting only: every number comes from :mod:`app.core`.
+
+Honesty rules (issue "fidelity"): a value the accuracy check found to be an integrator artefact
+(> 2 % from the accurate solution) is shown as the accurate value, marked "≈", with the
+fixed-step value in its tooltip; a diverged run shows "diverged at t" instead of metrics and is
+never the better one in compare mode.
+"""
 from __future__ import annotations
 
 import dataclasses
+import html
 import math
+from typing import Any
 
 from ..core import Result, paper_scenario, robot_spec
 from ..core.compare import better
-from ..core.scenario import noise_level
+from ..core.metrics import comparable
+from ..core.scenario import controller_label, noise_level
 
-COLUMNS = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm"), ("t_sigma", "t_σ (s)"), ("t_e", "t_e (s)"), ("max_tau", "peak τ (N·m)"))
+ROW = (("iae", "IAE", "rad·s"), ("t_e", "t_e", "s"), ("tv", "TV", "N·m"), ("max_tau", "peak |τ|", "N·m"))
+FULL = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm (N·m·s^½)"), ("t_sigma", "t_σ (s)"),
+        ("t_e", "t_e (s)"), ("max_tau", "peak \\|τ\\| (N·m)"), ("at_limit", "at τ limit"), ("v_ratio", "peak \\|q̇\\| / limit"))
+# (pipes inside a Markdown table cell are escaped)
 
 
-def fmt(x: float | None) -> str:
+def fmt(x: float | None, digits: int = 4) -> str:
     if x is None:
         return "–"
+    if isinstance(x, float) and math.isnan(x):
+        return "–"
     if not math.isfinite(x):
-        return "∞ (never)"
-    return f"{x:.4g}"
+        return "∞"
+    return f"{x:.{digits}g}"
+
+
+def shown(res: Result, j: int, key: str, accurate: list[dict] | None, flags: list[dict] | None) -> tuple[float, bool]:
+    """(the value to show for metric ``key`` of joint ``j``, whether it is the accurate one
+    replacing a fixed-step artefact)."""
+    value = res.metrics[j][key]
+    if accurate is not None and flags is not None and not flags[j].get(key, True):
+        return accurate[j][key], True
+    return value, False
+
+
+def _delta(now: float, before: float | None) -> str:
+    if before is None or not (math.isfinite(now) and math.isfinite(before)) or before == 0:
+        return ""
+    change = (now - before) / abs(before)
+    if abs(change) < 0.005:
+        return ""
+    arrow, cls = ("▼", "delta-good") if change < 0 else ("▲", "delta-bad")
+    return f' <span class="{cls}" title="change since the previous run">{arrow}{abs(change) * 100:.0f}%</span>'
+
+
+def metric_row_html(res: Result, previous: Result | None = None, accurate: list[dict] | None = None,
+                    flags: list[dict] | None = None, checking: bool = False, highlight: tuple[str, ...] = (),
+                    b: Result | None = None) -> str:
+    """The compact metric row: per joint IAE, t_e, TV, peak |τ| (A / B in compare mode), with the
+    change since the previous run, the accurate value where the fixed step was off, and the
+    cells a lesson points at highlighted."""
+    sc = res.scenario
+    head = "".join(f'<th title="{unit}">{name}</th>' for _, name, unit in ROW)
+    rows = []
+    if not comparable(res.status):
+        rows.append(f'<tr><td colspan="{len(ROW) + 1}" class="bad">{html.escape(status_line(res))}: no metrics to compare</td></tr>')
+    else:
+        same = previous is not None and previous.scenario.dof == sc.dof and comparable(previous.status)
+        for j in range(sc.dof):
+            cells = []
+            for key, _, _ in ROW:
+                value, replaced = shown(res, j, key, accurate, flags)
+                text = fmt(value)
+                tip = ""
+                if replaced:
+                    text = "≈" + text
+                    tip = f' title="continuous-time value; the fixed-step RK4 gave {fmt(res.metrics[j][key])} (an integrator artefact)"'
+                elif key in ("tv", "l2") and checking:
+                    tip = ' title="the accuracy check is running"'
+                if b is not None and comparable(b.status):
+                    bv = b.metrics[j][key]
+                    win = better(value, bv, a_ok=True, b_ok=True)
+                    fa, fb = (f"<b>{text}</b>", fmt(bv)) if win == "A" else ((text, f"<b>{fmt(bv)}</b>") if win == "B" else (text, fmt(bv)))
+                    text = f"{fa} / {fb}"
+                elif b is not None:
+                    text = f"<b>{text}</b> / ✕"
+                elif same:
+                    text += _delta(value, previous.metrics[j][key])  # type: ignore[union-attr]
+                cls = ' class="hl"' if f"metric:{key}" in highlight else ""
+                cells.append(f"<td{cls}{tip}>{text}</td>")
+            rows.append(f"<tr><td>joint {j + 1}</td>{''.join(cells)}</tr>")
+    note = "A / B, the better in bold" if b is not None else "▼▲ vs the previous run"
+    if b is not None and not comparable(b.status):
+        note = f"B {html.escape(status_line(b))}: never the better"
+    tip = f"t_e: the first time after which |e| ≤ {sc.band:g} rad for good, held at least 0.5 s (∞: never within the run)"
+    return (f'<div class="tsmc-metrics"><table><tr><th>joint</th>{head}</tr>{"".join(rows)}</table>'
+            f'<div class="tsmc-note" title="{tip}">{note} · t_e: |e| ≤ {sc.band:g} rad for good (∞: never)</div></div>')
 
 
 def is_paper_case(res: Result) -> bool:
@@ -31,73 +110,105 @@ def status_line(res: Result) -> str:
     return f"{res.status}: {res.message}"
 
 
-def metrics_markdown(res: Result, convergence: list[dict[str, bool]] | None = None, checking: bool = False) -> str:
-    """The table; ``convergence`` (from the dt/2 re-run) marks metrics that are not converged."""
+def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict] | None = None,
+               predictions: list[dict] | None = None, checking: bool = False) -> str:
+    """Every metric per joint (Markdown), the accurate values, the predictions and, for the
+    paper's presets, the paper's printed numbers."""
     sc = res.scenario
-    mark = lambda j, k: "" if convergence is None or convergence[j].get(k, True) else " ⚠"  # noqa: E731
-    lines = [f"**{robot_spec(sc.robot).title}**, {sc.controller}, β convention {sc.surface}, "
+    lines = [f"**{robot_spec(sc.robot).title}**, {controller_label(sc)}, β read as {'printed' if sc.surface == 'printed' else '1/β'}, "
              f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
              f"noise × {noise_level(sc):g}", ""]
-    lines.append("| joint | " + " | ".join(h for _, h in COLUMNS) + " |")
-    lines.append("|---" * (len(COLUMNS) + 1) + "|")
+    if not comparable(res.status):
+        lines.append(f"**{status_line(res)}** — the metrics below cover the run up to there and compare with nothing.")
+        lines.append("")
     paper = robot_spec(sc.robot).paper_table if is_paper_case(res) else None
-    for j, m in enumerate(res.metrics):
-        lines.append(f"| {j + 1} | " + " | ".join(fmt(m[k]) + mark(j, k) for k, _ in COLUMNS) + " |")
+    n = len(res.metrics)
+    heads = [f"joint {j + 1}" for j in range(n)] + ([f"paper {j + 1}" for j in range(n)] if paper is not None else [])
+    lines.append("| metric | " + " | ".join(heads) + " |")  # a row per metric: narrow enough for a column
+    lines.append("|---" * (len(heads) + 1) + "|")
+    for key, name in FULL:
+        cells = []
+        for j, m in enumerate(res.metrics):
+            value = m[key]
+            text = f"{100 * value:.1f} %" if key == "at_limit" else fmt(value)
+            if key == "v_ratio" and value > 1.0:
+                text = f"**{text} ⚠**"
+            if accurate is not None and flags is not None and not flags[j].get(key, True):
+                text = f"{text} ⚠ ≈ {fmt(accurate[j][key])}"
+            cells.append(text)
         if paper is not None:
-            lines.append(f"| {j + 1} paper | " + " | ".join(fmt(paper[k][j]) if k in paper else "–" for k, _ in COLUMNS) + " |")
+            cells += [f"{paper[key][j]:g}" if key in paper else "–" for j in range(n)]  # as printed
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", accuracy_line(res, flags, checking)]
     if paper is not None:
-        lines += ["", f"Paper rows: {paper['name']} (metrics undefined there; see README)."]
-    if res.theory:
-        lines += ["", "| joint | t_reach law (s) | t_slide (s) | predicted t_e (s) |", "|---|---|---|---|"]
-        for j, th in enumerate(res.theory):
-            lines.append(f"| {j + 1} | {fmt(th['t_reach_law'])} | {fmt(th.get('t_slide'))} | {fmt(th.get('t_e_pred'))} |")
-    lines += ["", dt_line(res, convergence, checking)]
-    lines += ["", f"Band for t_σ, t_e: {sc.band:g}. TV and 2-norm of the commanded torque."]
+        lines += ["", f"Paper columns: {paper['name']} (its metrics are undefined; see docs/paper-notes.md)."]
+    if predictions:
+        lines += ["", "**Predicted** (t_σ, t_e: exact nominal error dynamics; offset, bound: where the law balances "
+                  "the model error, with the worst noise):", "",
+                  "| predicted | " + " | ".join(f"joint {j + 1}" for j in range(len(predictions))) + " |",
+                  "|---" * (len(predictions) + 1) + "|"]
+        for key, name, digits in (("t_sigma", "t_σ (s)", 4), ("t_e", "t_e (s)", 4), ("t_slide", "sliding (s)", 4),
+                                  ("offset", "steady offset (rad)", 3), ("bound", "bound (rad)", 3)):
+            lines.append(f"| {name} | " + " | ".join(fmt(p[key], digits) for p in predictions) + " |")
+    lines += ["", f"Band for t_σ, t_e: {sc.band:g}, held for at least 0.5 s. TV and 2-norm of the actuators' torque."]
     return "\n".join(lines)
 
 
-def dt_line(res: Result, convergence: list[dict[str, bool]] | None, checking: bool) -> str:
-    """One line on the dt/2 check: running, all converged, or which metrics are not."""
-    if convergence is None:
-        return "dt check: re-running at dt/2…" if checking else "dt check: not run (the run did not finish)"
-    names = dict(COLUMNS)
-    bad = [f"{names[k]} joint {j + 1}" for j, row in enumerate(convergence) for k, ok in row.items() if not ok]
+def accuracy_line(res: Result, flags: list[dict] | None, checking: bool) -> str:
+    """One line on the accuracy check: running, all agree, or which metrics are artefacts."""
+    if flags is None:
+        if checking:
+            return "Accuracy check: solving the continuous-time closed loop…"
+        return "Accuracy check: not run" + ("" if comparable(res.status) else " (the run did not finish)")
+    names = dict(FULL)
+    bad = [f"{names[k]} joint {j + 1}" for j, row in enumerate(flags) for k, ok in row.items() if not ok]
     if not bad:
-        return f"dt check: every metric within 2 % at dt/2 = {res.scenario.dt / 2:g} s ✓"
-    return "**not dt-converged** (⚠, > 2 % change at dt/2): " + ", ".join(bad)
+        return "Accuracy check: every metric within 2 % of the continuous-time solution ✓"
+    return ("**Integrator artefacts** (⚠, > 2 % from the continuous-time solution; the ≈ value is that solution's): "
+            + ", ".join(bad))
 
 
-def compare_markdown(a: Result, b: Result | None) -> str:
-    """Metrics of A and B side by side: each cell "A / B", the better one in bold (lower wins)."""
+def compare_table(a: Result, b: Result | None) -> str:
+    """Metrics of A and B side by side (Markdown): each cell "A / B", the better one in bold."""
     sa = a.scenario
-    lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, noise × {noise_level(sa):g}"]
-    lines.append(f"- **A**: {describe(sa)}")
+    lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, noise × {noise_level(sa):g}",
+             f"- **A**: {describe(sa)}"]
     if b is None:
         return "\n".join(lines + ["- **B**: running…"])
-    lines += [f"- **B**: {describe(b.scenario)}", "", "Each cell: A / B, the better (lower) in **bold**.", ""]
-    lines.append("| joint | " + " | ".join(h for _, h in COLUMNS) + " |")
-    lines.append("|---" * (len(COLUMNS) + 1) + "|")
-    wins = {"A": 0, "B": 0}
+    lines += [f"- **B**: {describe(b.scenario)}", "", "Each cell: A / B, the better (lower) in **bold**; a run that did "
+              "not finish is never the better.", ""]
+    lines.append("| joint | " + " | ".join(h for _, h in FULL[:6]) + " |")
+    lines.append("|---" * 7 + "|")
+    wins = {"A": 0, "B": 0, "": 0}
+    a_ok, b_ok = comparable(a.status), comparable(b.status)
     for j, (ma, mb) in enumerate(zip(a.metrics, b.metrics)):
         cells = []
-        for k, _ in COLUMNS:
-            win = better(ma[k], mb[k])
-            wins[win] = wins.get(win, 0) + 1
-            fa, fb = fmt(ma[k]), fmt(mb[k])
+        for k, _ in FULL[:6]:
+            win = better(ma[k], mb[k], a_ok=a_ok, b_ok=b_ok)
+            wins[win] += 1
+            fa = fmt(ma[k]) if a_ok else "✕"
+            fb = fmt(mb[k]) if b_ok else "✕"
             cells.append(f"**{fa}** / {fb}" if win == "A" else f"{fa} / **{fb}**" if win == "B" else f"{fa} / {fb}")
         lines.append(f"| {j + 1} | " + " | ".join(cells) + " |")
     lines += ["", f"Better values: A {wins['A']}, B {wins['B']}. Status A: {status_line(a)}; B: {status_line(b)}."]
     return "\n".join(lines)
 
 
-def describe(sc) -> str:
+def describe(sc: Any) -> str:
     """The controller side of a scenario in a few words."""
     control = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
     gains = {
-        "tsm": f"β = {list(sc.beta)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, γ = {sc.gamma:.3g}, ρ = {sc.rho:.3g}",
-        "tsm_discontinuous": f"β = {list(sc.beta)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, {sc.switching}, Δ = {sc.boundary:g}",
-        "smc": f"λ = {list(sc.lam)}, k1 = {list(sc.k1)}, k2 = {list(sc.k2)}, {sc.switching}, Δ = {sc.boundary:g}",
-        "ctc": f"kp = {list(sc.kp)}, kd = {list(sc.kd)}",
+        "tsm": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}, γ = {sc.gamma:.3g}, ρ = {sc.rho:.3g}",
+        "tsm_discontinuous": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
+        "smc": f"λ = {_v(sc.lam)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
+        "ctc": f"kp = {_v(sc.kp)}, kd = {_v(sc.kd)}",
     }[sc.controller]
-    surface = f", {sc.surface} β" if sc.controller.startswith("tsm") else ""
-    return f"{sc.controller}{surface}, {control}: {gains}"
+    surface = f", β read as {'printed' if sc.surface == 'printed' else '1/β'}" if sc.controller.startswith("tsm") else ""
+    return f"{controller_label(sc)}{surface}, {control}: {gains}"
+
+
+def _v(values: tuple[float, ...]) -> str:
+    """A per-joint gain: one number if every joint has it, else the list (3 significant digits)."""
+    if len(set(values)) == 1:
+        return f"{values[0]:.3g}"
+    return "(" + ", ".join(f"{x:.3g}" for x in values) + ")"

@@ -1,0 +1,263 @@
+"""The left column of a tab: what the app is, the lessons, and every control of the scenario.
+
+Shows: a header (the paper's title, the arm, "move a gain; plots and table follow"), the line
+that says which case is open and why (with the paper's own gains one click away), then the
+folders robot & controller, gains (one set for every joint, or per joint), situation (model
+error, noise, actuators, sensing), compare, and presets / downloads. Calls the core only to
+read labels and presets; it computes nothing.
+
+Controls ↔ scenario: :meth:`Controls.show` sets every control from a scenario and remembers it;
+:meth:`Controls.read` returns that scenario with the fields whose controls the user changed —
+so a preset's fields the panel does not show (dt, q0, band, λ per joint, …) never revert, and a
+value outside a slider's range is refused, not clamped into a run without saying so.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, robot_spec
+from ..core.scenario import noise_level, preset_noise
+
+MAX_DOF = 7
+LINKED_BY_DEFAULT = 3  # arms with more joints open with one set of gains for all joints
+RATES = ("continuous", "1000 Hz", "500 Hz", "200 Hz", "100 Hz", "50 Hz")
+ROBOT_TITLES = {name: robot_spec(name).title for name in ROBOT_NAMES}
+CONTROLLER_TITLES = {v: k for k, v in CONTROLLERS.items()}
+SURFACE_TITLES = {"inverse": "1/β: σ = e + β⁻¹·sig(ė)^γ", "printed": "as printed: σ = e + β·sig(ė)^γ"}
+SWITCH_TITLES = {"sign": "sign(σ) (eq. 10)", "sat": "boundary layer sat(σ/Δ)"}
+PAPER_TITLE = "Finite Time Continuous Terminal Sliding Mode Control for Trajectory Tracking of Robotic Manipulator"
+USES = {  # which gains each controller reads (the others are hidden)
+    "tsm": ("beta", "k1", "k2", "gamma", "rho"),
+    "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "switching", "boundary"),
+    "smc": ("lam", "k1", "k2", "switching", "boundary"),
+    "ctc": ("kp", "kd"),
+}
+
+
+class Controls:
+    """The handles of the left column and the map between them and a :class:`Scenario`."""
+
+    def __init__(self, gui: Any):
+        self.gui = gui
+        self.base: Scenario | None = None  # the scenario the controls were last set from
+        self._shown: dict[int, Any] = {}  # id(handle) -> the value show() put there
+        self.notices: list[str] = []  # said once with the next run (e.g. a value clamped by the page)
+        self._refused: dict[int, float] = {}  # id(handle) -> a value refused as out of range
+        self.style = gui.add_html("")
+        self.header = gui.add_html(
+            f'<div class="tsmc-header"><b>tsmc-lab</b> · <span title="{PAPER_TITLE}">finite-time continuous terminal '
+            "sliding mode control of robot arms</span><br><b>Move a gain: the plots and the table on the right follow.</b></div>")
+        self.case_line = gui.add_html("")
+        self.text_size = gui.add_button_group("Text", ("screen", "projector"), hint="projector: text ≥ 16 px and thicker lines")
+        self.paper_gains = gui.add_button("Load the paper's own gains", hint="The paper's preset for this robot (§4.1.1 / §4.2.1)")
+        self.lesson_slot = gui.add_folder("Lessons", expand_by_default=True)
+        with gui.add_folder("Robot & controller"):
+            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])
+            self.controller = gui.add_dropdown("Controller", tuple(CONTROLLERS.values()), initial_value=CONTROLLERS["tsm"])
+            self.surface = gui.add_dropdown("β read as", tuple(SURFACE_TITLES.values()), initial_value=SURFACE_TITLES["inverse"],
+                                            hint="The paper prints σ = e + β·sig(ė)^γ; its NTSM sources write β⁻¹ (docs/paper-notes.md, print error 3)")
+            self.control = gui.add_dropdown("Control", RATES, initial_value="continuous",
+                                            hint="continuous = the law inside every RK4 stage; a rate = sampled, zero-order hold (a real robot)")
+            self.switching = gui.add_dropdown("Switching", tuple(SWITCH_TITLES.values()), initial_value=SWITCH_TITLES["sign"])
+        with gui.add_folder("Gains"):
+            self.linked = gui.add_checkbox("Same gains on every joint", False)
+            self.beta_all = gui.add_slider("β (every joint)", 0.05, 50.0, 0.05, 15.0)
+            self.k1_all = gui.add_slider("k1 (every joint)", 0.0, 100.0, 0.1, 5.0)
+            self.k2_all = gui.add_slider("k2 (every joint)", 0.0, 400.0, 0.5, 30.0)
+            self.beta = [gui.add_slider(f"β{j + 1}", 0.05, 50.0, 0.05, 15.0) for j in range(MAX_DOF)]
+            self.k1 = [gui.add_slider(f"k1 joint {j + 1}", 0.0, 100.0, 0.1, 5.0) for j in range(MAX_DOF)]
+            self.k2 = [gui.add_slider(f"k2 joint {j + 1}", 0.0, 400.0, 0.5, 30.0) for j in range(MAX_DOF)]
+            self.gamma = gui.add_slider("γ (1 < γ < 2)", 1.01, 1.99, 0.01, 11 / 9, hint="the exponent of ė in σ; larger: a shorter sliding phase")
+            self.rho = gui.add_slider("ρ (0 < ρ < 1)", 0.01, 0.99, 0.01, 0.4, hint="the exponent of σ in the reaching law (12); smaller: stronger near σ = 0")
+            self.boundary = gui.add_slider("Boundary layer Δ", 0.001, 1.0, 0.001, 0.05, hint="sat(σ/Δ) when the switching is the boundary layer")
+            self.lam = gui.add_slider("SMC slope λ", 0.1, 50.0, 0.1, 5.0, hint="Conventional SMC surface s = ė + λe")
+            self.kp = gui.add_slider("CTC kp", 1.0, 1000.0, 1.0, 100.0)
+            self.kd = gui.add_slider("CTC kd", 1.0, 100.0, 0.5, 20.0)
+        with gui.add_folder("Situation: model error, noise, actuators", expand_by_default=False):
+            self.uncertainty = gui.add_slider("Uncertainty u", 0.0, 2.0, 0.05, 1.0, hint="0 = true parameters, 1 = the paper's bounds (eq. 17 / 19)")
+            self.noise = gui.add_slider("Noise (× preset)", 0.0, 10.0, 0.1, 1.0,
+                                        hint="Band-limited white noise on τ, variance P/Ts per joint; 1 = the preset's P (0.1 on the paper's arms), 0 = off")
+            self.noise_ts = gui.add_slider("Noise sample time Ts (s)", 0.01, 0.5, 0.01, 0.1)
+            self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
+            self.duration = gui.add_slider("Duration (s)", 1.0, 20.0, 0.5, 10.0)
+            self.saturate = gui.add_checkbox("Torque limits (URDF effort)", False)
+            self.friction = gui.add_checkbox("Joint friction (Corke)", False)
+            self.q_noise = gui.add_slider("q measurement noise (rad)", 0.0, 0.01, 0.0001, 0.0, hint="sampled control only")
+            self.filtered = gui.add_checkbox("q̇ from filtered difference", False, hint="sampled control only")
+            self.cutoff = gui.add_slider("Filter cut-off (Hz)", 1.0, 500.0, 1.0, 50.0)
+        with gui.add_folder("Compare A with B", expand_by_default=False):
+            gui.add_markdown("A is the panel. **Freeze as B** keeps the current controller and gains as B, or pick a "
+                             "controller for B; B runs in A's situation after every change (green arm, dashed curves).")
+            self.freeze_b = gui.add_button("Freeze current as B")
+            self.b_controller = gui.add_dropdown("B controller", ("—",) + tuple(CONTROLLERS.values()), initial_value="—")
+            self.effort = gui.add_dropdown("B's effort", ("as set", "equal peak |τ|", "equal RMS τ"), initial_value="as set",
+                                           hint="scale B's gains so it uses the same torque as A: better then means better at equal effort")
+            self.compare_off = gui.add_button("Stop comparing", visible=False)
+            self.b_summary = gui.add_markdown("")
+        with gui.add_folder("Presets, sharing, downloads", expand_by_default=False):
+            self.save_preset = gui.add_button("Save preset (JSON)")
+            self.load_preset = gui.add_upload_button("Load preset (JSON)", mime_type="application/json")
+            self.share = gui.add_button("Share link", hint="A link that opens this exact case")
+            self.share_text = gui.add_markdown("")
+            self.code = gui.add_text("Preset code", "")
+            self.apply_code = gui.add_button("Apply preset code")
+            self.download_csv = gui.add_button("Download CSV (time series)")
+            self.download_json = gui.add_button("Download JSON (scenario + metrics)")
+        self.notes_folder = gui.add_folder("What to try", expand_by_default=False, visible=False)
+        with self.notes_folder:
+            self.notes = gui.add_markdown("")
+            self.note_buttons = [gui.add_button(f"Try note {i + 1}") for i in range(6)]
+
+    # ---- which handles change a run ----------------------------------------------------
+    def fields(self) -> dict[str, list[Any]]:
+        """Scenario field -> the handles it is read from."""
+        return {
+            "controller": [self.controller], "surface": [self.surface], "control": [self.control],
+            "switching": [self.switching], "beta": [self.beta_all, *self.beta], "k1": [self.k1_all, *self.k1],
+            "k2": [self.k2_all, *self.k2], "gamma": [self.gamma], "rho": [self.rho], "boundary": [self.boundary],
+            "lam": [self.lam], "kp": [self.kp], "kd": [self.kd], "uncertainty": [self.uncertainty],
+            "noise_power": [self.noise], "noise_sample_time": [self.noise_ts], "seed": [self.seed],
+            "duration": [self.duration], "saturate": [self.saturate], "friction": [self.friction],
+            "q_noise": [self.q_noise], "velocity": [self.filtered], "velocity_cutoff": [self.cutoff],
+        }
+
+    def inputs(self) -> list[Any]:
+        """Every handle whose change should start a new simulation (the robot has its own path)."""
+        return [h for handles in self.fields().values() for h in handles]
+
+    def on_change(self, callback: Callable[[Any], None]) -> None:
+        for handle in self.inputs():
+            handle.on_update(lambda event, h=handle: callback(h))
+        self.linked.on_update(lambda _event: self.show_relevant())
+
+    # ---- scenario -> controls ------------------------------------------------------------
+    def robot_name(self) -> str:
+        return {v: k for k, v in ROBOT_TITLES.items()}[self.robot.value]
+
+    def show(self, sc: Scenario, case: str = "") -> None:
+        """Set every control from ``sc`` (the caller mutes the change callbacks) and remember it;
+        ``case`` (HTML) is the line that says which case this is."""
+        n = sc.dof
+        self.base = sc
+        self.robot.value = ROBOT_TITLES[sc.robot]
+        if case:
+            self.case_line.content = f'<div class="tsmc-note">{case}</div>'
+        self.controller.value = CONTROLLERS[sc.controller]
+        self.surface.value = SURFACE_TITLES[sc.surface]
+        self.control.value = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
+        self.switching.value = SWITCH_TITLES[sc.switching]  # type: ignore[index]
+        if sc.dof > LINKED_BY_DEFAULT and len({*sc.beta, }) == len({*sc.k1}) == len({*sc.k2}) == 1:  # type: ignore[arg-type]
+            self.linked.value = True
+        elif len({*sc.beta}) > 1 or len({*sc.k1}) > 1 or len({*sc.k2}) > 1:  # type: ignore[arg-type]
+            self.linked.value = False
+        for group, single, values in ((self.beta, self.beta_all, sc.beta), (self.k1, self.k1_all, sc.k1), (self.k2, self.k2_all, sc.k2)):
+            for j, h in enumerate(group[:n]):
+                h.value = _clip(h, values[j])  # type: ignore[index]
+            single.value = _clip(single, values[0])  # type: ignore[index]
+        self.gamma.value, self.rho.value, self.boundary.value = sc.gamma, sc.rho, sc.boundary
+        self.lam.value, self.kp.value, self.kd.value = _clip(self.lam, sc.lam[0]), _clip(self.kp, sc.kp[0]), _clip(self.kd, sc.kd[0])  # type: ignore[index]
+        self.uncertainty.value = _clip(self.uncertainty, sc.uncertainty)
+        self.noise.value = _clip(self.noise, round(noise_level(sc), 6))
+        self.noise_ts.value = _clip(self.noise_ts, sc.noise_sample_time)
+        self.seed.value, self.duration.value = min(sc.seed, 2**31 - 1), _clip(self.duration, sc.duration)
+        self.saturate.value, self.friction.value = bool(sc.saturate), sc.friction
+        self.q_noise.value, self.filtered.value = _clip(self.q_noise, sc.q_noise), sc.velocity == "filtered"
+        self.cutoff.value = _clip(self.cutoff, sc.velocity_cutoff)
+        self._shown = {id(h): h.value for h in self.inputs()}
+        self.show_relevant(sc)
+
+    def show_relevant(self, sc: Scenario | None = None) -> None:
+        """Show the controls that ``sc`` (default: the last shown scenario) uses."""
+        sc = sc or self.base
+        if sc is None:
+            return
+        used, n = USES[sc.controller], sc.dof
+        linked = self.linked.value
+        for name in ("beta", "k1", "k2"):
+            getattr(self, f"{name}_all").visible = name in used and linked
+            for j, h in enumerate(getattr(self, name)):
+                h.visible = name in used and j < n and not linked
+        for name in ("gamma", "rho", "lam", "kp", "kd", "switching"):
+            getattr(self, name).visible = name in used
+        self.boundary.visible = "boundary" in used and sc.switching == "sat"
+        self.surface.visible = "beta" in used
+        self.friction.visible = robot_spec(sc.robot).friction is not None
+        sampled = sc.control != "continuous"
+        self.q_noise.visible = self.filtered.visible = sampled
+        self.cutoff.visible = sampled and sc.velocity == "filtered"
+
+    def show_notes(self, texts: list[str]) -> None:
+        """The "what to try" notes of the arm (the 2-link arm has lessons instead)."""
+        self.notes_folder.visible = bool(texts)
+        self.notes.content = "\n\n".join(f"**{i + 1}.** {t}" for i, t in enumerate(texts))
+        for i, button in enumerate(self.note_buttons):
+            button.visible = i < len(texts)
+
+    # ---- controls -> scenario ------------------------------------------------------------
+    def changed(self) -> set[str]:
+        """The scenario fields whose controls differ from what :meth:`show` put there."""
+        return {name for name, handles in self.fields().items() if any(h.value != self._shown.get(id(h)) for h in handles)}
+
+    def read(self) -> Scenario:
+        """The shown scenario with the user's changes; ``ValueError`` (naming the field) for a bad
+        value, including one outside its slider's range."""
+        assert self.base is not None
+        base, n = self.base, self.base.dof
+        self._check_ranges()
+        out: dict[str, Any] = {}
+        for name in self.changed():
+            if name in ("beta", "k1", "k2"):
+                single, group = getattr(self, f"{name}_all"), getattr(self, name)
+                if self.linked.value and single.value != self._shown.get(id(single)):
+                    out[name] = (float(single.value),) * n
+                else:
+                    out[name] = tuple(float(h.value) for h in group[:n])
+            elif name == "controller":
+                out[name] = CONTROLLER_TITLES[self.controller.value]
+            elif name == "surface":
+                out[name] = {v: k for k, v in SURFACE_TITLES.items()}[self.surface.value]
+            elif name == "switching":
+                out[name] = {v: k for k, v in SWITCH_TITLES.items()}[self.switching.value]
+            elif name == "control":
+                out[name] = "continuous" if self.control.value == "continuous" else float(self.control.value.split()[0])
+            elif name == "noise_power":
+                out[name] = tuple(float(self.noise.value) * p for p in preset_noise(base.robot))
+            elif name == "seed":
+                value = self.seed.value
+                if not (isinstance(value, (int, float)) and math.isfinite(value) and float(value).is_integer()):
+                    raise ValueError(f"seed: must be a whole number, got {value!r}")
+                out[name] = int(value)
+            elif name == "velocity":
+                out[name] = "filtered" if self.filtered.value else "exact"
+            elif name in ("saturate", "friction"):
+                out[name] = bool(getattr(self, name).value)
+            else:
+                handle = self.fields()[name][0]
+                out[name] = float(handle.value)
+        return dataclasses.replace(base, **out)
+
+    def _check_ranges(self) -> None:
+        for h in self.inputs():
+            lo, hi = getattr(h, "min", None), getattr(h, "max", None)
+            value = h.value
+            if lo is None or hi is None or not isinstance(value, (int, float)) or isinstance(value, bool):
+                continue
+            if not (lo <= value <= hi):
+                self._refused[id(h)] = value
+                raise ValueError(f"{h.label}: {value:g} is outside the slider's range [{lo:g}, {hi:g}]")
+            if id(h) in self._refused:
+                was = self._refused.pop(id(h))
+                if value in (lo, hi):  # the page clamped the typed value to the slider's end
+                    self.notices.append(f"{h.label} is {value:g}, the slider's {'maximum' if value == hi else 'minimum'} "
+                                        f"(you typed {was:g})")
+
+
+
+def _clip(handle: Any, value: float) -> float:
+    """``value`` within the slider's range (a preset may lie beyond it; the scenario keeps it)."""
+    lo, hi = getattr(handle, "min", None), getattr(handle, "max", None)
+    if lo is None or hi is None:
+        return value
+    return min(max(float(value), lo), hi)

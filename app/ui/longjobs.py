@@ -1,0 +1,91 @@
+"""Long jobs of a tab: the gain map and the robustness study, in the results column's tabs.
+
+At most one runs per tab (a new one replaces it); they go to the shared scheduler as ``sweep``
+jobs, which run one at a time across the server and never take the last worker from
+interactive runs (:mod:`app.ui.scheduler`); while one waits, its status says its place in the
+queue. A gain map runs in a worker's child process (:func:`app.core.sweep.gain_map`); a study
+drives dask from the worker thread (:func:`app.core.montecarlo.study`).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+from ..core import Scenario
+from .gainmap import GainMapView
+from .robustness import RobustnessView
+from .scheduler import Job, Scheduler
+
+
+class LongJobs:
+    def __init__(self, gui: Any, scene: Any, map_tab: Any, study_tab: Any, scheduler: Scheduler, key: Any,
+                 load: Callable[[Scenario], None], study_client: Callable[[], Any]):
+        self.scheduler, self.key, self.study_client = scheduler, key, study_client
+        with map_tab:
+            self.gainmap = GainMapView(gui, scene, load)
+        with study_tab:
+            self.robust = RobustnessView(gui)
+        self.job: Job | None = None
+        self.view: Any = None
+        self.current: Callable[[], Scenario | None] = lambda: None  # the scenario the panel shows (set by the session)
+        self.gainmap.run.on_click(lambda _e: self.start_map())
+        self.gainmap.cancel.on_click(lambda _e: self.cancel())
+        self.robust.run.on_click(lambda _e: self.start_study())
+        self.robust.cancel.on_click(lambda _e: self.cancel())
+
+    def start_map(self) -> None:
+        """Sweep the gain map's two gains around the current scenario."""
+        base = self.current()
+        if base is not None:
+            self._start(self.gainmap, lambda: {"remote": self.gainmap.job_call(base)}, base)
+
+    def start_study(self) -> None:
+        """Monte Carlo of the chosen controllers around the current scenario, through dask."""
+        base = self.current()
+        if base is not None:
+            self._start(self.robust, lambda: {"run": self.robust.runner(base, self.study_client)}, base)
+
+    def _start(self, view: Any, make_work: Callable[[], dict[str, Any]], base: Scenario) -> None:
+        """Queue a long job; ``make_work()`` gives its ``remote`` or ``run`` (see :class:`Job`)."""
+        try:
+            work = make_work()
+        except ValueError as exc:
+            view.stopped(f"not run: {exc}")
+            return
+        self.cancel()  # a new long job replaces the running one
+        job = Job(self.key, "sweep", dataclasses.replace(base), self._done, self._progress, self._error, self._queued, **work)
+        self.job, self.view = job, view
+        view.started()
+        self.scheduler.submit(job)
+
+    def cancel(self) -> None:
+        if self.job is not None:
+            self.scheduler.cancel(self.key, "sweep")
+            self.view.stopped("cancelled")
+            self.job = None
+
+    def _queued(self, job: Job, ahead: int) -> None:
+        if job is self.job and not job.started:
+            self.view.status.content = f"queued: {ahead} long job{'s' * (ahead != 1)} ahead (one runs at a time on this server)"
+
+    def _progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
+        if job is self.job:
+            self.view.progressed(fraction)
+
+    def _done(self, job: Job, result: Any) -> None:
+        if job is self.job:
+            self.job = None
+            self.view.show(result)
+
+    def _error(self, job: Job, text: str) -> bool:
+        """Show a long job's error; True if ``job`` was this tab's long job."""
+        if job is not self.job:
+            return False
+        self.job = None
+        self.view.stopped("error: " + text.strip().splitlines()[-1])
+        return True
+
+    def clear(self) -> None:
+        """Another robot: its maps do not apply."""
+        self.cancel()
+        self.gainmap.clear()

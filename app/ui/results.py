@@ -1,0 +1,163 @@
+"""The right column of a tab: what the last run did, where a student looks while moving a gain.
+
+Top to bottom: the status line and progress, the lesson's callout (when a lesson is open), the
+compact metric row (per joint IAE, t_e, TV, peak |τ|, with the change since the previous run),
+the log-scale toggle and the plots' legend, the plots (e and σ first, then τ, q and the phase
+portraits; :mod:`app.ui.plots`) and the full table (every metric, the accurate values, the
+predictions; :mod:`app.ui.table`). The column is a viser panel docked right, its tabs "Run",
+"Gain map" and "Study" (the long jobs get the column's width).
+
+On a wide window (≥ :data:`WIDE` px, known from the 3D canvas's size plus the docked columns) a
+second column ("More") docks beside it with the full table and the phase portraits, so that
+everything is visible at once; on a narrower one they follow in the first column (scroll).
+"""
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from ..core import Result
+from ..core.dynamics import joint_limits
+from .plots import KINDS, Overlay, Plots, legend_html
+from .style import SIZES
+from .table import compare_table, full_table, metric_row_html
+
+
+WIDE = 1700  # px: a window at least this wide gets the second column
+
+
+class Results:
+    """The handles of the results column and what they show."""
+
+    def __init__(self, gui: Any):
+        self.gui = gui
+        self.panel = gui.add_panel()
+        self.run_tab = self.panel.add_tab("Run")
+        self.map_tab = self.panel.add_tab("Gain map")
+        self.study_tab = self.panel.add_tab("Study")
+        self.panel.dock_right()
+        self.panel.set_width(SIZES["normal"][1])
+        with self.run_tab:
+            self.status = gui.add_markdown("**Status:** simulating the first run…")
+            self.progress = gui.add_progress_bar(0.0, animated=False)
+            self.lesson = gui.add_html("", visible=False)
+            self.metrics = gui.add_html('<div class="tsmc-note">simulating…</div>')
+            self.log = gui.add_checkbox("log |e|, |σ|", False, hint="finite time shows as a plunge, exponential decay as a straight slope")
+            self.legend = gui.add_html("")
+        self.more: Any = None  # the second column on wide windows
+        self.wide = False
+        self._table_box: Any = None
+        self.table: Any = None
+        self._place_table()
+        self.plots = Plots(gui)
+        self.lock = self.plots.lock  # layout changes and redraws do not overlap
+        self.highlight: tuple[str, ...] = ()
+        self.size = "normal"  # or "projector"
+        self._previous: Result | None = None  # the run shown before the current one (for the deltas)
+        self._shown: Result | None = None
+
+    # ---- layout -------------------------------------------------------------------------
+    def build(self, dof: int, compare: bool = False) -> None:
+        """(Re)build the plots for ``dof`` joints, the lesson's plots first."""
+        with self.lock:
+            self._build(dof, compare)
+
+    def _build(self, dof: int, compare: bool) -> None:
+        order = tuple(k for k in KINDS if k in self.highlight) + tuple(k for k in KINDS if k not in self.highlight)
+        second = {"phase"} if self.wide else set()
+        where = lambda name: self.more_tab if name in second else self.run_tab  # noqa: E731
+        self.plots.build(dof, compare, log=self.log.value, size=self.size, order=order, highlight=self.highlight,
+                         first=self.legend.order + 1, where=where, height=125 if self.wide else None)
+        self.legend.content = legend_html(dof, compare)
+
+    def set_wide(self, wide: bool) -> bool:
+        """Use the second column (or not); True if the layout changed (the caller rebuilds)."""
+        if wide == self.wide:
+            return False
+        self.wide = wide
+        if wide and self.more is None:
+            self.more = self.gui.add_panel()
+            self.more_tab = self.more.add_tab("More: phase portraits, all numbers")
+            # viser: set_width of a docked panel sets its edge region's width, shared by the
+            # region's columns in proportion to their widths, and a column the server docks joins
+            # at 300 px. So: region 300 (one column), dock the second (300 + 300), then both widths
+            # — once the page has docked it (a width sent with the dock is applied before it).
+            self.panel.set_width(300)
+            self.more.dock_right()
+            threading.Timer(0.5, lambda: self.more is not None and self.more.set_width(2 * SIZES[self.size][1])).start()
+        self._place_table()
+        if not wide and self.more is not None:  # after the table moved out of it
+            self.more.remove()
+            self.more = None
+            self.panel.set_width(SIZES[self.size][1])
+        return True
+
+    def _place_table(self) -> None:
+        """The full table: at the top of the second column, else in a folder at the end of the first."""
+        content = self.table.content if self.table is not None else ""
+        if self._table_box is not None and not self._table_box._impl.removed:
+            self._table_box.remove()
+        if self.wide:
+            with self.more_tab:
+                self._table_box = self.gui.add_folder("All metrics, accuracy, predictions", order=-1)
+        else:
+            with self.run_tab:
+                self._table_box = self.gui.add_folder("All metrics, accuracy, predictions", expand_by_default=False, order=1e6)
+        with self._table_box:
+            self.table = self.gui.add_markdown(content)
+
+    def set_size(self, size: str) -> None:
+        """The column widths for ``size`` (the right region holds one or two columns)."""
+        self.panel.set_width(SIZES[size][1] * (2 if self.more is not None else 1))
+
+    def window_width(self, canvas: int) -> int:
+        """The browser window's width from the 3D canvas's (the docked columns beside it)."""
+        columns = 360 + SIZES[self.size][1] * (2 if self.more is not None else 1)
+        return canvas + columns
+
+    def set_lesson(self, html_text: str, highlight: tuple[str, ...]) -> None:
+        """Show a lesson's callout (empty: none) and remember what it highlights."""
+        self.lesson.content = html_text
+        self.lesson.visible = bool(html_text)
+        self.highlight = highlight
+
+    # ---- content ------------------------------------------------------------------------
+    def set_status(self, text: str) -> None:
+        self.status.content = f"**Status:** {text}"
+
+    def stream(self, part: Result) -> None:
+        """A partial result while a run goes."""
+        self.plots.update(part)
+        self.set_status(f"running: t = {part.t_end:.2f} s of {part.scenario.duration:g} s")
+
+    def show(self, res: Result, b: Result | None = None, accurate: list[dict] | None = None,
+             flags: list[dict] | None = None, predictions: list[dict] | None = None, checking: bool = False,
+             compare: bool = False) -> None:
+        """A finished run (and B in compare mode): metric row, plots with their overlays, table."""
+        with self.lock:
+            self._show(res, b, accurate, flags, predictions, checking, compare)
+
+    def _show(self, res: Result, b: Result | None, accurate: list[dict] | None, flags: list[dict] | None,
+              predictions: list[dict] | None, checking: bool, compare: bool) -> None:
+        if self._shown is not None and res is not self._shown:
+            self._previous = self._shown
+        self._shown = res
+        self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
+                                               b if compare else None)
+        self.plots.update(res, b, overlays(res, predictions))
+        self.table.content = compare_table(res, b) if compare else full_table(res, accurate, flags, predictions, checking)
+        self.progress.value = 100.0
+
+
+def overlays(res: Result, predictions: list[dict] | None) -> dict[str, Overlay]:
+    """The markers and levels of each plot for ``res`` and its predictions."""
+    sc, m = res.scenario, res.metrics
+    pred = predictions or [{} for _ in m]
+    limits = list(joint_limits(sc.robot)[0]) if sc.saturate else None
+    return {
+        "e": Overlay([r["t_e"] for r in m], [p.get("t_e", float("nan")) for p in pred], sc.band,
+                     [p.get("bound", float("nan")) for p in pred]),
+        "sigma": Overlay([r["t_sigma"] for r in m], [p.get("t_sigma", float("nan")) for p in pred], sc.band,
+                         [p.get("bound", float("nan")) for p in pred]),
+        "tau": Overlay([], [], None, [], limits),
+    }

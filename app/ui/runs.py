@@ -1,0 +1,218 @@
+"""The runs of one tab: newest wins, and what belongs to the result on show.
+
+Every change of the panel becomes a *main* job on the shared scheduler; its result, once
+finished, is followed by three background jobs about that same scenario: ``predict`` (the
+model's predictions, :func:`app.core.theory.predict`), ``check`` (the accurate integrator's
+solution, :func:`app.core.accurate.simulate_accurate`, compared metric by metric) and, in
+compare mode, ``compare`` (case B in A's situation, its gains scaled to A's effort if asked).
+
+Threads: viser runs the GUI callbacks in a pool, several at once, and the scheduler's workers
+call back from theirs. :meth:`Runs.submit` reads the panel and hands the job to the scheduler
+under one lock, so the last change read is always the last one submitted (the old code set the
+tab's newest job and submitted it in two steps: two callbacks could interleave, the scheduler
+then kept the older job while the tab waited for the newer, forever). Results of any job but the
+newest are dropped; everything shown is set under the same lock, then ``display`` is told what
+changed (outside the lock: it talks to the browser).
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable, Protocol
+
+from ..core import Result, Scenario
+from ..core.accuracy import compare
+from ..core.accurate import simulate_accurate
+from ..core.compare import effort, match_effort, same_conditions
+from ..core.simulate import simulate
+from ..core.theory import predict
+from .scheduler import Job, Scheduler
+
+STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
+
+
+class Display(Protocol):
+    def on_status(self, text: str) -> None: ...
+    def on_stream(self, part: Result) -> None: ...
+    def on_progress(self, fraction: float) -> None: ...
+    def on_result(self) -> None: ...
+    def on_extra(self) -> None: ...
+    def on_error(self, title: str, text: str) -> None: ...
+
+
+def matched_run(b: Scenario, target: float, kind: str, progress: Any = None, cancel: Any = None) -> Result:
+    """Case B with its gains scaled to ``target`` N·m of ``kind`` effort, then run (a remote job)."""
+    scaled, _ = match_effort(b, target, kind)
+    return simulate(scaled, progress=progress, cancel=cancel)
+
+
+def predictions(sc: Scenario, progress: Any = None, cancel: Any = None) -> list[dict]:
+    """:func:`app.core.theory.predict` with the job signature of the scheduler (a remote job)."""
+    return predict(sc)
+
+
+class Runs:
+    """Run state of one tab; ``display`` is told when it changes."""
+
+    def __init__(self, scheduler: Scheduler, key: Any, display: Display):
+        self.scheduler, self.key, self.display = scheduler, key, display
+        self.lock = threading.RLock()
+        self.wanted: Scenario | None = None  # the newest scenario submitted
+        self.job: Job | None = None
+        self.result: Result | None = None  # the finished run on show
+        self.accurate: Result | None = None  # its accurate solution (check)
+        self.flags: list[dict] | None = None  # per joint and metric: does the fixed step agree?
+        self.predicted: list[dict] | None = None
+        self.b_side: Scenario | None = None  # compare mode: B's controller side
+        self.b_effort: str | None = None  # "peak" / "rms": B scaled to A's effort
+        self.result_b: Result | None = None
+        self._jobs: dict[str, Job | None] = {"check": None, "predict": None, "compare": None}
+        self._last_stream = 0.0
+        self._queued_at: int | None = None
+        self.streamed = 0
+        self.closed = False
+        self.version = 0  # bumped (under the lock) whenever what is shown changes
+
+    # ---- submitting -------------------------------------------------------------------------
+    def submit(self, read: Callable[[], Scenario]) -> Scenario:
+        """Read the scenario (``read`` may raise ``ValueError``) and submit it, atomically."""
+        with self.lock:
+            sc = read()
+            job = Job(self.key, "main", sc, self._done, self._progress, self._error, self._queued,
+                      remote=(simulate, (sc,)))
+            self.job, self.wanted = job, sc
+            self._queued_at = None
+            self._jobs = {"check": None, "predict": None, "compare": None}
+            self.scheduler.submit(job)
+            if self.b_side is not None:
+                self.scheduler.cancel(self.key, "compare")
+        self.display.on_status("running…")
+        return sc
+
+    def set_compare(self, b_side: Scenario | None, effort_kind: str | None = None) -> None:
+        """Compare the shown scenario (A) with ``b_side``'s controller side (None: stop)."""
+        with self.lock:
+            self.b_side, self.b_effort, self.result_b = b_side, effort_kind, None
+            self.version += 1
+            if b_side is None:
+                self.scheduler.cancel(self.key, "compare")
+                self._jobs["compare"] = None
+            elif self.result is not None and self.result.scenario == self.wanted:
+                self._submit_b(self.result)
+        self.display.on_extra()
+
+    def _submit_b(self, a: Result) -> None:
+        """Case B in A's situation (under the lock)."""
+        assert self.b_side is not None
+        try:
+            b = same_conditions(self.b_side, a.scenario)
+        except ValueError as exc:
+            self.b_side = None
+            self.display.on_error("Compare stopped", str(exc))
+            return
+        if self.b_effort and a.status == "ok":
+            remote: tuple = (matched_run, (b, effort(a.metrics, a.scenario.duration, self.b_effort), self.b_effort))
+        else:
+            remote = (simulate, (b,))
+        job = Job(self.key, "compare", b, self._done_b, on_error=self._error, remote=remote)
+        self._jobs["compare"] = job
+        self.scheduler.submit(job)
+
+    # ---- scheduler callbacks (worker threads) ------------------------------------------------
+    def _queued(self, job: Job, ahead: int) -> None:
+        if job is self.job and not job.started and ahead != self._queued_at:
+            self._queued_at = ahead
+            self.display.on_status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
+
+    def _progress(self, job: Job, fraction: float, snapshot: Callable[[], Result] | None) -> None:
+        if job is not self.job:
+            return
+        self.display.on_progress(fraction)
+        now = time.perf_counter()
+        if snapshot is not None and (now - self._last_stream >= STREAM_PERIOD or self._last_stream == 0.0):
+            self._last_stream = now
+            part = snapshot()
+            if job is self.job:
+                self.display.on_stream(part)
+                self.streamed += 1
+
+    def _done(self, job: Job, res: Result) -> None:
+        with self.lock:
+            if job is not self.job or self.closed:
+                return
+            self._last_stream = 0.0
+            self.accurate = self.flags = self.predicted = None
+            self.result = res
+            self.version += 1
+            if res.status == "ok":
+                for kind, fn in (("predict", predictions), ("check", simulate_accurate)):
+                    self._jobs[kind] = Job(self.key, kind, res.scenario, self._background, on_error=self._error,
+                                           remote=(fn, (res.scenario,)))
+                    self.scheduler.submit(self._jobs[kind])  # type: ignore[arg-type]
+            if self.b_side is not None:
+                self.result_b = None
+                self._submit_b(res)
+        self.display.on_result()
+        if res.status != "ok":
+            self.display.on_error(f"Run {res.status}", res.message)
+
+    def _background(self, job: Job, value: Any) -> None:
+        with self.lock:
+            res = self.result
+            if self.closed or res is None or job is not self._jobs.get(job.kind):
+                return
+            if job.kind == "predict":
+                self.predicted = value
+            else:
+                self.accurate = value
+                if value.status != "ok":
+                    self.flags = [{k: False for k in m} for m in res.metrics]
+                else:
+                    self.flags = compare(res.metrics, value.metrics, res.scenario.dt)
+            self.version += 1
+        self.display.on_extra()
+
+    def _done_b(self, job: Job, res: Result) -> None:
+        with self.lock:
+            if job is not self._jobs.get("compare") or self.closed:
+                return
+            self.result_b = res
+            self.version += 1
+        self.display.on_extra()
+
+    def _error(self, job: Job, text: str) -> None:
+        if job is not self.job and job is not self._jobs.get(job.kind):
+            return
+        self.display.on_status("error inside the simulation; see the notification")
+        self.display.on_error("Simulation error", text.strip().splitlines()[-1])
+
+    # ---- state for tests and the session ------------------------------------------------------
+    def checking(self) -> bool:
+        return self.flags is None and self._jobs.get("check") is not None
+
+    def idle(self) -> bool:
+        res = self.result
+        return not self.scheduler.busy(self.key) and res is not None and res.scenario == self.wanted
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until the newest submitted run has finished (tests and benchmarks)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.idle():
+                return True
+            time.sleep(0.01)
+        return False
+
+    def wait_for(self, what: Callable[[], bool], timeout: float = 60.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.idle() and what():
+                return True
+            time.sleep(0.01)
+        return False
+
+    def close(self) -> None:
+        with self.lock:
+            self.closed = True
+        self.scheduler.cancel(self.key)
+

@@ -1,0 +1,58 @@
+"""The page's look: a stylesheet for the panels (normal and *projector* sizes) and the colours
+every view shares.
+
+viser renders a GUI HTML element as raw HTML, so a ``<style>`` element placed in the panel
+restyles the whole page; :func:`stylesheet` is that element's content. The projector size makes
+panel text ≥ 16 px (Mantine sizes its text in rem, so the root font size scales it all); uPlot
+draws on a canvas, so :func:`plot_font` gives its axis fonts separately.
+"""
+from __future__ import annotations
+
+COLORS = ("#e4572e", "#2e86ab", "#3bb273", "#7768ae", "#f0a202", "#17becf", "#8c564b")  # per joint
+MARK = "#555"  # measured times (t_σ, t_e)
+PREDICTED = "#b07aa1"  # predicted times and bounds
+BAND = "#999"  # the ±band of t_σ, t_e
+HIGHLIGHT = "#f0a202"  # what a lesson points at
+
+# root font size (px) and the width (px) of the results column, per size
+SIZES = {"normal": (17, 470), "projector": (22, 560)}
+
+
+def stylesheet(size: str = "normal") -> str:
+    """A ``<style>`` element for ``size`` ("normal" or "projector")."""
+    root, _ = SIZES[size]
+    return f"""<style>
+html {{ font-size: {root}px; }}
+.tsmc-metrics table {{ border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }}
+.tsmc-metrics th, .tsmc-metrics td {{ padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }}
+.tsmc-metrics th {{ font-weight: 600; border-bottom: 1px solid #ccc; }}
+.tsmc-metrics td:first-child, .tsmc-metrics th:first-child {{ text-align: left; }}
+.tsmc-metrics .hl {{ background: {HIGHLIGHT}33; outline: 2px solid {HIGHLIGHT}; }}
+.tsmc-metrics .flag {{ color: #b35900; }}
+.tsmc-metrics .bad {{ color: #b00020; }}
+.tsmc-metrics .delta-good {{ color: #1b7f3b; font-size: 0.8em; }}
+.tsmc-metrics .delta-bad {{ color: #b00020; font-size: 0.8em; }}
+.tsmc-note {{ font-size: 0.85em; color: #555; line-height: 1.3; }}
+.tsmc-lesson {{ border-left: 4px solid {HIGHLIGHT}; background: {HIGHLIGHT}1a; padding: 0.4em 0.6em; }}
+.tsmc-header b {{ font-size: 1.05em; }}
+.tsmc-legend span {{ white-space: nowrap; margin-right: 0.7em; }}
+.tsmc-heat table {{ border-collapse: collapse; font-size: 0.72em; }}
+.tsmc-heat td {{ width: 1.7em; height: 1.25em; padding: 0; text-align: center; }}
+.tsmc-heat td.cur {{ outline: 2px solid #000; outline-offset: -2px; }}
+.tsmc-heat td.best {{ font-weight: 700; }}
+.tsmc-heat th {{ font-weight: 400; padding: 0 0.25em; white-space: nowrap; }}
+</style>"""
+
+
+def plot_font(size: str = "normal") -> tuple[str, str, float]:
+    """(tick font, label font, line width) of the uPlot charts for ``size``."""
+    if size == "projector":
+        return "16px sans-serif", "bold 17px sans-serif", 2.5
+    return "12px sans-serif", "bold 13px sans-serif", 1.6
+
+
+def swatch(color: str, dashed: bool = False, text: str = "") -> str:
+    """An inline legend entry: a short line in ``color`` (dashed or solid) and ``text``."""
+    style = "dashed" if dashed else "solid"
+    return (f'<span><span style="display:inline-block;width:1.6em;border-top:3px {style} {color};'
+            f'vertical-align:middle"></span> {text}</span>')
