@@ -2,8 +2,9 @@
 
 A browserless session (the server's own GUI and scene, so the same code path as a tab minus
 the websocket) per robot: for N parameter changes (β1 alternating), the time from setting the
-handle to the first streamed plot update and to the finished result (plots + table + trails);
-then the frames per second the animation loop actually sends over 3 s. Medians are reported.
+handle to the first streamed plot update and to the finished result in the results column
+(metric row, plots, table); then the frames per second the animation loop actually sends over
+3 s. Medians are reported. Each robot opens on its opening case (app.core.scenario).
 """
 from __future__ import annotations
 
@@ -24,25 +25,28 @@ def measure(robot: str, changes: int) -> dict:
     s = Session(app.server, robot=robot)
     assert s.wait_idle(60)
     marks: dict[str, float] = {}
-    update = s.plots.update
+    stream, show = s.results.stream, s.results.show
 
-    def timed_update(res):
-        update(res)
-        key = "first" if res.status == "running" else "done"
-        marks.setdefault(key, time.perf_counter())
+    def timed_stream(part):
+        stream(part)
+        marks.setdefault("first", time.perf_counter())
 
-    s.plots.update = timed_update
+    def timed_show(res, *args, **kwargs):
+        show(res, *args, **kwargs)
+        marks.setdefault("done", time.perf_counter())
+
+    s.results.stream, s.results.show = timed_stream, timed_show
     first, done = [], []
     for i in range(changes):
         marks.clear()
         t0 = time.perf_counter()
-        s.panel.beta[0].value = 5.0 + (i % 2)
+        s.controls.beta[0].value = 5.0 + (i % 2)
         assert s.wait_idle(60)
         done.append(marks["done"] - t0)
         first.append(marks.get("first", marks["done"]) - t0)
-    frames = s.frames_sent
+    frames = s.playback.frames
     time.sleep(3.0)
-    fps = (s.frames_sent - frames) / 3.0
+    fps = (s.playback.frames - frames) / 3.0
     s.close()
     app.stop()
     return {"robot": robot, "first_plot_ms": 1e3 * statistics.median(first), "result_ms": 1e3 * statistics.median(done), "fps": fps}
@@ -60,5 +64,5 @@ def main() -> None:
         print(f"| {r['robot']} | {r['first_plot_ms']:.0f} | {r['result_ms']:.0f} | {r['fps']:.1f} |")
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # child processes (spawn) import this module too
     main()

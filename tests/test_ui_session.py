@@ -184,7 +184,9 @@ def test_log_scale_shows_magnitudes(session):
     assert wait(lambda: session.results.plots.log)
     session.on_extra()
     data = session.results.plots.handles["e"].data
-    assert np.all(data[1] > 0) and session.results.plots.handles["e"].scales["y"]["distr"] == 3
+    e = session.result.e[thin(len(session.result.t)), 0]
+    assert np.allclose(data[1][np.isfinite(data[1])][:50], np.log10(np.maximum(np.abs(e), 1e-10))[:50])
+    assert session.results.plots.handles["e"].axes[1]["label"] == "log₁₀ |e| (rad)"
 
 
 def test_only_the_gains_a_controller_uses_are_shown(session):

@@ -58,6 +58,7 @@ def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str
     if current is not None:
         cj = int(np.argmin(np.abs(np.log(gm.x) - np.log(current[0])))) if GAINS[gm.x_field][2] else int(np.argmin(np.abs(gm.x - current[0])))
         ci = int(np.argmin(np.abs(np.log(gm.y) - np.log(current[1])))) if GAINS[gm.y_field][2] else int(np.argmin(np.abs(gm.y - current[1])))
+    size = f"{max(1.5, min(3.0, 18.0 / nx)):.2f}em"  # cells: large for a coarse grid, ≥ 1.5 em
     rows = []
     for i in range(ny - 1, -1, -1):
         cells = [f"<th>{short(gm.y[i])}</th>"]
@@ -67,7 +68,8 @@ def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str
             if gm.status[i, j] != "ok":
                 tip += f" ({gm.status[i, j]})"
             mark = "★" if (i, j) == (bi, bj) else ""
-            cells.append(f'<td class="{" ".join(classes)}" style="background:{_hex(rgb[i, j])}" title="{html.escape(tip)}">{mark}</td>')
+            cells.append(f'<td class="{" ".join(classes)}" style="background:{_hex(rgb[i, j])};width:{size};height:{size}" '
+                         f'title="{html.escape(tip)}">{mark}</td>')
         rows.append("<tr>" + "".join(cells) + "</tr>")
     ticks = "<tr><th></th>" + "".join(f"<th>{short(x)}</th>" for x in gm.x) + "</tr>"
     finite = values[np.isfinite(values) & (values > 0)]

@@ -3,8 +3,9 @@
 What each plot carries, so that it teaches (issue "plots that teach"): axis labels with units;
 the ±band of t_σ and t_e (grey, dotted); vertical markers at the measured t_σ / t_e (grey) and the
 predicted ones (purple, :mod:`app.core.theory`); the predicted ultimate bound (purple, dashed);
-the effort limits on τ when the arm saturates; in compare mode case B dashed. A log scale shows
-|e| and |σ| instead (finite time shows as a plunge, exponential decay as a straight slope).
+the effort limits on τ when the arm saturates; in compare mode case B dashed. The log view plots
+log₁₀|e| and log₁₀|σ| on a linear axis (finite time shows as a plunge, exponential decay as a
+straight slope; uPlot's own log axis labels small values "0").
 
 uPlot draws every series over one shared x array, so a vertical marker at time m is two extra
 samples at x = m (the other series interpolated there) holding (y_min, y_max) in the marker
@@ -30,8 +31,8 @@ MAX_POINTS = 400
 LOG_FLOOR = 1e-10  # |e|, |σ| below this are drawn at it on the log scale
 KINDS = ("e", "sigma", "tau", "q")
 TITLES = {
-    "e": ("Tracking error e = q − q_d", "e (rad)", "|e| (rad, log)"),
-    "sigma": ("Sliding variable σ", "σ (rad)", "|σ| (rad, log)"),
+    "e": ("Tracking error e = q − q_d", "e (rad)", "log₁₀ |e| (rad)"),
+    "sigma": ("Sliding variable σ", "σ (rad)", "log₁₀ |σ| (rad)"),
     "tau": ("Torque τ of the actuators", "τ (N·m)", "τ (N·m)"),
     "q": ("Joint angle q and reference q_d (dashed)", "q (rad)", "q (rad)"),
 }
@@ -144,9 +145,7 @@ class Plots:
                 series.append(_series(label, color, 1.2, dash))
             self.extra[kind] = [label for label, _, _ in extra]
             scales = {"x": uplot.Scale(time=False, auto=True)}
-            if logged:
-                scales["y"] = uplot.Scale(distr=3, log=10)
-            zero = np.zeros(2) if not logged else np.ones(2)
+            zero = np.zeros(2)
             mark = "▶ " if kind in highlight else ""
             with place(kind):
                 self.handles[kind] = self.gui.add_uplot(
@@ -207,12 +206,10 @@ class Plots:
                 elif kind == "q":
                     curves.append(res.q_ref[idx, j])
             if logged:
-                curves = [np.maximum(np.abs(c), LOG_FLOOR) for c in curves]
+                curves = [np.log10(np.maximum(np.abs(c), LOG_FLOOR)) for c in curves]
             data = with_overlay(t, curves, self.extra.get(kind, []), overlays.get(kind), logged)
             # uPlot's automatic range breaks on NaN (the markers' gaps): set it from the data
-            y = uplot.Scale(auto=False, range=y_range(data[1:], log=logged))
-            if logged:
-                y.update(distr=3, log=10)
+            y = uplot.Scale(auto=False, range=y_range(data[1:]))
             handle = self.handles[kind]
             end = max(float(t[-1]), res.scenario.duration if res.status == "running" else float(t[-1]))
             handle.scales = {"x": uplot.Scale(time=False, auto=False, range=(0.0, end)), "y": y}
@@ -242,8 +239,6 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
     (markers as duplicated x samples holding (y_min, y_max), levels as constant series)."""
     finite = np.concatenate([c[np.isfinite(c)] for c in curves]) if curves else np.zeros(0)
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-    if logged:
-        lo = max(lo, LOG_FLOOR)
     times: list[tuple[str, float]] = []
     if overlay is not None:
         for label in labels:
@@ -268,13 +263,14 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
             out.append(marks[label])
         elif label.startswith("band"):
             level = overlay.band if overlay is not None and overlay.band else np.nan
-            out.append(np.full(len(x), -level if label.endswith("−") else level))
+            out.append(np.full(len(x), math.log10(level) if logged else (-level if label.endswith("−") else level)))
         elif label.startswith("bound"):
             b = [v for v in (overlay.bound if overlay is not None else []) if math.isfinite(v)]
             level = max(b) if b else np.nan
-            if logged and not level > 0:
-                level = np.nan
-            out.append(np.full(len(x), -level if label.endswith("−") else level))
+            if logged:
+                out.append(np.full(len(x), math.log10(max(level, LOG_FLOOR)) if level > 0 else np.nan))
+            else:
+                out.append(np.full(len(x), -level if label.endswith("−") else level))
         elif label.startswith("limit"):
             lim = max(overlay.limits) if overlay is not None and overlay.limits else np.nan
             out.append(np.full(len(x), -lim if label.endswith("−") else lim))
@@ -312,17 +308,11 @@ def phase_pair(a: Result, b: Result | None, j: int, idx: np.ndarray) -> tuple[np
     return x, np.concatenate([ed_a, gap_b]), np.concatenate([gap_a, ed_b]), surf_a, surf_b
 
 
-def y_range(series: tuple[np.ndarray, ...], pad: float = 0.05, log: bool = False) -> tuple[float, float]:
-    """(low, high) over the finite values of ``series``, padded by ``pad`` of the span (a factor
-    on a log scale): uPlot's automatic range fails on NaN, which the markers and the
-    compare-mode phase portraits use as gaps."""
+def y_range(series: tuple[np.ndarray, ...], pad: float = 0.05) -> tuple[float, float]:
+    """(low, high) over the finite values of ``series``, padded by ``pad`` of the span: uPlot's
+    automatic range fails on NaN, which the markers and the compare-mode phase portraits use as
+    gaps."""
     values = np.concatenate([v[np.isfinite(v)] for v in series])
-    if log:
-        values = values[values > 0]
-        if values.size == 0:
-            return LOG_FLOOR, 1.0
-        lo, hi = float(values.min()), float(values.max())
-        return lo / 2.0, hi * 2.0 if hi > lo else lo * 10.0
     if values.size == 0:
         return -1.0, 1.0
     lo, hi = float(values.min()), float(values.max())

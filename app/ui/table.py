@@ -81,7 +81,8 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
                 if b is not None and comparable(b.status):
                     bv = b.metrics[j][key]
                     win = better(value, bv, a_ok=True, b_ok=True)
-                    fa, fb = (f"<b>{text}</b>", fmt(bv)) if win == "A" else ((text, f"<b>{fmt(bv)}</b>") if win == "B" else (text, fmt(bv)))
+                    text = ("≈" if replaced else "") + fmt(value, 3)  # three digits: two numbers share a cell
+                    fa, fb = (f"<b>{text}</b>", fmt(bv, 3)) if win == "A" else ((text, f"<b>{fmt(bv, 3)}</b>") if win == "B" else (text, fmt(bv, 3)))
                     text = f"{fa} / {fb}"
                 elif b is not None:
                     text = f"<b>{text}</b> / ✕"
