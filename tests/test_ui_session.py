@@ -185,7 +185,7 @@ def test_log_scale_shows_magnitudes(session):
     session.on_extra()
     data = session.results.plots.handles["e"].data
     e = session.result.e[thin(len(session.result.t)), 0]
-    assert np.allclose(data[1][np.isfinite(data[1])][:50], np.log10(np.maximum(np.abs(e), 1e-10))[:50])
+    assert np.allclose(data[1][:10], np.log10(np.maximum(np.abs(e), 1e-10))[:10])  # before the first marker
     assert session.results.plots.handles["e"].axes[1]["label"] == "log₁₀ |e| (rad)"
 
 
