@@ -82,11 +82,29 @@ def test_queue_positions():
         c.ask(SHORT)
         assert sched.position(b) == 0 and sched.position(c) == 1
         assert c.queued[-1] == 1
-        b.ask(dataclasses.replace(SHORT, seed=3))  # newest wins, b goes to the back
-        assert sched.position(c) == 0 and sched.position(b) == 1
+        b.ask(dataclasses.replace(SHORT, seed=3))  # newest wins, and b keeps its turn
+        assert sched.position(b) == 0 and sched.position(c) == 1
         sched.cancel(a)
         assert c.event.wait(30) and b.event.wait(30)
         assert len(b.done) == 1 and b.done[0].scenario.seed == 3
+    finally:
+        sched.close()
+
+
+def test_a_newer_main_request_lets_the_running_one_finish_and_waits_its_turn():
+    """A running main job is not cancelled by a newer request of its session (its result is the
+    newest finished one while the newer waits), and the newer never runs beside it."""
+    sched = Scheduler(workers=2)
+    try:
+        assert sched.wait_ready(60)
+        a = Client(sched, "a")
+        a.ask(dataclasses.replace(SHORT, duration=100.0))  # ≈ 1.5 s of work
+        wait_running(sched)
+        a.ask(dataclasses.replace(SHORT, seed=5))
+        time.sleep(0.2)
+        assert sched.running() == 1  # the second worker is free, but a already has a run
+        assert a.event.wait(60)
+        assert [r.scenario.seed for r in a.done] == [0, 5] and a.done[0].status == "ok"
     finally:
         sched.close()
 

@@ -10,9 +10,12 @@ Threads: viser runs the GUI callbacks in a pool, several at once, and the schedu
 call back from theirs. :meth:`Runs.submit` reads the panel and hands the job to the scheduler
 under one lock, so the last change read is always the last one submitted (the old code set the
 tab's newest job and submitted it in two steps: two callbacks could interleave, the scheduler
-then kept the older job while the tab waited for the newer, forever). Results of any job but the
-newest are dropped; everything shown is set under the same lock, then ``display`` is told what
-changed (outside the lock: it talks to the browser).
+then kept the older job while the tab waited for the newer, forever). A main job that a newer
+change superseded still finishes (the scheduler lets it) and is shown if it is newer than what
+is on show — an *interim* result, said so in the status — so a tab that keeps dragging under
+load still sees finished runs; only the newest gets predictions, a check and case B. Everything
+shown is set under the same lock, then ``display`` is told what changed (outside the lock: it
+talks to the browser).
 """
 from __future__ import annotations
 
@@ -60,6 +63,9 @@ class Runs:
         self.wanted: Scenario | None = None  # the newest scenario submitted
         self.job: Job | None = None
         self.result: Result | None = None  # the finished run on show
+        self.interim = False  # the run on show is of an earlier change than the newest
+        self._seq = 0  # submissions so far; each job carries its number
+        self._shown_seq = -1
         self.accurate: Result | None = None  # its accurate solution (check)
         self.flags: list[dict] | None = None  # per joint and metric: does the fixed step agree?
         self.predicted: list[dict] | None = None
@@ -80,6 +86,8 @@ class Runs:
             sc = read()
             job = Job(self.key, "main", sc, self._done, self._progress, self._error, self._queued,
                       remote=(simulate, (sc,)))
+            self._seq += 1
+            job.seq = self._seq  # type: ignore[attr-defined]
             self.job, self.wanted = job, sc
             self._queued_at = None
             self._jobs = {"check": None, "predict": None, "compare": None}
@@ -138,22 +146,26 @@ class Runs:
 
     def _done(self, job: Job, res: Result) -> None:
         with self.lock:
-            if job is not self.job or self.closed:
+            seq = getattr(job, "seq", 0)
+            if self.closed or seq <= self._shown_seq or res.status == "cancelled":
                 return
-            self._last_stream = 0.0
+            newest = job is self.job
+            self._last_stream = 0.0 if newest else self._last_stream
             self.accurate = self.flags = self.predicted = None
-            self.result = res
+            self.result, self._shown_seq, self.interim = res, seq, not newest
             self.version += 1
-            if res.status == "ok":
+            if not newest:  # an interim result: shown, nothing more is computed for it
+                self.result_b = None
+            elif res.status == "ok":
                 for kind, fn in (("predict", predictions), ("check", simulate_accurate)):
                     self._jobs[kind] = Job(self.key, kind, res.scenario, self._background, on_error=self._error,
                                            remote=(fn, (res.scenario,)))
                     self.scheduler.submit(self._jobs[kind])  # type: ignore[arg-type]
-            if self.b_side is not None:
+            if newest and self.b_side is not None:
                 self.result_b = None
                 self._submit_b(res)
         self.display.on_result()
-        if res.status != "ok":
+        if newest and res.status != "ok":
             self.display.on_error(f"Run {res.status}", res.message)
 
     def _background(self, job: Job, value: Any) -> None:

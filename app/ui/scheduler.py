@@ -2,10 +2,14 @@
 
 * At most ``workers`` simulations run at once (default: the number of cores), whatever the
   number of sessions.
-* Each session has at most one pending job per kind. A new request from a session replaces its
-  pending job (newest parameters win), cancels its running one and joins the back of the queue:
-  round-robin across sessions, so a session that keeps dragging a slider cannot starve others
-  and none starves (its last request is served once it stops changing).
+* Each session has at most one pending and one running job per kind. A new request from a
+  session replaces its pending job in its place in the queue (newest parameters win, the
+  session keeps its turn), or joins the back: round-robin across sessions, so a session that
+  keeps dragging a slider is served once per round with its newest parameters, and neither
+  starves others nor is starved by them. A running ``main`` job
+  is left to finish (its result is the newest *finished* one the tab can show while the newer
+  waits: under load, cancelling it at every change would leave a dragging tab with no finished
+  result at all); a running job of any other kind is cancelled.
 * Five kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
   compare mode), ``predict`` (the model's predictions for it, :mod:`app.core.theory`), ``sweep``
   (a gain map or a robustness study: *long* jobs) and ``check`` (the accurate integrator's
@@ -78,8 +82,9 @@ class Scheduler:
         with self._cond:
             if job.kind == "main":  # a new main request makes the session's check stale too
                 self._drop(job.key, "check")
-            self._drop(job.key, job.kind)
-            self._queues[job.kind][job.key] = job
+            queue = self._queues[job.kind]
+            self._drop(job.key, job.kind, running=job.kind != "main", pending=False)
+            queue[job.key] = job  # in the pending job's place, or at the back (an OrderedDict)
             self._cond.notify()
         self._announce()
 
@@ -124,11 +129,14 @@ class Scheduler:
             t.join(5.0)
 
     # ---- internals ---------------------------------------------------------------------
-    def _drop(self, key: Any, kind: str) -> None:
-        self._queues[kind].pop(key, None)
-        running = self._running.get((key, kind))
-        if running is not None:
-            running.cancelled = True
+    def _drop(self, key: Any, kind: str, running: bool = True, pending: bool = True) -> None:
+        """Forget the pending job of (key, kind) (with ``pending``) and cancel the running one
+        (with ``running``)."""
+        if pending:
+            self._queues[kind].pop(key, None)
+        job = self._running.get((key, kind))
+        if running and job is not None:
+            job.cancelled = True
 
     def _announce(self) -> None:
         with self._cond:
@@ -153,8 +161,11 @@ class Scheduler:
         with self._cond:
             while not self._closed:
                 for kind in KINDS:  # in priority order
-                    if self._queues[kind] and self._allowed(kind):
-                        _, job = self._queues[kind].popitem(last=False)
+                    queue = self._queues[kind]
+                    # the first waiting job whose session has none of this kind running
+                    key = next((k for k in queue if (k, kind) not in self._running), None) if self._allowed(kind) else None
+                    if key is not None:
+                        job = queue.pop(key)
                         self._running[(job.key, job.kind)] = job
                         self.peak_running = max(self.peak_running, len(self._running))
                         job.started = True

@@ -256,6 +256,9 @@ class Session:
         if res is None or self._closed.is_set():
             return
         self.on_extra()
+        if self.runs.interim:
+            self.on_status(f"{status_line(res)} — an earlier setting; the newest change is on its way")
+            return
         self.on_status(status_line(res))
         self._notice = ""
         self.scene.trails(res)
