@@ -18,7 +18,7 @@ import sys
 
 from .core import METRIC_KEYS, paper_scenario, robot_spec, simulate
 from .core.accuracy import agrees
-from .core.accurate import simulate_accurate
+from .core.accurate import EPS, RTOL, simulate_accurate
 
 CASES = (
     ("paper (u=1, P=0.1)", dict()),
@@ -74,7 +74,7 @@ def markdown(rows: list[dict]) -> str:
     out.append(
         "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| on the 1 ms grid (N·m) and 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the "
         "actuators' torque; t_σ, t_e: first time after which |σ|, |e| ≤ 0.01 until 10 s, staying at least 0.5 s "
-        "(∞: never). Continuous-time solution (accurate integrator, rtol 1e-6), continuous control."
+        f"(∞: never). Continuous-time solution (accurate integrator, rtol {RTOL:g}, ε = {EPS:g}), continuous control."
     )
     out.append("")
     out.append("**Fixed-step RK4 (dt = 1 ms) against the continuous-time solution** — cells that differ by more than 2 %:\n")
