@@ -62,3 +62,22 @@ def test_concurrent_poses_of_a_shared_urdf_do_not_mix(servers):
     assert not np.allclose(frames(scenes[0]), frames(scenes[1]))
     for s in scenes:
         s.clear()
+
+
+def test_the_ghost_shows_only_while_the_arm_is_off_its_reference():
+    """No ghost inside an arm that tracks (it would flicker where their surfaces meet)."""
+    from app.ui.scene import GHOST_MIN_ERROR, ArmScene
+    from app.ui.server import App
+
+    app = App(port=0)
+    try:
+        scene = ArmScene(app.server)
+        scene.load("panda")
+        q = np.array(robot_spec("panda").q0)
+        scene.pose(q, q + 0.5 * GHOST_MIN_ERROR)
+        assert not scene._ghost.show_visual
+        scene.pose(q, q + 2 * GHOST_MIN_ERROR)
+        assert scene._ghost.show_visual
+        scene.clear()
+    finally:
+        app.stop()

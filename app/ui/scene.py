@@ -1,9 +1,9 @@
 """The 3D view of one session: the arm, a translucent ghost on q_d(t), end-effector trails, and
 in compare mode arm B beside A (offset by the robot's ``compare_offset``, so it never hides A).
 
-The ghost is drawn 1.5 % smaller than the arm (``GHOST_SCALE``): at the same pose their surfaces
-would coincide and flicker (z-fighting) wherever the arm tracks well; a little inside the arm
-it is hidden where the arm is on its reference and shows wherever the arm is not.
+The ghost is drawn 1.5 % smaller than the arm (``GHOST_SCALE``) and only while some joint is more
+than ``GHOST_MIN_ERROR`` off its reference: at the same pose their surfaces would coincide and
+flicker (z-fighting), and a ghost that only pokes out of an arm on its reference tells nothing.
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ TRAIL_ACTUAL = (230, 90, 30)
 TRAIL_REF = (60, 140, 255)
 TRAIL_POINTS = 400
 GHOST_SCALE = 0.985
+GHOST_MIN_ERROR = 0.02  # rad: below this on every joint the ghost is hidden (it would sit inside the arm)
 PACKAGE = "package://example-robot-data/robots/"
 
 
@@ -91,6 +92,7 @@ class ArmScene:
         self._urdf_lock: Any = None
         self._b_frame: Any = None
         self._b_label: Any = None
+        self._ghost_on = True
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -108,6 +110,7 @@ class ArmScene:
         shown = self._arm.get_actuated_joint_names()
         self._index = [spec.joints.index(j) if j in spec.joints else -1 for j in shown]
         self.robot = robot
+        self._ghost_on = True
         self._grid = self.target.scene.add_grid(
             "/grid", width=4.0, height=4.0, cell_size=0.25, position=(0.0, 0.0, spec.floor_z)
         )
@@ -160,6 +163,10 @@ class ArmScene:
             self._ghost.update_cfg(self._display(q_ref))
             if self._b is not None and q_b is not None:
                 self._b.update_cfg(self._display(q_b))
+        off = bool(np.max(np.abs(np.asarray(q, dtype=float) - np.asarray(q_ref, dtype=float))) > GHOST_MIN_ERROR)
+        if off != self._ghost_on:  # the ghost shows only while the arm is visibly off its reference
+            self._ghost_on = off
+            self._ghost.show_visual = off
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         """Model configuration → the display URDF's actuated joints (locked ones at 0)."""
