@@ -88,3 +88,22 @@ def test_holds_can_fail():
     note = notes("puma560")[1]  # TV ratio ≥ 100
     assert not holds(note, [{"tv": 100.0}] * 3, [{"tv": 2000.0}] * 3)
     assert holds(note, [{"tv": 100.0}] * 3, [{"tv": 20000.0}] * 3)
+
+
+def test_hostile_presets_are_refused_with_a_message():
+    """Issue "hardening" 4: a seed beyond 2**63 (it killed the tab's connection: msgpack), and a
+    deeply nested JSON (RecursionError, which only ValueError handlers did not catch)."""
+    doc = json.loads(to_preset_json(CASE))
+    doc["scenario"]["seed"] = 2**64
+    with pytest.raises(ValueError, match=r"seed: must be an integer in \[0, 2\*\*63\)"):
+        from_preset_json(json.dumps(doc))
+    with pytest.raises(ValueError, match="nested too deeply"):
+        from_preset_json("[" * 3000 + "]" * 3000)
+    doc = json.loads(to_preset_json(CASE))
+    doc["scenario"]["noise_sample_time"] = 1e-7  # 10^8 noise samples: refused, not allocated
+    with pytest.raises(ValueError, match="noise_sample_time: must be a whole multiple of dt"):
+        from_preset_json(json.dumps(doc))
+    doc = json.loads(to_preset_json(paper_scenario("panda")))
+    doc["scenario"]["duration"] = 600.0  # 600 s on 7 joints at 1 ms: 4.2e6 joint-steps
+    with pytest.raises(ValueError, match=r"exceeds the budget of 1e\+06 \(at dt = 0.001 s this robot allows at most 142.857 s\)"):
+        from_preset_json(json.dumps(doc))

@@ -99,6 +99,15 @@ def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(se
     assert "not run" in session.results.status.content
 
 
+def test_a_nan_seed_is_refused_with_a_message(session):
+    session.controls.seed.value = float("nan")
+    time.sleep(0.2)
+    assert "not run: Noise seed: nan is not a number" in session.results.status.content
+    session.controls.seed.value = 2.5
+    time.sleep(0.2)
+    assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
+
+
 def test_a_value_the_page_clamped_is_said(session):
     c = session.controls
     c.beta[0].value = 999.0  # typed beyond the slider's maximum: refused

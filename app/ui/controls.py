@@ -80,7 +80,9 @@ class Controls:
             self.noise = gui.add_slider("Noise (× preset)", 0.0, 10.0, 0.1, 1.0,
                                         hint="Band-limited white noise on τ, variance P/Ts per joint; 1 = the preset's P (0.1 on the paper's arms), 0 = off")
             self.noise_ts = gui.add_slider("Noise sample time Ts (s)", 0.01, 0.5, 0.01, 0.1)
-            self.seed = gui.add_number("Noise seed", 0, min=0, max=2**31 - 1, step=1)
+            # a float-typed box: a NaN or a fraction from a client reaches read(), which says what is
+            # wrong (an int-typed handle would fail inside viser, with a traceback on the server only)
+            self.seed = gui.add_number("Noise seed", 0.0, min=0, max=2**31 - 1, step=1.0)
             self.duration = gui.add_slider("Duration (s)", 1.0, 20.0, 0.5, 10.0)
             self.saturate = gui.add_checkbox("Torque limits (URDF effort)", False)
             self.friction = gui.add_checkbox("Joint friction (Corke)", False)
@@ -161,7 +163,7 @@ class Controls:
         self.uncertainty.value = _clip(self.uncertainty, sc.uncertainty)
         self.noise.value = _clip(self.noise, round(noise_level(sc), 6))
         self.noise_ts.value = _clip(self.noise_ts, sc.noise_sample_time)
-        self.seed.value, self.duration.value = min(sc.seed, 2**31 - 1), _clip(self.duration, sc.duration)
+        self.seed.value, self.duration.value = float(min(sc.seed, 2**31 - 1)), _clip(self.duration, sc.duration)
         self.saturate.value, self.friction.value = bool(sc.saturate), sc.friction
         self.q_noise.value, self.filtered.value = _clip(self.q_noise, sc.q_noise), sc.velocity == "filtered"
         self.cutoff.value = _clip(self.cutoff, sc.velocity_cutoff)
@@ -244,6 +246,8 @@ class Controls:
             value = h.value
             if lo is None or hi is None or not isinstance(value, (int, float)) or isinstance(value, bool):
                 continue
+            if not math.isfinite(value):
+                raise ValueError(f"{h.label}: {value!r} is not a number")
             if not (lo <= value <= hi):
                 self._refused[id(h)] = value
                 raise ValueError(f"{h.label}: {value:g} is outside the slider's range [{lo:g}, {hi:g}]")

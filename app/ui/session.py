@@ -24,7 +24,7 @@ from ..core import Result, Scenario, paper_scenario, robot_spec
 from ..core.export import to_csv, to_json
 from ..core.lessons import lessons
 from ..core.notes import notes
-from ..core.presets import decode, encode, from_preset_json, to_preset_json
+from ..core.presets import MAX_JSON, decode, encode, from_preset_json, to_preset_json
 from ..core.scenario import opening_scenario, switch_controller
 from .controls import CONTROLLER_TITLES, Controls
 from .lessons import LessonsView, callout
@@ -37,6 +37,7 @@ from .scene import ArmScene
 from .scheduler import Scheduler
 from .style import stylesheet
 from .table import describe, status_line
+from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
@@ -71,6 +72,8 @@ class Session:
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
         self.controls = Controls(self.gui)
         self.controls.style.content = stylesheet("normal")
+        limit_uploads(self.gui, MAX_JSON, lambda name, size: self.on_error(
+            "Preset not loaded", f"{name}: {size} bytes, more than the {MAX_JSON} bytes a preset may have"))
         self.gui.main_panel.dock_left()
         self.gui.main_panel.set_width(360)
         with self.controls.lesson_slot:
