@@ -108,6 +108,16 @@ def test_a_nan_seed_is_refused_with_a_message(session):
     assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
 
 
+def test_a_nan_replay_time_leaves_the_replay_where_it_was(session):
+    """Issue "hardening" 7: a NaN in the replay's time box must not make the replay time NaN."""
+    pb = session.playback
+    pb.time.value = 1.5
+    time.sleep(0.2)
+    pb.time.value = float("nan")
+    time.sleep(0.3)
+    assert math.isfinite(pb.t) and 0.0 <= pb.t <= session.runs.result.t_end
+
+
 def test_a_value_the_page_clamped_is_said(session):
     c = session.controls
     c.beta[0].value = 999.0  # typed beyond the slider's maximum: refused
