@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.isolated import IsolatedSimulator
+from app.core.isolated import SNAPSHOT_PERIOD, IsolatedSimulator, Reporter, Stream
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -82,3 +82,25 @@ def test_without_progress_the_child_reports_nothing(child, monkeypatch):
         assert child.run(sc, progress=progress).status == "ok"
         assert counting.kinds[-1] == "done" and ("progress" in counting.kinds) == expect_reports
         monkeypatch.setattr(child, "_conn", counting.conn)
+
+
+def test_reporter_and_stream_carry_a_run_as_deltas():
+    """The two ends of a stream, as the pipe and dask use them: the running end sends a delta with
+    the first report and then at most every SNAPSHOT_PERIOD (fractions in between); joined, the
+    deltas are prefixes of the run. With ``every`` (dask: a round trip per message), reports
+    without a delta are thinned out."""
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=20.0)  # ≈ 0.3 s
+    sent = []
+    res = simulate(sc, progress=Reporter(lambda f, d: sent.append((f, d))))
+    deltas = [d for _, d in sent if d is not None]
+    assert sent[0][1] is not None and len(deltas) >= 2 and len(sent) > 3 * len(deltas)
+    stream, seen = Stream(), []
+    for f, d in sent:
+        stream.relay(lambda f, snap: seen.append(snap()), f, d)
+    assert len(seen) == len(sent) and all(np.array_equal(p.q, res.q[:len(p.q)]) for p in seen)
+    assert len(seen[-1].q) == sum(len(d.rows["q"]) for d in deltas)
+    with pytest.raises(RuntimeError, match="stream: expected rows from"):
+        stream.add(deltas[0])  # a repeat
+    thinned = []
+    simulate(sc, progress=Reporter(lambda f, d: thinned.append(d), every=SNAPSHOT_PERIOD))
+    assert thinned[0] is not None and len(thinned) <= len(deltas) + 2

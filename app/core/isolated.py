@@ -19,9 +19,14 @@ O(new samples) on both sides, not O(run so far). The parent joins the deltas
 (:class:`Stream`); ``progress``'s ``snapshot()`` there returns the partial :class:`Result` so far
 (``progress(fraction, None)`` for functions that report a fraction only).
 The child polls for ``cancel`` between chunks of steps (every ``CHUNK`` steps, a few ms).
+
+The two ends of a stream, :class:`Reporter` (where ``fn`` runs) and :meth:`Stream.relay` (where
+the caller follows), do not depend on the pipe: :mod:`app.core.executors` streams the same deltas
+from a dask worker through a distributed ``Queue``.
 """
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 import threading
 import time
@@ -89,6 +94,43 @@ class Stream:
             self._cached = result_from(self.scenario, arrays, "running", "", self.elapsed)
         return self._cached
 
+    def relay(self, progress: Callable | None, fraction: float, delta: Delta | None) -> None:
+        """Join ``delta`` (if any) and tell ``progress`` (if any): ``progress(fraction, snapshot)``
+        with ``snapshot`` giving the partial result so far, or None before the first delta."""
+        if delta is not None:
+            self.add(delta)
+        if progress is not None:
+            progress(fraction, None if self.scenario is None else self.result)
+
+
+class Reporter:
+    """The running end of a stream: ``fn``'s ``progress(fraction, snapshot=None)`` callback.
+
+    Each call becomes ``send(fraction, delta or None)``: a :class:`Delta` with the first report
+    that has a snapshot and then at most every :data:`SNAPSHOT_PERIOD` s (the samples since the
+    last delta). With ``every`` > 0 a report without a delta is sent at most every ``every`` s
+    and dropped otherwise: on a pipe a message is cheap (``every`` = 0, every fraction is sent),
+    on dask each one is a round trip to the scheduler.
+    """
+
+    def __init__(self, send: Callable[[float, Delta | None], None], every: float = 0.0):
+        self.send, self.every = send, every
+        self._last_delta = self._last_sent = -math.inf
+        self._rows = 0  # rows of the partial result already sent
+
+    def __call__(self, fraction: float, snapshot: Callable[[], Any] | None = None) -> None:
+        now = time.perf_counter()
+        part = None
+        if snapshot is not None and now - self._last_delta >= SNAPSHOT_PERIOD:
+            self._last_delta = now
+            res = snapshot()
+            part = Delta.since(res, self._rows)
+            self._rows = len(res.t)
+        elif now - self._last_sent < self.every:
+            return
+        self._last_sent = now
+        self.send(fraction, part)
+
 
 def _child(conn: Any) -> None:
     """The child's loop: say ``ready``, then run scenarios until told to stop or the parent goes away."""
@@ -110,8 +152,6 @@ def _child(conn: Any) -> None:
 def _serve(conn: Any, fn: Callable, args: tuple, report: bool) -> bool:
     """Run ``fn(*args)``, reporting to the parent; True if the parent asked the child to stop."""
     flags = {"cancel": False, "stop": False}
-    last = [0.0]
-    sent = [0]  # rows of the partial result already sent
 
     def cancel() -> bool:
         while conn.poll():
@@ -120,18 +160,9 @@ def _serve(conn: Any, fn: Callable, args: tuple, report: bool) -> bool:
             flags["stop"] = flags["stop"] or kind == "stop"
         return flags["cancel"]
 
-    def progress(fraction: float, snapshot: Callable[[], Any] | None = None) -> None:
-        now = time.perf_counter()
-        part = None
-        if snapshot is not None and now - last[0] >= SNAPSHOT_PERIOD:
-            last[0] = now
-            res = snapshot()
-            part = Delta.since(res, sent[0])
-            sent[0] = len(res.t)
-        conn.send(("progress", fraction, part))
-
+    progress = Reporter(lambda fraction, part: conn.send(("progress", fraction, part))) if report else None
     try:
-        conn.send(("done", fn(*args, progress=progress if report else None, cancel=cancel)))
+        conn.send(("done", fn(*args, progress=progress, cancel=cancel)))
     except (EOFError, OSError, BrokenPipeError):
         return True
     except Exception:
@@ -199,10 +230,13 @@ class IsolatedSimulator:
         """:func:`app.core.simulate` ``(sc, progress, cancel)`` in the child (see :meth:`call`)."""
         return self.call(simulate, sc, progress=progress, cancel=cancel)
 
-    def call(self, fn: Callable, *args: Any, progress: Callable | None = None, cancel: Callable[[], bool] | None = None) -> Any:
+    def call(self, fn: Callable, *args: Any, progress: Callable | None = None, cancel: Callable[[], bool] | None = None,
+             priority: int = 0) -> Any:
         """``fn(*args, progress=…, cancel=…)`` in the child (``fn`` and ``args`` must pickle:
         a module-level function). Raises :class:`SimulationProcessDied` if the child ends
-        mid-run, ``RuntimeError`` with the child's traceback if ``fn`` raised there."""
+        mid-run, ``RuntimeError`` with the child's traceback if ``fn`` raised there.
+        ``priority`` is part of the runner contract (:class:`app.core.executors.Runner`) and
+        means nothing here: the child runs one call at a time, in the order it gets them."""
         with self._lock:
             self._ensure()
             self._conn.send(("run", fn, args, progress is not None))
@@ -234,10 +268,7 @@ class IsolatedSimulator:
                 self._discard()
                 raise SimulationProcessDied(f"the simulation process ended mid-run (exit code {code}); it is restarted for the next run")
             if msg[0] == "progress":
-                if msg[2] is not None:
-                    stream.add(msg[2])
-                if progress is not None:
-                    progress(msg[1], None if stream.scenario is None else stream.result)
+                stream.relay(progress, msg[1], msg[2])
             elif msg[0] == "done":
                 return msg[1]
             else:
