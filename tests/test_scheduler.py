@@ -10,6 +10,7 @@ import pytest
 
 import app.ui.scheduler as scheduler_mod
 from app.core import paper_scenario
+from app.core.isolated import IsolatedSimulator
 from app.ui.scheduler import Job, Scheduler
 
 SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)
@@ -167,7 +168,7 @@ def test_a_worker_whose_child_cannot_start_warns_and_simulates_in_thread(monkeyp
     def cannot(self):
         raise scheduler_mod.ChildStartError("the simulation process did not start (exit code 1)")
 
-    monkeypatch.setattr(scheduler_mod.IsolatedSimulator, "start", cannot)
+    monkeypatch.setattr(IsolatedSimulator, "start", cannot)
     with pytest.warns(RuntimeWarning, match="simulates in-thread"):
         sched = Scheduler(workers=1)
         c = Client(sched, "c")
@@ -236,5 +237,90 @@ def test_main_jobs_go_before_checks_and_replace_them():
         while len(order) < 2 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert order == ["main", "check2"]
+    finally:
+        sched.close()
+
+
+class Recording:
+    """An executor whose runners record what the scheduler asks of them (in-thread)."""
+
+    elastic = False
+
+    def __init__(self, threads):
+        self.calls, self._threads = [], threads
+
+    def threads(self):
+        return self._threads
+
+    def runner(self):
+        executor = self
+
+        class Runner:
+            def start(self):
+                pass
+
+            def call(self, fn, *args, progress=None, cancel=None, priority=0):
+                executor.calls.append((fn.__name__, priority, progress is not None))
+                return fn(*args, progress=progress, cancel=cancel)
+
+            def close(self):
+                pass
+
+        return Runner()
+
+    def study_client(self):
+        return None
+
+    def close(self):
+        pass
+
+
+def test_every_job_goes_through_the_executors_runner_with_its_kinds_priority():
+    executor = Recording(threads=1)
+    sched = Scheduler(executor=executor)
+    try:
+        assert sched.workers == 1  # as many threads as the executor runs at once
+        done = []
+        sched.submit(Job("c", "check", SHORT, lambda j, r: done.append(j)))
+        sched.submit(Job("a", "main", SHORT, lambda j, r: done.append(j), on_progress=lambda *a: None))
+        sched.submit(Job("b", "sweep", SHORT, lambda j, r: done.append(j), on_progress=lambda *a: None,
+                         remote=(whose_process, ("grid",))))
+        deadline = time.monotonic() + 30
+        while len(done) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        kinds = set(executor.calls)
+        assert ("simulate", scheduler_mod.PRIORITY["main"], True) in kinds  # a tab's run streams
+        assert ("simulate", scheduler_mod.PRIORITY["check"], False) in kinds  # a check does not
+        assert ("whose_process", scheduler_mod.PRIORITY["sweep"], True) in kinds
+        assert scheduler_mod.PRIORITY["main"] > scheduler_mod.PRIORITY["check"] > scheduler_mod.PRIORITY["sweep"]
+    finally:
+        sched.close()
+
+
+def live_workers(sched):
+    return sorted(t.name for t in threading.enumerate() if t.name.startswith("sim-") and t in sched._threads)
+
+
+def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
+    sched = Scheduler(workers=2, isolate=False)
+    try:
+        assert live_workers(sched) == ["sim-0", "sim-1"]
+        sched.resize(3)
+        assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1", "sim-2"]
+        clients = [Client(sched, i) for i in range(3)]
+        for c in clients:
+            c.ask(dataclasses.replace(SHORT, duration=3.0))
+        wait_running(sched, 3)  # three at once now
+        sched.resize(1)
+        for c in clients:  # the running jobs finish
+            assert c.event.wait(60) and c.done[-1].status == "ok"
+        deadline = time.monotonic() + 10
+        while len(live_workers(sched)) > 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert live_workers(sched) == ["sim-0"] and sched.peak_running == 3
+        clients[0].ask(SHORT)
+        assert clients[0].event.wait(30)
+        sched.resize(2)  # a retired slot is filled again
+        assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1"]
     finally:
         sched.close()

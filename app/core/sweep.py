@@ -5,10 +5,20 @@ value is set for every joint) or the scalar ``gamma``, ``rho``, ``boundary``. Ax
 logarithmically for the positive per-joint gains and linearly for γ, ρ. Each cell is summarised
 over the joints: ``iae`` and ``tv`` summed, ``t_e`` the slowest joint (∞ if any never settles);
 diverged cells are NaN-free: their metrics are ∞.
+
+A map can also run as blocks of rows (:func:`split_map`, what an executor with many workers does,
+:mod:`app.core.executors`): each block is one batch of its cells (:func:`map_cells`), the rows
+are joined in order. The result is the same bit for bit: the batch engine treats every run on
+its own (element-wise array arithmetic; Pinocchio's parallel calls run each row independently),
+so a cell's floats do not depend on which other cells share its batch (tests/test_executors.py
+compares a split map with the whole batch). Blocks cost more per cell than one batch (the
+per-step NumPy overhead is shared by fewer runs: 12-cell blocks cost 1.8–2.6× per cell of a 144-cell
+batch, measured), so a map is cut into as few blocks as there are workers to run them.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -16,6 +26,7 @@ from typing import Callable
 import numpy as np
 
 from .batch import simulate_batch
+from .executors import Split, splittable
 from .scenario import Scenario
 
 GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default high, log axis)
@@ -117,18 +128,19 @@ def with_gains(sc: Scenario, x_field: str, x: float, y_field: str, y: float) -> 
     return dataclasses.replace(sc, **{x_field: x, y_field: y})
 
 
-def gain_map(
-    base: Scenario,
-    x_field: str,
-    x_values: np.ndarray,
-    y_field: str,
-    y_values: np.ndarray,
-    progress: Callable[[float], None] | None = None,
-    cancel: Callable[[], bool] | None = None,
-) -> GainMap:
-    """Run the grid (rows: y values, columns: x values) as one batch."""
-    check_axes(x_field, y_field)
-    check_map(base, x_values, y_values)
+@dataclass
+class MapBlock:
+    """Some rows of a map: the :data:`SUMMARY` arrays and the status, (rows, columns) each."""
+
+    maps: dict[str, np.ndarray]
+    status: np.ndarray
+    elapsed: float
+
+
+def map_cells(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+              progress: Callable[[float], None] | None = None, cancel: Callable[[], bool] | None = None) -> MapBlock:
+    """The cells of rows ``y_values`` × columns ``x_values`` as one batch, summarised per cell
+    (no budget check: :func:`gain_map` and :func:`split_map` check the whole map)."""
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
     res = simulate_batch(scenarios, progress=progress, cancel=cancel)
     shape = (len(y_values), len(x_values))
@@ -139,5 +151,43 @@ def gain_map(
         maps["iae"][i, j] = sum(m["iae"] for m in metrics) if ok else math.inf
         maps["tv"][i, j] = sum(m["tv"] for m in metrics) if ok else math.inf
         maps["t_e"][i, j] = max(m["t_e"] for m in metrics) if ok else math.inf
+    return MapBlock(maps, np.array(res.status).reshape(shape), res.elapsed)
+
+
+def split_map(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+              parts: int) -> Split:
+    """:func:`gain_map` as at most ``parts`` blocks of consecutive rows (as even as can be), each
+    weighted by its cells; joined, they give what :func:`gain_map` gives (``elapsed``: the wall
+    time of the whole)."""
+    check_axes(x_field, y_field)
+    check_map(base, x_values, y_values)
+    bounds = np.linspace(0, len(y_values), min(max(1, parts), len(y_values)) + 1).round().astype(int)
+    blocks = [(map_cells, (base, x_field, x_values, y_field, y_values[a:b]), float((b - a) * len(x_values)))
+              for a, b in zip(bounds[:-1], bounds[1:])]
+    return Split(blocks, functools.partial(_join_rows, base, x_field, x_values, y_field, y_values))
+
+
+def _join_rows(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+               blocks: list[MapBlock], elapsed: float) -> GainMap:
+    """The :class:`GainMap` of row blocks in order."""
+    maps = {key: np.vstack([b.maps[key] for b in blocks]) for key in SUMMARY}
     return GainMap(x_field, y_field, np.asarray(x_values), np.asarray(y_values), maps,
-                   np.array(res.status).reshape(shape), base, res.elapsed)
+                   np.vstack([b.status for b in blocks]), base, elapsed)
+
+
+@splittable(split_map)
+def gain_map(
+    base: Scenario,
+    x_field: str,
+    x_values: np.ndarray,
+    y_field: str,
+    y_values: np.ndarray,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> GainMap:
+    """Run the grid (rows: y values, columns: x values) as one batch (an executor with several
+    workers runs :func:`split_map`'s blocks instead: the same map)."""
+    check_axes(x_field, y_field)
+    check_map(base, x_values, y_values)
+    block = map_cells(base, x_field, x_values, y_field, y_values, progress, cancel)
+    return _join_rows(base, x_field, x_values, y_field, y_values, [block], block.elapsed)

@@ -22,12 +22,18 @@
   the worker thread. Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
-* With ``isolate`` (the default) each worker thread runs its simulations in a child process of
-  its own (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of
-  sharing the GIL with each other and with the server, and a crashed child costs one run (it is
+* Where the simulations run is the ``executor``'s business (:mod:`app.core.executors`): each
+  worker thread gets a runner and calls ``runner.call(fn, *args, progress=, cancel=,
+  priority=)``. By default (:class:`~app.core.executors.EmbeddedExecutor`, ``isolate``) each
+  worker thread runs its simulations in a child process of its own
+  (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of sharing
+  the GIL with each other and with the server, and a crashed child costs one run (it is
   restarted); so do ``remote`` jobs (gain maps). A worker whose child cannot start warns and
-  simulates in its thread (``degraded``). ``run`` jobs (robustness studies, which drive
-  dask from this process) run in the worker thread.
+  simulates in its thread (``degraded``). With a :class:`~app.core.executors.DaskExecutor` the
+  calls are tasks on a dask cluster, with the kind's :data:`PRIORITY`; the number of worker
+  threads follows the cluster's worker threads (checked every :data:`FOLLOW` s,
+  :meth:`Scheduler.resize`), so the rules above hold for the cluster's workers. ``run`` jobs
+  (robustness studies, which drive dask from this process) run in the worker thread.
 """
 from __future__ import annotations
 
@@ -40,11 +46,15 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ..core import Result, Scenario, simulate
-from ..core.isolated import ChildStartError, IsolatedSimulator
+from ..core.executors import EmbeddedExecutor, Executor, InThread, Runner
+from ..core.isolated import ChildStartError
 
 KINDS = ("main", "compare", "predict", "sweep", "check")  # priority order
 BACKGROUND = ("sweep", "check")  # at most workers − 1 workers run these together
 MAX_LONG = 1  # long jobs (gain maps, studies) running at once across all tabs
+# dask task priority per kind (higher first): interactive, then checks, then long jobs' tasks
+PRIORITY = {"main": 3, "compare": 2, "predict": 2, "check": 1, "sweep": 0}
+FOLLOW = 2.0  # s between checks of an elastic executor's thread count
 
 @dataclass(eq=False)
 class Job:
@@ -62,9 +72,13 @@ class Job:
 
 
 class Scheduler:
-    def __init__(self, workers: int | None = None, isolate: bool = True):
-        self.workers = max(1, workers or os.cpu_count() or 1)
+    def __init__(self, workers: int | None = None, isolate: bool = True, executor: Executor | None = None):
+        """``workers`` threads (default: as many as the ``executor`` runs at once; the number of
+        cores for the default executor, child processes or, without ``isolate``, in-thread).
+        With an elastic executor and no ``workers`` given, the count follows the executor's."""
+        self.executor = executor if executor is not None else EmbeddedExecutor(workers, isolate)
         self.isolate = isolate
+        self.workers = max(1, workers or self.executor.threads())
         self.degraded = False  # True if a worker could not start its child and simulates in-thread
         self._ready = 0  # workers that have started their child (or given up on it)
         self._cond = threading.Condition()
@@ -73,9 +87,14 @@ class Scheduler:
         self._closed = False
         self.started = self.finished = self.cancelled = self.failed = 0
         self.peak_running = 0
-        self._threads = [threading.Thread(target=self._loop, name=f"sim-{i}", daemon=True) for i in range(self.workers)]
-        for t in self._threads:
-            t.start()
+        self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
+        self._threads: list[threading.Thread] = []  # every worker thread started (for close)
+        with self._cond:
+            self._fill()
+        self._follower = None
+        if workers is None and self.executor.elastic:
+            self._follower = threading.Thread(target=self._follow, name="executor-follow", daemon=True)
+            self._follower.start()
 
     # ---- API ---------------------------------------------------------------------------
     def submit(self, job: Job) -> None:
@@ -107,6 +126,16 @@ class Scheduler:
         with self._cond:
             return self._cond.wait_for(lambda: self._ready >= self.workers, timeout)
 
+    def resize(self, workers: int) -> None:
+        """Serve with ``workers`` threads from now on: new ones start at once, surplus ones end
+        after their current job (the fairness and background rules use the new count)."""
+        with self._cond:
+            if self._closed:
+                return
+            self.workers = max(1, workers)
+            self._fill()
+            self._cond.notify_all()  # surplus idle threads wake up and end
+
     def running(self) -> int:
         with self._cond:
             return len(self._running)
@@ -127,8 +156,34 @@ class Scheduler:
             self._cond.notify_all()
         for t in self._threads:
             t.join(5.0)
+        if self._follower is not None:
+            self._follower.join(FOLLOW + 5.0)
 
     # ---- internals ---------------------------------------------------------------------
+    def _fill(self) -> None:
+        """Start a thread for every free slot below ``workers`` (under the lock)."""
+        while len(self._slots) < self.workers:
+            self._slots.append(None)
+        for i in range(self.workers):
+            if self._slots[i] is None:
+                t = threading.Thread(target=self._loop, args=(i,), name=f"sim-{i}", daemon=True)
+                self._slots[i] = t
+                self._threads.append(t)
+                t.start()
+
+    def _follow(self) -> None:
+        """Keep ``workers`` equal to the executor's threads (e.g. dask workers joining, dying)."""
+        while True:
+            with self._cond:
+                if self._cond.wait_for(lambda: self._closed, FOLLOW):
+                    return
+            try:
+                threads = self.executor.threads()
+            except Exception:  # the cluster is unreachable for a moment: keep the count
+                continue
+            if threads != self.workers:
+                self.resize(threads)
+
     def _drop(self, key: Any, kind: str, running: bool = True, pending: bool = True) -> None:
         """Forget the pending job of (key, kind) (with ``pending``) and cancel the running one
         (with ``running``)."""
@@ -157,9 +212,15 @@ class Scheduler:
             return False
         return self.workers == 1 or sum(1 for j in running if j.kind in BACKGROUND) < self.workers - 1
 
-    def _next(self) -> Job | None:
+    def _next(self, slot: int) -> Job | None:
+        """The next job for worker ``slot``, or None when it is to end (closed, or surplus after
+        :meth:`resize`; its slot is then freed under the lock, so a later resize refills it)."""
         with self._cond:
             while not self._closed:
+                if slot >= self.workers:
+                    self._slots[slot] = None
+                    self._ready -= 1
+                    return None
                 for kind in KINDS:  # in priority order
                     queue = self._queues[kind]
                     # the first waiting job whose session has none of this kind running
@@ -186,27 +247,25 @@ class Scheduler:
                     pass
             return False
 
-    def _loop(self) -> None:
-        runner = IsolatedSimulator() if self.isolate else None
-        if runner is not None:
-            try:
-                runner.start()  # import in the child now, not at the first change
-            except ChildStartError as exc:  # degrade, loudly: simulate in this thread
-                warnings.warn(f"{exc}; {threading.current_thread().name} simulates in-thread", RuntimeWarning, stacklevel=1)
-                runner = None
-                self.degraded = True
+    def _loop(self, slot: int) -> None:
+        runner: Runner = self.executor.runner()
+        try:
+            runner.start()  # a child process imports its modules now, not at the first change
+        except ChildStartError as exc:  # degrade, loudly: simulate in this thread
+            warnings.warn(f"{exc}; {threading.current_thread().name} simulates in-thread", RuntimeWarning, stacklevel=1)
+            runner = InThread()
+            self.degraded = True
         with self._cond:
             self._ready += 1
             self._cond.notify_all()
         try:
-            self._serve(runner)
+            self._serve(runner, slot)
         finally:
-            if runner is not None:
-                runner.close()
+            runner.close()
 
-    def _serve(self, runner: IsolatedSimulator | None) -> None:
+    def _serve(self, runner: Runner, slot: int) -> None:
         while True:
-            job = self._next()
+            job = self._next(slot)
             if job is None:
                 return
             self._announce()
@@ -222,10 +281,7 @@ class Scheduler:
                 else:
                     fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
                     report = progress if job.on_progress is not None else None  # no partial results for nobody
-                    if runner is not None:
-                        result = runner.call(fn, *args, progress=report, cancel=stale)
-                    else:
-                        result = fn(*args, progress=report, cancel=stale)
+                    result = runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                 else:
