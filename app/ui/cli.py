@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 
+from ..core.executors import parse_workers
 from .links import check_token
 from .server import App, is_loopback
 
@@ -25,6 +26,15 @@ def port_number(text: str) -> int:
     return port
 
 
+def workers_spec(text: str) -> str:
+    """argparse type of ``--workers``: ``N`` or ``local:N`` (:func:`app.core.executors.parse_workers`)."""
+    try:
+        parse_workers(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("workers: ")) from None
+    return text
+
+
 TOKEN_ENV = "TSMC_LAB_TOKEN"
 
 
@@ -33,7 +43,11 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m app", description="tsmc-lab: tune a TSM controller on robot arms in the browser")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0: every interface, as in Docker)")
     p.add_argument("--port", type=port_number, default=8080, help="port 0 to 65535 (default 8080; fails if taken; 0: any free one)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="dask scheduler for robustness studies (default: a LocalCluster; tls:// too)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="a dask scheduler whose cluster runs every simulation, gain maps and studies (tls:// too)")
+    where.add_argument("--workers", metavar="N|local:N", type=workers_spec,
+                       help="N child processes of this server (default: one per core), or local:N: a LocalCluster of N dask workers")
     p.add_argument("--public-url", metavar="URL", help="the address students open, http(s)://host[:port] (e.g. behind a proxy); share links carry it")
     tokens = p.add_mutually_exclusive_group()
     tokens.add_argument("--token", metavar="SECRET", help=f"require this access token (default: ${TOKEN_ENV}; generated when others can reach the server)")
@@ -66,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         token, generated = choose_token(args, dict(os.environ))
-        app = App(args.host, args.port, args.scheduler, public_url=args.public_url, token=token, allow_origins=args.allow_origin)
+        app = App(args.host, args.port, args.scheduler, workers=args.workers, public_url=args.public_url, token=token,
+                  allow_origins=args.allow_origin)
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -16,7 +16,8 @@ from typing import Any
 import rich
 import viser
 
-from ..core.montecarlo import connect, local_client
+from ..core.executors import make_executor
+from ..core.montecarlo import local_client
 from ..core.robots import ROBOT_NAMES, robot_spec
 from .guard import Policy, decide, install
 from .links import check_token, code_from_path, local_addresses, page_url, parse_origin, request_of
@@ -149,40 +150,55 @@ class App:
     """The viser server and the sessions of the connected tabs."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, scheduler_address: str | None = None, *,
-                 public_url: str | None = None, token: str | None = None, allow_origins: Sequence[str] = ()):
-        """``scheduler_address``: a dask scheduler for robustness studies (default: a
-        LocalCluster with one worker per core, started on the first study). ``public_url``: the
-        address students use (``http(s)://host[:port]``, e.g. behind a proxy); share links
-        carry it. ``token``: the secret every request must carry (see :mod:`app.ui.guard`).
-        ``allow_origins``: other web origins whose pages may connect. ValueError for a bad
-        URL or token, OSError if the address cannot be bound."""
+                 workers: str | None = None, public_url: str | None = None, token: str | None = None,
+                 allow_origins: Sequence[str] = ()):
+        """``scheduler_address``: a dask scheduler (``tcp://host:8786``) whose cluster runs every
+        simulation, gain maps and robustness studies included; ``workers``: ``N`` child
+        processes of this server, or ``local:N``, a LocalCluster of N dask workers (default:
+        one child process per core, and studies on a LocalCluster started on the first study);
+        see :mod:`app.core.executors`. ``public_url``: the address students use
+        (``http(s)://host[:port]``, e.g. behind a proxy); share links carry it. ``token``: the
+        secret every request must carry (see :mod:`app.ui.guard`). ``allow_origins``: other
+        web origins whose pages may connect. ValueError for a bad URL, token or workers, OSError
+        if the address cannot be bound or the dask scheduler cannot be reached."""
         self.public = parse_origin(public_url) if public_url else None
         self.token = check_token(token) if token is not None else None
         allowed = tuple(parse_origin(o, "--allow-origin") for o in allow_origins)
         check_bind(host, port)
         quiet_closed_connections()
-        with rich.get_console().capture():  # viser's banner: http://localhost:PORT for 0.0.0.0, no token
-            self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
-        real = self.server.get_port()
-        if port != 0 and real != port:  # viser silently moves on when a port is busy
-            self.server.stop()
-            raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
-        self.host, self.port = host, real
-        self.policy = Policy(port=real, loopback=is_loopback(host), token=self.token, public=self.public, allowed=allowed)
-        try:
-            install(self.server, self.policy)
-        except RuntimeError:
-            self.server.stop()
-            raise
-        self.tabs = Tabs()
-        self.scheduler = Scheduler()  # one simulation per core, shared by every tab
-        self.scheduler_address = scheduler_address
-        self._dask = None
-        self._dask_lock = threading.Lock()
         # dask's workers write spill files and locks; by default to /tmp/dask-scratch-space,
         # shared with every other dask user of the machine and left behind. Ours go here and
         # are removed by stop().
         self.scratch = tempfile.mkdtemp(prefix="tsmc-lab-")
+        try:
+            self.executor = make_executor(scheduler_address, workers, local_directory=self.scratch)
+        except BaseException:
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            raise
+        try:
+            with rich.get_console().capture():  # viser's banner: http://localhost:PORT for 0.0.0.0, no token
+                self.server = viser.ViserServer(host=host, port=port, label="tsmc-lab", verbose=False)
+            real = self.server.get_port()
+            if port != 0 and real != port:  # viser silently moves on when a port is busy
+                self.server.stop()
+                raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
+            self.host, self.port = host, real
+            self.policy = Policy(port=real, loopback=is_loopback(host), token=self.token, public=self.public, allowed=allowed)
+            try:
+                install(self.server, self.policy)
+            except RuntimeError:
+                self.server.stop()
+                raise
+        except BaseException:
+            self.executor.close()
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            raise
+        self.tabs = Tabs()
+        # one simulation per core (or per worker thread of the dask cluster), shared by every tab
+        self.scheduler = Scheduler(executor=self.executor)
+        self.scheduler_address = scheduler_address
+        self._dask = None
+        self._dask_lock = threading.Lock()
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -225,11 +241,14 @@ class App:
                 session.close()
 
     def study_client(self) -> Any:
-        """The dask client of robustness studies, made on first use (shared by every tab)."""
+        """The dask client of robustness studies (shared by every tab): the executor's, when
+        simulations run on dask; else a LocalCluster made on first use."""
+        client = self.executor.study_client()
+        if client is not None:
+            return client
         with self._dask_lock:
             if self._dask is None:
-                self._dask = (connect(self.scheduler_address) if self.scheduler_address
-                              else local_client(os.cpu_count() or 1, local_directory=self.scratch))
+                self._dask = local_client(os.cpu_count() or 1, local_directory=self.scratch)
             return self._dask
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
@@ -238,12 +257,13 @@ class App:
             session.close()
 
     def stop(self) -> None:
-        """Close every session, the worker pool and the dask client (and its LocalCluster),
+        """Close every session, the worker pool, the executor and the dask client (and its LocalCluster),
         then the server, and remove the scratch directory (the last two even if a close fails)."""
         try:
             for s in self.tabs.close_all():
                 s.close()
             self.scheduler.close()
+            self.executor.close()
             if self._dask is not None:
                 cluster = getattr(self._dask, "cluster", None)
                 self._dask.close()
