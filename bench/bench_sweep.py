@@ -1,43 +1,72 @@
-"""Gain-map speed: ``python bench/bench_sweep.py [--cells 12] [--threads 1]``.
+"""Gain-map speed per executor: ``python bench/bench_sweep.py [--cells 12] [--duration 10] [--robots planar_rr,puma560,ur5]``.
 
-Times a cells×cells gain map (k2 × β, the paper preset, 10 s each) as one batch and a single
-run of the same scenario, and reports the cost per run of the batch against the single run.
-The 2-link arm's plant has a state-dependent load (eq. 17), so its ABA is called run by run;
-the PUMA's plant goes through Pinocchio's ``abaInParallel``.
+Times a cells × cells gain map (k2 × β around the paper preset, 10 s each) per robot, in the same
+run of this script, three ways: on the embedded executor (one batch in a child process, what
+``python -m app`` does by default), and on a LocalCluster of 1 and of 2 single-threaded dask
+workers (:class:`app.core.executors.DaskExecutor` with ``reserve=0``: the map may take every
+worker, so it is cut into as many row blocks as there are workers). Reports wall time, cells/s
+and the speed-up of 2 workers over the embedded executor, and checks that the three maps are
+equal bit for bit. Each cluster is started (and warmed) before its clock starts.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 import pathlib
 import sys
 import time
+import warnings
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from app.core import paper_scenario, simulate  # noqa: E402
-from app.core.batch import simulate_batch  # noqa: E402
-from app.core.sweep import axis, with_gains  # noqa: E402
+import numpy as np  # noqa: E402
+
+from app.core import paper_scenario  # noqa: E402
+from app.core.executors import DaskExecutor, EmbeddedExecutor  # noqa: E402
+from app.core.sweep import axis, gain_map  # noqa: E402
+
+
+def timed(runner, base, xs, ys):
+    t0 = time.perf_counter()
+    gm = runner.call(gain_map, base, "k2", xs, "beta", ys)
+    return gm, time.perf_counter() - t0
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--cells", type=int, default=12)
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--robots", default="planar_rr,puma560,ur5")
     args = parser.parse_args()
-    print(f"| robot | runs | batch wall (s) | per run in batch (ms) | single run (ms) | speed-up per run |")
-    print("|---|---|---|---|---|---|")
-    for robot in ("planar_rr", "puma560", "ur5"):
-        base = paper_scenario(robot)
-        base = base.__class__(**{**base.__dict__, "duration": args.duration})
-        xs, ys = axis("k2", 1.0, 100.0, args.cells), axis("beta", 1.0, 30.0, args.cells)
-        scs = [with_gains(base, "k2", float(x), "beta", float(y)) for y in ys for x in xs]
-        t0 = time.perf_counter()
-        simulate_batch(scs, threads=args.threads)
-        batch = time.perf_counter() - t0
-        single = min(simulate(scs[len(scs) // 2]).elapsed for _ in range(3))
-        per = batch / len(scs)
-        print(f"| {robot} | {len(scs)} | {batch:.1f} | {1e3 * per:.0f} | {1e3 * single:.0f} | {single / per:.1f}× |")
+    warnings.simplefilter("ignore")
+    robots = args.robots.split(",")
+    maps = {}
+    xs, ys = axis("k2", 1.0, 100.0, args.cells), axis("beta", 1.0, 30.0, args.cells)
+    bases = {r: dataclasses.replace(paper_scenario(r), duration=args.duration) for r in robots}
+    embedded = EmbeddedExecutor(1).runner()
+    embedded.start()
+    for r in robots:
+        maps[r, "embedded"] = timed(embedded, bases[r], xs, ys)
+    embedded.close()
+    for workers in (1, 2):
+        executor = DaskExecutor.local(workers, reserve=0)
+        try:
+            for r in robots:
+                maps[r, workers] = timed(executor.runner(), bases[r], xs, ys)
+        finally:
+            executor.close()
+    cells = args.cells ** 2
+    print(f"{os.cpu_count()} cores; a {args.cells} × {args.cells} map of {args.duration:g} s runs per robot\n")
+    print("| robot | cells | embedded (s) | dask, 1 worker (s) | dask, 2 workers (s) | cells/s: embedded / 1 / 2 | "
+          "2 workers vs embedded | equal |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in robots:
+        (ref, te), (g1, t1), (g2, t2) = maps[r, "embedded"], maps[r, 1], maps[r, 2]
+        same = all(np.array_equal(ref.maps[k], g.maps[k]) and np.array_equal(ref.status, g.status)
+                   for g in (g1, g2) for k in ref.maps)
+        print(f"| {r} | {cells} | {te:.1f} | {t1:.1f} | {t2:.1f} | {cells / te:.1f} / {cells / t1:.1f} / {cells / t2:.1f} | "
+              f"{te / t2:.2f}× | {'bit for bit' if same else 'NO'} |")
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # dask's worker processes (spawn) import this module too
     main()

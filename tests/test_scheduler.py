@@ -293,6 +293,8 @@ def test_every_job_goes_through_the_executors_runner_with_its_kinds_priority():
         assert ("simulate", scheduler_mod.PRIORITY["check"], False) in kinds  # a check does not
         assert ("whose_process", scheduler_mod.PRIORITY["sweep"], True) in kinds
         assert scheduler_mod.PRIORITY["main"] > scheduler_mod.PRIORITY["check"] > scheduler_mod.PRIORITY["sweep"]
+        assert {k: n for k, n in sched.by_kind.items()} == {(kind, event): 1 for kind in ("main", "check", "sweep")
+                                                           for event in ("started", "finished")}
     finally:
         sched.close()
 

@@ -41,7 +41,7 @@ import os
 import threading
 import traceback
 import warnings
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -86,6 +86,7 @@ class Scheduler:
         self._running: dict[tuple[Any, str], Job] = {}
         self._closed = False
         self.started = self.finished = self.cancelled = self.failed = 0
+        self.by_kind: Counter[tuple[str, str]] = Counter()  # (kind, "started" / "finished" / "cancelled" / "failed")
         self.peak_running = 0
         self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
         self._threads: list[threading.Thread] = []  # every worker thread started (for close)
@@ -270,6 +271,7 @@ class Scheduler:
                 return
             self._announce()
             self.started += 1
+            self.by_kind[job.kind, "started"] += 1
             stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
             try:
                 def progress(f: float, snap: Callable[[], Result] | None = None, j: Job = job) -> None:
@@ -284,11 +286,14 @@ class Scheduler:
                     result = runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
+                    self.by_kind[job.kind, "cancelled"] += 1
                 else:
                     self.finished += 1
+                    self.by_kind[job.kind, "finished"] += 1
                     self._safe(job, job.on_done, job, result)
             except Exception:  # a failing simulation must not take the worker with it
                 self.failed += 1
+                self.by_kind[job.kind, "failed"] += 1
                 if job.on_error is not None:
                     self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
             finally:
