@@ -35,6 +35,15 @@ reports progress summed over the parts (each weighted). The embedded runner call
 (one batch in one child): the two give the same value, bit for bit, for gain maps
 (:func:`app.core.sweep.split_map`). A part whose worker dies is run again on another worker by
 dask (its streamed progress restarts: every attempt announces itself).
+
+Decisions (dask): ``fn`` and its arguments travel pickled by us, as one bytes argument, so dask
+never walks them (a tuple whose first item is callable would read as a task, and large arrays
+would be tokenised). The caller reads its queue without waiting (``batch=True``) and waits on
+the futures instead: a ``Queue.get`` timeout logs an error on the dask scheduler every time. A
+stop flag is removed once every task of its call has ended; when a task was dropped before it
+said it started, the flag stays (a few hundred bytes on the scheduler), so that a task that did
+start after all still sees it. Studies keep their own ``client.map`` (priority 0, as long jobs'
+parts), so on a shared cluster an interactive run waits at most for the case in progress.
 """
 from __future__ import annotations
 

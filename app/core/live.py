@@ -46,6 +46,9 @@ from .simulate import CHUNK, Q_LIMIT, V_LIMIT, Result, Setup, checkpoint, prepar
 WINDOW = 10.0  # s of records kept (the scrolling plots' width)
 DRAG_HOLD = 10  # steps over which the drag spring's τ_ext is held (10 ms at dt = 1 ms)
 PREFILTER_RATE = 6.0  # ω of the target prefilter, rad/s: (s + ω)³, settles in about 1.5 s
+KICK_SPEED = 1.0  # rad/s: the default kick changes joint 1's speed by about this much …
+KICK_TIME = 0.05  # s: … over this duration
+DRAG_STIFFNESS = 200.0  # N/m: the default K of the drag spring
 FIXED = ("robot", "dt", "q0", "v0")  # fields a running arm cannot change (a restart can)
 RECORDED = ("q", "v", "qd", "vd", "sigma", "tau", "w", "ext")  # per step; tau = τ_cmd, w = noise + τ_ext
 
@@ -346,9 +349,10 @@ class LiveRun:
         handle, stiffness = self.spring
         return stiffness * (handle - self.kinematics.position(self.q))
 
-    def set_target(self, position: np.ndarray) -> IKResult:
+    def set_target(self, position: np.ndarray, mark: bool = True) -> IKResult:
         """Make the reference follow the tool target ``position`` (m): q* by inverse kinematics
-        (from the previous target's angles), then :class:`Prefilter` from the present reference."""
+        (from the previous target's angles), then :class:`Prefilter` from the present reference;
+        ``mark``: log it as an event (a handle being dragged marks only the start of the drag)."""
         start = self.target_q if self.target_q is not None else self.last_ref[0]
         result = self.kinematics.solve(position, start)
         self.target_q = result.q
@@ -356,7 +360,8 @@ class LiveRun:
             self.prefilter = Prefilter(self.last_ref, result.q)
         else:
             self.prefilter.target = result.q.copy()
-        self.events.append(Event(self.t, "target", result.status))
+        if mark:
+            self.events.append(Event(self.t, "target", result.status))
         return result
 
     # ---- stepping ---------------------------------------------------------------------------------
@@ -484,6 +489,14 @@ class LiveRun:
         start = self.t - self._window.capacity * self.h
         self.events = [e for e in self.events if e.t >= start]
         return list(self.events)
+
+
+def default_kick(robot: str) -> float:
+    """A kick size for ``robot`` (N·m, two significant digits): M₁₁(q0)·KICK_SPEED/KICK_TIME, the
+    torque that changes joint 1's speed by about 1 rad/s in 50 ms (M of the nominal model)."""
+    arm = load_arm(robot)
+    size = float(arm.nominal.mass_matrix(np.array(arm.spec.q0))[0, 0]) * KICK_SPEED / KICK_TIME
+    return float(f"{size:.2g}")
 
 
 def _first_bad(block: dict[str, np.ndarray]) -> int:

@@ -1,4 +1,4 @@
-"""Playback of the finished run in the 3D view, and the view's legend.
+"""Playback of the finished run in the 3D view, and the view's legend (and, below it, live mode's controls).
 
 A small floating panel in the corner of the 3D view holds the legend (what each colour is) and
 the replay controls (pause, play, from the start, ¼× / 1× speed, time; the replay loops). A thread of its own poses the arm every 1/FPS s
@@ -35,13 +35,15 @@ class Playback:
         self.scene = scene
         self._setting = threading.local()
         self.panel = gui.add_panel()
-        with self.panel.add_tab("3D view"):
+        self.tab = self.panel.add_tab("3D view")  # live mode adds its controls here (app.ui.live)
+        with self.tab:
             self.legend = gui.add_html(f'<div class="tsmc-legend tsmc-note">{LEGEND}</div>')
             self.buttons = gui.add_button_group("Replay", ("❚❚", "▶", "⟲", "¼×", "1×"),
                                                 hint="pause, play, from the start; ¼× or 1× speed (the replay loops)")
             self.time = gui.add_slider("Time (s)", 0.0, 10.0, 0.01, 0.0)
         self.panel.float(x=10, y=-10, width=330)
         self.playing = True  # loops at the end
+        self.suspended = False  # live mode poses the arm itself
         self.speed = 1.0
         self.buttons.on_click(lambda event: self._button(event.target.value))
         self.result: Result | None = None
@@ -73,7 +75,7 @@ class Playback:
                 return
             now = time.perf_counter()
             res, wall_dt, last = self.result, now - last, now
-            if res is None or len(res.t) == 0 or not self.playing:
+            if res is None or len(res.t) == 0 or not self.playing or self.suspended:
                 continue
             t = self.t + wall_dt * self.speed
             if not math.isfinite(t) or t > res.t_end:
@@ -94,6 +96,11 @@ class Playback:
         q_b = b.q[min(k, len(b.t) - 1)] if b is not None and len(b.t) and b.scenario.robot == res.scenario.robot else None
         self.scene.pose(res.q[k], res.q_ref[k], q_b)
         self.frames += 1
+
+    def suspend(self, on: bool) -> None:
+        """Stop replaying (live mode poses the arm; the replay controls and their legend hide) or go on."""
+        self.suspended = on
+        self.legend.visible = self.buttons.visible = self.time.visible = not on
 
     def _button(self, which: str) -> None:
         if which.endswith("×"):

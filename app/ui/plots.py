@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -54,16 +54,17 @@ class Overlay:
     band: float | None
     bound: list[float]  # predicted |e| bound per joint (∞ / NaN = none)
     limits: list[float] | None = None  # effort limits (τ plot, when saturating)
+    events: dict[str, list[float]] = field(default_factory=dict)  # marker label -> its times (live mode)
 
 
-def _series(label: str, color: str, width: float, dash: list[int] | None = None) -> uplot.Series:
+def line_series(label: str, color: str, width: float, dash: list[int] | None = None) -> uplot.Series:
     s = uplot.Series(label=label, stroke=color, width=width, points={"show": False})
     if dash:
         s["dash"] = dash
     return s
 
 
-def _axes(ylabel: str, size: str) -> tuple[uplot.Axis, uplot.Axis]:
+def time_axes(ylabel: str, size: str) -> tuple[uplot.Axis, uplot.Axis]:
     font, label_font, _ = plot_font(size)
     return (uplot.Axis(label="t (s)", font=font, labelFont=label_font, labelSize=22),
             uplot.Axis(label=ylabel, font=font, labelFont=label_font, size=70, labelSize=22))
@@ -106,7 +107,16 @@ class Plots:
         self.extra: dict[str, list[str]] = {}  # plot -> the labels of its overlay series
         self.order: tuple[str, ...] = KINDS
         self.height: int | None = None
+        self.hidden = False  # live mode shows its own plots in their place
         self.lock = threading.RLock()  # builds (GUI threads) and updates (workers) do not overlap
+
+    def set_hidden(self, hidden: bool) -> None:
+        """Hide the plots (live mode) or show them again; a rebuild keeps the setting."""
+        with self.lock:
+            self.hidden = hidden
+            for h in self.handles.values():
+                if not h._impl.removed:
+                    h.visible = not hidden
 
     def build(self, dof: int, compare: bool = False, log: bool | None = None, size: str | None = None,
               order: tuple[str, ...] | None = None, highlight: tuple[str, ...] = (), first: float = 0.0,
@@ -139,10 +149,10 @@ class Plots:
             for i, label in enumerate(labels):
                 j = i // 2 if (compare or kind == "q") else i
                 dashed = (compare or kind == "q") and i % 2 == 1
-                series.append(_series(label, COLORS[j % len(COLORS)], width, [6, 4] if dashed else None))
+                series.append(line_series(label, COLORS[j % len(COLORS)], width, [6, 4] if dashed else None))
             extra = self._overlay_labels(kind, logged)
             for label, color, dash in extra:
-                series.append(_series(label, color, 1.2, dash))
+                series.append(line_series(label, color, 1.2, dash))
             self.extra[kind] = [label for label, _, _ in extra]
             scales = {"x": uplot.Scale(time=False, auto=True)}
             zero = np.zeros(2)
@@ -150,12 +160,12 @@ class Plots:
             with place(kind):
                 self.handles[kind] = self.gui.add_uplot(
                     (zero,) * len(series), tuple(series), title=mark + title + (" — log scale" if logged else ""),
-                    scales=scales, axes=_axes(log_label if logged else ylabel, self.size), height=self.height or (150 if self.size == "normal" else 240),
+                    scales=scales, axes=time_axes(log_label if logged else ylabel, self.size), height=self.height or (150 if self.size == "normal" else 240),
                     legend=uplot.Legend(show=kind == "q" or compare, live=False),  # the others: one HTML legend (legend_html)
-                    order=first + len(self.handles),
+                    order=first + len(self.handles), visible=not self.hidden,
                 )
         for j in range(dof):
-            line = lambda label, color, dash=None, w=width: _series(label, color, w, dash)  # noqa: E731
+            line = lambda label, color, dash=None, w=width: line_series(label, color, w, dash)  # noqa: E731
             if compare:  # A and B share the x array: concatenated, each NaN where the other is
                 series = (uplot.Series(label="e (rad)"), line("ė A", COLORS[j]), line("ė B", COLORS[j], [6, 4]),
                           line("σ = 0 (A)", "#888", [2, 3], 1.0), line("σ = 0 (B)", "#bbb", [8, 4], 1.0))
@@ -169,6 +179,7 @@ class Plots:
                     (np.zeros(2),) * len(series), series, title=f"Phase portrait, joint {j + 1}: ė against e",
                     scales={"x": uplot.Scale(time=False, auto=True)}, axes=axes, height=self.height or (170 if self.size == "normal" else 240),
                     cursor={"show": False}, legend=uplot.Legend(live=False), order=first + len(self.handles),
+                    visible=not self.hidden,
                 )
 
     def _overlay_labels(self, kind: str, logged: bool) -> list[tuple[str, str, list[int] | None]]:
@@ -246,6 +257,8 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
                 times += [(label, m) for m in overlay.measured if math.isfinite(m) and t[0] <= m <= t[-1]]
             elif label.endswith("predicted"):
                 times += [(label, m) for m in overlay.predicted if math.isfinite(m) and t[0] <= m <= t[-1]]
+            elif label in overlay.events:
+                times += [(label, m) for m in overlay.events[label] if math.isfinite(m) and t[0] <= m <= t[-1]]
     # two samples per marker, inserted in time order
     x = t.copy()
     ys = [c.copy() for c in curves]
@@ -259,7 +272,7 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
         marks[label][k], marks[label][k + 1] = lo, hi  # NaN before and after: a lone segment
     out = [x, *ys]
     for label in labels:
-        if label.endswith("measured") or label.endswith("predicted"):
+        if label.endswith("measured") or label.endswith("predicted") or (overlay is not None and label in overlay.events):
             out.append(marks[label])
         elif label.startswith("band"):
             level = overlay.band if overlay is not None and overlay.band else np.nan

@@ -106,6 +106,14 @@ class Results:
         with self._table_box:
             self.table = self.gui.add_markdown(content)
 
+    def set_live(self, on: bool) -> None:
+        """Live mode (:mod:`app.ui.live`) shows its own metric row and plots in this column, in
+        place of the run's metric row, progress, log toggle, legend and plots (the table stays)."""
+        with self.lock:
+            for handle in (self.metrics, self.progress, self.log, self.legend):
+                handle.visible = not on
+            self.plots.set_hidden(on)
+
     def set_size(self, size: str) -> None:
         """The column widths for ``size`` (the right region holds one or two columns)."""
         self.panel.set_width(SIZES[size][1] * (2 if self.more is not None else 1))

@@ -173,6 +173,12 @@ class ArmScene:
         padded = np.append(np.asarray(q, dtype=float), 0.0)
         return padded[self._index]
 
+    def show_trails(self, on: bool) -> None:
+        """Show or hide the end-effector trails (live mode hides the finished run's)."""
+        for trail in self._trails:
+            if not trail._impl.removed:  # (scenes that share one scene API replace each other's trails)
+                trail.visible = on
+
     def trails(self, res: Result) -> None:
         """End-effector paths of the run (actual, orange) and of the reference (blue)."""
         if self._arm is None or len(res.t) < 2:

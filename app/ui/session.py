@@ -29,6 +29,7 @@ from ..core.scenario import opening_scenario, switch_controller
 from .controls import CONTROLLER_TITLES, Controls
 from .lessons import LessonsView, callout
 from .links import share_link
+from .live import Live
 from .longjobs import LongJobs
 from .playback import Playback
 from .results import WIDE, Results
@@ -80,6 +81,8 @@ class Session:
             self.lessons = LessonsView(self.gui, self.start_lesson)
         self.scene = ArmScene(target)
         self.playback = Playback(self.gui, self.scene)
+        self.live = Live(self.gui, target, self.results, self.scene, self.playback, lambda: self.runs.wanted,
+                         lambda sc: self._submit(lambda: sc), self.on_error)
         self.runs = Runs(self.scheduler, self, self)
         self.longjobs = LongJobs(self.gui, target.scene, self.results.map_tab, self.results.study_tab, self.scheduler, self,
                                  self.apply, study_client or (lambda: None))
@@ -151,8 +154,12 @@ class Session:
         return ""
 
     def _submit(self, read: Callable[[], Scenario]) -> None:
+        """Run the scenario ``read()`` gives (in live mode: apply it to the running arm)."""
         try:
-            self.runs.submit(read)
+            if self.live.on:
+                self.live.submit(read())
+            else:
+                self.runs.submit(read)
         except ValueError as exc:  # the core (or a slider's range) names the field
             self._refuse(str(exc))
 
@@ -180,11 +187,13 @@ class Session:
 
     def _refuse(self, message: str) -> None:
         """A bad value: the panel returns to the scenario on show and the status says why."""
-        wanted = self.runs.wanted
+        wanted = self.live.scenario if self.live.on else self.runs.wanted
         if wanted is not None:
             with self._silently():
                 self.controls.show(wanted)
         self.results.set_status(f"not run: {message} — the panel shows the last valid values again")
+        if self.live.on:
+            self.live.notice(f"not run: {message}")
         self.on_error("Invalid value", message)
 
     # ---- compare mode ------------------------------------------------------------------------
@@ -243,6 +252,8 @@ class Session:
 
     # ---- display (called by Runs, from worker threads) -----------------------------------------
     def on_status(self, text: str) -> None:
+        if self.live.on:  # live mode says its own status; batch runs wait for it to end
+            return
         if self.controls.notices:
             self._notice = "; ".join(self.controls.notices)
             self.controls.notices.clear()
@@ -252,11 +263,12 @@ class Session:
         self.results.progress.value = 100.0 * fraction
 
     def on_stream(self, part: Result) -> None:
-        self.results.stream(part)
+        if not self.live.on:
+            self.results.stream(part)
 
     def on_result(self) -> None:
         res = self.runs.result
-        if res is None or self._closed.is_set():
+        if res is None or self._closed.is_set() or self.live.on:
             return
         self.on_extra()
         if self.runs.interim:
@@ -272,7 +284,7 @@ class Session:
         r = self.runs
         version = r.version
         res = r.result
-        if res is None or self._closed.is_set() or res.scenario.robot != self.scene.robot:
+        if res is None or self._closed.is_set() or res.scenario.robot != self.scene.robot or self.live.on:
             return
         compare = r.b_side is not None
         if compare and self.results.plots.compare is False:
@@ -326,6 +338,7 @@ class Session:
         self.results.size = size
         self.controls.style.content = stylesheet(size)
         self.results.set_size(size)
+        self.live.set_size(size)
         self._rebuild()
 
     # ---- helpers ------------------------------------------------------------------------------
@@ -403,6 +416,7 @@ class Session:
         self._closed.set()
         if self._layout_timer is not None:
             self._layout_timer.cancel()
+        self.live.close()
         self.runs.close()
         self.longjobs.cancel()
         if self._own_scheduler:

@@ -1,0 +1,543 @@
+"""Live mode of a tab: the arm runs in real time; push it, move its target, retune it mid-motion.
+
+Shows, in the 3D view's floating panel: the **Live** switch and, while it is on (the replay
+controls and their legend hide), the speed (0.1–1× real time), one kick button per joint, the
+target-handle switch, Restart and, folded, the settings: kick size (N·m) and duration (s), the
+drag spring's stiffness K (N/m).
+In the 3D view: a handle on the tool — drag it and the spring pulls the tool with
+F = K·(handle − tool) (the red arrow, from the tool to the handle: F/K); let go and F = 0 — and,
+when switched on, a target handle: the reference follows it (inverse kinematics, then the
+prefilter). In the results column, in place of the run's metric row and plots: the live status,
+a rolling metric row (IAE and TV over the last 10 s, |e| and |σ| now, the recovery after the
+last disturbance) and plots of e, σ and τ scrolling over the last 10 s, with the changes (grey),
+the kicks and drags (red) and the target moves (purple) marked on the time axis.
+
+Calls :class:`app.core.live.LiveRun` (the arm: the batch runs' plant, controller and kernel) and
+:class:`app.core.live.Pacer` (real time); it computes nothing itself.
+
+Threads and cost: each live tab has one thread of its own (``live-…``) in the server process.
+Every 1/:data:`FPS` s it runs the steps the clock owes, poses the arm, and every few frames
+redraws the plots (10 Hz) and the metric row (≈ 4 Hz). GUI callbacks only record, under the
+tab's lock: a change, a kick, the newest handle position (the handles' callbacks are ``async``:
+they run in order on the event loop). Live loops share the server process's GIL with the web
+server, while batch runs go to child processes (one per core), so the live arms of all tabs
+together may use :data:`LIVE_BUDGET` of a core (:class:`Budget`, each arm its :func:`live_cost`,
+measured in bench/bench_live.py); a loop that cannot keep real
+time says so and runs slower (the clock drops its backlog) instead of queueing work. Switching
+Live off or closing the tab ends the thread at once (joined).
+"""
+from __future__ import annotations
+
+import contextlib
+import html
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+import viser.uplot as uplot
+
+from ..core import Result, Scenario
+from ..core.ik import ToolKinematics
+from ..core.live import DRAG_STIFFNESS, FIXED, KICK_TIME, WINDOW, Event, LiveRun, Pacer, default_kick
+from .plots import TITLES, Overlay, line_series, thin, time_axes, with_overlay
+from .scene import ArmScene
+from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
+
+FPS = 30.0
+PLOT_EVERY = 3  # frames between plot updates (10 Hz)
+TEXT_EVERY = 8  # frames between metric-row and status updates
+PLOT_POINTS = 400
+NOTICE = 6.0  # s a notice stays in the live status
+PUSH = "#c62828"  # kicks and drags on the plots, the force arrow
+MARKERS = (("change", MARK), ("push", PUSH), ("target", PREDICTED))  # marker series: event kinds
+MARKER_LABELS = {label for label, _ in MARKERS}
+KIND_OF = {"change": "change", "kick": "push", "drag": "push", "target": "target"}  # event kind -> its marker
+LIVE_KINDS = ("e", "sigma", "tau")
+SIGNAL = {"e": "e", "sigma": "sigma", "tau": "tau_cmd"}
+STYLE = """<style>
+.tsmc-live table { border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }
+.tsmc-live th, .tsmc-live td { padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }
+.tsmc-live th { font-weight: 600; border-bottom: 1px solid #ccc; }
+.tsmc-live td:first-child, .tsmc-live th:first-child { text-align: left; }
+</style>"""
+
+
+def live_cost(dof: int) -> float:
+    """The server-process CPU share (cores) of one live arm with ``dof`` joints: a fit of
+    bench/bench_live.py's browserless figures (planar 0.13, PUMA 0.19, Panda 0.32 of a core)."""
+    return 0.06 + 0.035 * dof
+
+
+class Budget:
+    """The share of the server process that live arms may use together (a sum under a lock).
+    Live loops are threads of the web server's process and share its one GIL: bench_live holds
+    real time up to ≈ 0.8 of a core (16 planar tabs); :data:`LIVE_BUDGET` keeps the rest of the
+    process for the websocket, the page and the batch results."""
+
+    def __init__(self, limit: float):
+        self.limit, self.used = limit, 0.0
+        self._lock = threading.Lock()
+
+    def take(self, cost: float) -> bool:
+        with self._lock:
+            if self.used + cost > self.limit + 1e-9:
+                return False
+            self.used += cost
+            return True
+
+    def give(self, cost: float) -> None:
+        with self._lock:
+            self.used = max(0.0, self.used - cost)
+
+
+LIVE_BUDGET = 0.6  # cores: 4 planar arms, 3 PUMA, 1 Panda (+ a planar one) at once
+BUDGET = Budget(LIVE_BUDGET)
+
+
+class LiveControls:
+    """The live switch and the controls it shows, in the 3D view's floating panel."""
+
+    def __init__(self, gui: Any, tab: Any):
+        with tab:
+            self.switch = gui.add_checkbox("Live: the arm runs in real time", False,
+                                           hint="changes apply mid-motion; kick a joint, drag the tool, move the target")
+            self.speed = gui.add_slider("Speed (× real time)", 0.1, 1.0, 0.05, 1.0, visible=False)
+            self.kick = gui.add_button_group("Kick joint", ("1", "2"), visible=False,
+                                             hint="a torque pulse on that joint (size and duration in the settings below)")
+            self.target = gui.add_checkbox("Move the target (handle)", False, visible=False,
+                                           hint="the reference follows the handle: inverse kinematics, then a smooth prefilter")
+            self.restart = gui.add_button("Restart from t = 0", visible=False)
+            self.settings = gui.add_folder("Kick and drag settings", expand_by_default=False, visible=False)
+            with self.settings:
+                self.kick_size = gui.add_slider("Kick size (N·m)", 0.0, 1400.0, 1.0, 140.0)
+                self.kick_time = gui.add_slider("Kick duration (s)", 0.005, 0.5, 0.005, KICK_TIME)
+                self.stiffness = gui.add_slider("Drag spring K (N/m)", 0.0, 1000.0, 10.0, DRAG_STIFFNESS,
+                                                hint="drag the handle on the tool: F = K·(handle − tool); let go: F = 0")
+        self.shown = (self.speed, self.kick, self.target, self.restart, self.settings)
+
+    def show(self, on: bool) -> None:
+        for handle in self.shown:
+            handle.visible = on
+
+    def fit(self, sc: Scenario) -> None:
+        """Kick buttons for the arm's joints, a kick size that suits it."""
+        self.kick.options = tuple(str(j + 1) for j in range(sc.dof))
+        size = default_kick(sc.robot)
+        self.kick_size.max, self.kick_size.step = 10.0 * size, max(size / 100.0, 0.01)
+        self.kick_size.value = size
+
+
+class LiveScene:
+    """The drag handle on the tool, the force arrow and the target handle (3D nodes of one tab)."""
+
+    def __init__(self, target: Any, kinematics: ToolKinematics, q: np.ndarray):
+        scene = target.scene
+        tool = kinematics.position(q)
+        reach = max(float(np.linalg.norm(tool)), 0.3)
+        axes = _moving_axes(kinematics)
+        common = dict(scale=0.25 * reach, disable_rotations=True, active_axes=axes, depth_test=False)
+        self.drag = scene.add_transform_controls("/live/drag", position=tool, **common)
+        self.target = scene.add_transform_controls("/live/target", position=tool, visible=False, **common)
+        self.dot = scene.add_icosphere("/live/target/dot", radius=0.02 * reach, color=(119, 104, 174))
+        self.arrow = scene.add_arrows("/live/force", np.zeros((1, 2, 3)), colors=(198, 40, 40), shaft_radius=0.008 * reach,
+                                      head_radius=0.02 * reach, head_length=0.05 * reach, visible=False)
+        self.dragging = False
+        self.handle: np.ndarray | None = None  # where the drag handle is while dragged
+        self.goal: np.ndarray | None = None  # a new target position, not yet taken
+        self.goal_started = False  # the goal starts a target drag (marked on the plots)
+        self.drag.on_update(self._dragged)
+        self.target.on_update(self._targeted)
+
+    async def _dragged(self, event: Any) -> None:  # on the event loop, in order: record only
+        self.dragging = event.phase != "end"
+        self.handle = np.array(event.target.position, dtype=float) if self.dragging else None
+
+    async def _targeted(self, event: Any) -> None:
+        self.goal = np.array(event.target.position, dtype=float)
+        self.goal_started = self.goal_started or event.phase == "start"
+
+    def follow(self, tool: np.ndarray, force: np.ndarray, stiffness: float) -> None:
+        """Keep the drag handle on the tool (unless dragged); the arrow shows F/K from the tool."""
+        if not self.dragging:
+            self.drag.position = tool
+            if self.arrow.visible:
+                self.arrow.visible = False
+            return
+        if stiffness > 0:
+            self.arrow.points = np.array([[tool, tool + force / stiffness]])
+            self.arrow.visible = True
+
+    def remove(self) -> None:
+        for node in (self.dot, self.target, self.drag, self.arrow):
+            if not node._impl.removed:  # (scenes sharing one scene API replace each other's nodes)
+                with contextlib.suppress(Exception):
+                    node.remove()
+
+
+def _moving_axes(kin: ToolKinematics) -> tuple[bool, bool, bool]:
+    """The world axes the tool can move along (the 2-link arm: its plane), from J at a few poses."""
+    rng = np.random.default_rng(0)
+    reach = np.zeros(3)
+    for _ in range(4):
+        q = rng.uniform(np.maximum(kin.lower, -np.pi), np.minimum(kin.upper, np.pi))
+        reach += np.abs(kin.jacobian(q)).sum(axis=1)
+    return tuple(bool(r > 1e-9) for r in reach)  # type: ignore[return-value]
+
+
+class LivePlots:
+    """Scrolling uPlot charts of e, σ and τ over the last :data:`~app.core.live.WINDOW` s."""
+
+    def __init__(self, gui: Any, tab: Any, order: float):
+        self.gui, self.tab, self.order = gui, tab, order
+        self.handles: dict[str, Any] = {}
+        self.extra: dict[str, list[str]] = {}
+        self.dof = 0
+        self.lock = threading.Lock()
+        with tab:
+            self.text = gui.add_html("", order=order, visible=False)
+            self.legend = gui.add_html("", order=order + 0.001, visible=False)
+
+    def build(self, dof: int, size: str = "normal", visible: bool = False) -> None:
+        with self.lock:
+            for h in self.handles.values():
+                h.remove()
+            self.handles, self.dof = {}, dof
+            _, _, width = plot_font(size)
+            markers = [(label, color, [2, 3]) for label, color in MARKERS]
+            for i, kind in enumerate(LIVE_KINDS):
+                title, ylabel, _ = TITLES[kind]
+                name = {"e": "e", "sigma": "σ", "tau": "τ"}[kind]
+                series = [uplot.Series(label="t (s)")]
+                series += [line_series(f"{name}{j + 1}", COLORS[j % len(COLORS)], width) for j in range(dof)]
+                extra = markers + ([("band +", BAND, [1, 3]), ("band −", BAND, [1, 3])] if kind != "tau" else [])
+                for label, color, dash in extra:
+                    series.append(line_series(label, color, 1.2, dash))
+                    if label in MARKER_LABELS:  # markers on a scale of their own: y's stays automatic
+                        series[-1]["scale"] = "mark"
+                self.extra[kind] = [label for label, _, _ in extra]
+                with self.tab:
+                    self.handles[kind] = self.gui.add_uplot(
+                        (np.zeros(2),) * len(series), tuple(series), title=f"Live · {title}, last {WINDOW:g} s",
+                        scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True),
+                                "mark": uplot.Scale(auto=False, range=(0.0, 1.0))}, axes=time_axes(ylabel, size),
+                        height=150 if size == "normal" else 240, legend=uplot.Legend(show=False, live=False),
+                        order=self.order + 0.01 + 0.001 * i, visible=visible)
+            joints = " ".join(swatch(COLORS[j % len(COLORS)], text=f"joint {j + 1}") for j in range(dof))
+            marks = " ".join((swatch(MARK, True, "change"), swatch(PUSH, True, "kick / drag"), swatch(PREDICTED, True, "target"),
+                              swatch(BAND, True, "±band")))
+            self.legend.content = f'<div class="tsmc-legend tsmc-note">{joints} {marks}</div>'
+
+    def show(self, on: bool) -> None:
+        with self.lock:
+            for h in (self.text, self.legend, *self.handles.values()):
+                h.visible = on
+
+    def update(self, res: Result, events: list[Event]) -> None:
+        """Draw the window ``res`` (thinned) with ``events`` marked."""
+        with self.lock:
+            if len(res.t) < 2 or res.scenario.dof != self.dof:
+                return
+            idx = thin(len(res.t), PLOT_POINTS)
+            t = res.t[idx]
+            times: dict[str, list[float]] = {label: [] for label, _ in MARKERS}
+            for e in events:
+                times[KIND_OF[e.kind]].append(e.t)
+            for kind, handle in self.handles.items():
+                curves = [getattr(res, SIGNAL[kind])[idx, j] for j in range(self.dof)]
+                overlay = Overlay([], [], res.scenario.band if kind != "tau" else None, [], events=times)
+                data = with_overlay(t, curves, self.extra[kind], overlay, False)
+                signals, extra = data[:1 + self.dof], data[1 + self.dof:]
+                handle.data = signals + tuple(_full_height(d) if label in MARKER_LABELS else d
+                                              for label, d in zip(self.extra[kind], extra))
+
+
+def _full_height(marks: np.ndarray) -> np.ndarray:
+    """A marker series of :func:`~app.ui.plots.with_overlay` (pairs of finite samples between NaN)
+    as 0 … 1 on the markers' own scale: a vertical line across the whole plot."""
+    out = marks.copy()
+    ends = np.flatnonzero(np.isfinite(marks))
+    out[ends[0::2]], out[ends[1::2]] = 0.0, 1.0
+    return out
+
+
+def metric_row(metrics: list[dict], recovery: str, note: str) -> str:
+    """The rolling metric row (HTML): per joint IAE and TV over the window, |e| and |σ| now; then
+    the recovery after the last disturbance and ``note`` (the newest event)."""
+    head = "".join(f"<th>{h}</th>" for h in ("joint", f"IAE {WINDOW:g} s", f"TV {WINDOW:g} s", "|e| now", "|σ| now"))
+    rows = "".join(
+        f"<tr><td>{j + 1}</td><td>{m['iae']:.3g}</td><td>{m['tv']:.3g}</td><td>{m['e_now']:.2e}</td><td>{m['sigma_now']:.2e}</td></tr>"
+        for j, m in enumerate(metrics))
+    lines = "<br>".join(html.escape(x) for x in (recovery, note) if x)
+    return (f'{STYLE}<div class="tsmc-live"><table><tr>{head}</tr>{rows}</table>'
+            f'<div class="tsmc-note">IAE (rad·s), TV (N·m), over the last {WINDOW:g} s. {lines}</div></div>')
+
+
+class Live:
+    """Live mode of one tab (see the module docstring). ``current()`` is the scenario on show
+    (the one live mode starts from), ``ended(sc)`` is told the live scenario when live mode ends
+    (the tab runs it as a batch run again), ``notify(title, text)`` shows a notification."""
+
+    def __init__(self, gui: Any, target: Any, results: Any, scene: ArmScene, playback: Any,
+                 current: Callable[[], Scenario | None], ended: Callable[[Scenario], None],
+                 notify: Callable[[str, str], None]):
+        self.target, self.results, self.scene, self.playback = target, results, scene, playback
+        self.current, self.ended, self.notify = current, ended, notify
+        self.controls = LiveControls(gui, playback.tab)
+        self.plots = LivePlots(gui, results.run_tab, results.legend.order + 0.1)
+        self.lock = threading.RLock()  # the run: the loop's steps and the callbacks' inputs
+        self.run: LiveRun | None = None
+        self.view: LiveScene | None = None
+        self.pacer: Pacer | None = None
+        self.thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._cost = 0.0  # this tab's share of BUDGET while live
+        self.frames = 0
+        self.cpu = {"sim": 0.0, "draw": 0.0}  # thread CPU seconds of the loop: stepping, drawing
+        self.target_status = ""
+        self._size = "normal"
+        self._started = 0.0
+        self._notice: tuple[str, float] = ("", 0.0)  # (text, until) said with the status
+        self._quiet = threading.local()  # the switch set from Python: not a user's click
+        c = self.controls
+        c.switch.on_update(lambda _e: self._switched())
+        c.speed.on_update(lambda _e: self._speed())
+        c.kick.on_click(lambda event: self.kick(int(event.target.value) - 1))
+        c.target.on_update(lambda _e: self._target_mode())
+        c.restart.on_click(lambda _e: self.run is not None and self.restart(self.run.sc))
+
+    @property
+    def on(self) -> bool:
+        return self.thread is not None
+
+    @property
+    def scenario(self) -> Scenario | None:
+        return self.run.sc if self.run is not None else None
+
+    # ---- switching ----------------------------------------------------------------------------
+    def _set_switch(self, on: bool) -> None:
+        if bool(self.controls.switch.value) != on:
+            self._quiet.on = True
+            try:
+                self.controls.switch.value = on
+            finally:
+                self._quiet.on = False
+
+    def _switched(self) -> None:
+        if getattr(self._quiet, "on", False):
+            return
+        want = bool(self.controls.switch.value)
+        if want and not self.on:
+            sc = self.current()
+            if sc is not None:
+                self.start(sc)
+        elif not want and self.on:
+            self.stop()
+
+    def start(self, sc: Scenario) -> bool:
+        """Live mode on ``sc`` (False, said, if the server's live budget has no room for its arm)."""
+        if self.on:
+            return True
+        if not self._take(sc):
+            self._set_switch(False)
+            return False
+        self._set_switch(True)
+        self.playback.suspend(True)
+        self.scene.show_trails(False)
+        self.results.set_live(True)
+        self.controls.show(True)
+        self._begin(sc)
+        return True
+
+    def _begin(self, sc: Scenario) -> None:
+        """A new run of ``sc`` from t = 0 and its thread."""
+        with self.lock:
+            rebuild = self.run is None or self.run.sc.robot != sc.robot
+            self.run = LiveRun(sc)
+            self.pacer = Pacer(sc.dt, float(self.controls.speed.value))
+            if rebuild:
+                if self.view is not None:
+                    self.view.remove()
+                self.view = LiveScene(self.target, self.run.kinematics, self.run.q)
+                self.controls.fit(sc)
+                self.plots.build(sc.dof, self._size, visible=True)
+            self.controls.target.value = False
+            self.target_status = ""
+        self.plots.show(True)
+        self._stop.clear()
+        self.cpu, self.frames, self._started = {"sim": 0.0, "draw": 0.0}, 0, time.perf_counter()
+        self.thread = threading.Thread(target=self._loop, name=f"live-{id(self):x}", daemon=True)
+        self.thread.start()
+
+    def _end_thread(self) -> None:
+        thread, self.thread = self.thread, None
+        self._stop.set()
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(5.0)
+
+    def stop(self, resume: bool = True) -> None:
+        """Live mode off: the loop ends now; the tab shows batch runs again (of the live scenario)."""
+        self._end_thread()
+        BUDGET.give(self._cost)
+        self._cost = 0.0
+        sc = self.scenario
+        with contextlib.suppress(Exception):  # the client may be gone (close)
+            self._set_switch(False)
+            self.controls.show(False)
+            self.plots.show(False)
+            self.results.set_live(False)
+            self.scene.show_trails(True)
+            self.playback.suspend(False)
+            if self.view is not None:
+                self.view.remove()
+        self.view, self.run = None, None
+        if resume and sc is not None:
+            self.ended(sc)
+
+    def _take(self, sc: Scenario) -> bool:
+        """This tab's share of the live budget for ``sc``'s arm (False, said, if there is no room)."""
+        cost = live_cost(sc.dof)
+        if not BUDGET.take(cost):
+            self.notify("Live mode is busy", f"the live arms on this server use {BUDGET.used:.2f} of the "
+                        f"{BUDGET.limit:g} core they may (the most it keeps in real time); a {sc.dof}-joint arm "
+                        f"needs {cost:.2f}: try again when one stops, or a smaller arm")
+            return False
+        self._cost = cost
+        return True
+
+    def restart(self, sc: Scenario) -> None:
+        """Start over from t = 0 with ``sc`` (also another robot: its share of the budget is
+        taken anew; if there is no room, live mode ends and says so)."""
+        self._end_thread()
+        if self.run is not None and sc.dof != self.run.sc.dof:
+            BUDGET.give(self._cost)
+            self._cost = 0.0
+            if not self._take(sc):
+                self.stop(resume=False)
+                self.ended(sc)  # the new arm as a batch run
+                return
+        self._begin(sc)
+
+    def close(self) -> None:
+        self.stop(resume=False)
+
+    # ---- inputs (GUI threads) -----------------------------------------------------------------------
+    def submit(self, sc: Scenario) -> None:
+        """The panel's scenario: applied at the next step, or a restart for what a running arm
+        cannot change (robot, dt, initial state). ``ValueError`` as the core says."""
+        with self.lock:
+            run = self.run
+            if run is None:
+                return
+            if any(getattr(sc, name) != getattr(run.sc, name) for name in FIXED):
+                restart = True
+            else:
+                run.change(sc)
+                restart = False
+        if restart:
+            self.restart(sc)
+
+    def notice(self, text: str) -> None:
+        """Say ``text`` with the live status for :data:`NOTICE` s (e.g. a refused value)."""
+        self._notice = (text, time.monotonic() + NOTICE)
+        self.results.set_status(text)
+
+    def kick(self, joint: int) -> None:
+        with self.lock:
+            if self.run is not None and self.run.running:
+                self.run.kick(joint, float(self.controls.kick_size.value), float(self.controls.kick_time.value))
+
+    def _speed(self) -> None:
+        with self.lock:
+            if self.run is not None and self.pacer is not None:
+                self.pacer.set_speed(float(self.controls.speed.value), time.perf_counter(), self.run.t)
+
+    def _target_mode(self) -> None:
+        with self.lock:
+            if self.view is None or self.run is None:
+                return
+            on = bool(self.controls.target.value)
+            self.view.target.visible = on
+            if on:
+                self.view.target.position = self.run.kinematics.position(self.run.last_ref[0])
+
+    # ---- the loop (its own thread) ------------------------------------------------------------------
+    def _loop(self) -> None:
+        period = 1.0 / FPS
+        deadline = time.perf_counter()
+        frame = 0
+        while not self._stop.is_set():
+            c0 = time.thread_time()
+            with self.lock:
+                run, pacer, view = self.run, self.pacer, self.view
+                if run is None or pacer is None or view is None:
+                    return
+                self._take_inputs(run, view)
+                if run.running:
+                    run.advance(pacer.due(time.perf_counter(), run.t))
+                    pacer.mark(time.perf_counter(), run.t)
+                q, qd = run.q, run.last_ref[0].copy()
+                tool, force = run.kinematics.position(q), run.drag_force()
+                stiffness = float(self.controls.stiffness.value)
+                plot = run.window(points=PLOT_POINTS) if frame % PLOT_EVERY == 0 else None
+                events = run.recent_events() if plot is not None else []
+                text = (run.metrics(), run.recovery.text(run.t) if run.recovery else "") if frame % TEXT_EVERY == 0 else None
+                status = self._status(run, pacer) if text is not None else ""
+            c1 = time.thread_time()
+            try:
+                self.scene.pose(q, qd)
+                view.follow(tool, force, stiffness)
+                if plot is not None:
+                    self.plots.update(plot, events)
+                if text is not None:
+                    note = events[-1].text if events else ""
+                    self.plots.text.content = metric_row(text[0], text[1], note)
+                    self.results.set_status(status)
+            except Exception:  # a disconnecting client must not kill the loop
+                pass
+            self.cpu["sim"] += c1 - c0
+            self.cpu["draw"] += time.thread_time() - c1
+            self.frames += 1
+            frame += 1
+            deadline = max(deadline + period, time.perf_counter())  # a late frame is not made up
+            if self._stop.wait(max(0.0, deadline - time.perf_counter())):
+                return
+
+    def _take_inputs(self, run: LiveRun, view: LiveScene) -> None:
+        """The handles' newest positions, into the run (under the lock)."""
+        if view.dragging and view.handle is not None:
+            run.drag(view.handle, float(self.controls.stiffness.value))
+        elif run.spring is not None:
+            run.drag(None)
+        goal = view.goal
+        if goal is not None and self.controls.target.value:
+            view.goal = None
+            result = run.set_target(goal, mark=view.goal_started)
+            view.goal_started = False
+            self.target_status = result.status
+
+    def _status(self, run: LiveRun, pacer: Pacer) -> str:
+        if not run.running:
+            return f"live run {run.message} — press Restart (after changing what made it diverge)"
+        speed = pacer.speed
+        head = f"live · t = {run.t:.1f} s"
+        if pacer.behind or (pacer.rate and pacer.rate < 0.9 * speed):
+            pace = f"**falling behind real time: running at {pacer.rate:.2f}× instead of {speed:g}×** (the server is busy)"
+        else:
+            pace = f"{pacer.rate:.2f}× real time"
+        target = f" · {self.target_status}" if self.controls.target.value and self.target_status else ""
+        notice, until = self._notice
+        said = f" · {notice}" if notice and time.monotonic() < until else ""
+        return f"{head} · {pace}{target}{said}"
+
+    def set_size(self, size: str) -> None:
+        """Plots for a projector or a screen (rebuilt)."""
+        self._size = size
+        if self.run is not None:
+            self.plots.build(self.run.sc.dof, size, visible=self.on)
+
+    def load(self) -> dict[str, float]:
+        """The loop thread's CPU seconds per wall second since the run began: stepping (``sim``,
+        with the window copies and metrics) and drawing (``draw``: poses, plots, text)."""
+        wall = max(time.perf_counter() - self._started, 1e-9)
+        return {name: value / wall for name, value in self.cpu.items()}

@@ -1,0 +1,250 @@
+"""Live mode in a tab (app.ui.live): browserless sessions on the server's own GUI and scene, and
+one test in Debian's chromium (marked ``browser``)."""
+import asyncio
+import dataclasses
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from app.core.live import LiveRun
+from app.ui import live as live_view
+from app.ui.controls import ROBOT_TITLES
+from app.ui.server import App
+from app.ui.session import Session
+from test_browser import app_page, box_of, browser, row, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
+from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a server of its own)
+
+
+def live_threads():
+    return [t for t in threading.enumerate() if t.name.startswith("live-")]
+
+
+def arm_pose(s):
+    return np.array([np.concatenate([f.wxyz, f.position]) for f in s.scene._arm._joint_frames])
+
+
+def handle_event(view_handle, phase, position):
+    """What viser hands a transform-control callback (its callbacks are async)."""
+    return SimpleNamespace(phase=phase, target=SimpleNamespace(position=np.asarray(position, dtype=float)))
+
+
+def turn_on(s):
+    s.live.controls.switch.value = True
+    assert wait(lambda: s.live.on and s.live.frames > 5)
+
+
+def test_live_mode_streams_the_arm_plots_and_metrics_and_turns_off(session):
+    s = session
+    started = s.scheduler.by_kind[("main", "started")]
+    turn_on(s)
+    assert len(live_threads()) == 1
+    assert not any(h.visible for h in s.results.plots.handles.values()) and not s.results.metrics.visible
+    pose = arm_pose(s)
+    assert wait(lambda: s.live.run.t > 1.5)
+    assert not np.allclose(arm_pose(s), pose)  # the arm moves (the reference of eq. 16 is moving)
+    e = s.live.plots.handles["e"]
+    assert e.visible and np.isfinite(e.data[1]).sum() > 100 and e.data[0][-1] > 1.0
+    assert "IAE 10 s" in s.live.plots.text.content and "|σ| now" in s.live.plots.text.content
+    assert s.results.status.content.startswith("**Status:** live · t = ")
+    assert not s.playback.buttons.visible  # the replay controls give way to the live ones
+    assert s.scheduler.by_kind[("main", "started")] == started  # no batch run while live
+    s.live.controls.switch.value = False
+    assert not s.live.on and live_threads() == []
+    assert s.wait_idle(60) and s.result.scenario == s.runs.wanted
+    assert s.results.metrics.visible and all(h.visible for h in s.results.plots.handles.values())
+
+
+def test_the_plots_scroll_over_the_last_ten_seconds(session, monkeypatch):
+    s = session
+    turn_on(s)
+    with s.live.lock:  # ten and a half seconds later, at once (as if the loop had been running)
+        s.live.run.advance(10500)
+    assert wait(lambda: s.live.plots.handles["e"].data[0][0] > 0.4)
+    x = s.live.plots.handles["e"].data[0]  # the x axis follows its data: the last 10 s
+    assert x[-1] - x[0] == pytest.approx(10.0 - s.live.run.h) and x[-1] > 10.4
+
+
+def test_a_gain_change_applies_to_the_running_arm_and_is_marked(session):
+    s = session
+    turn_on(s)
+    assert wait(lambda: s.live.run.t > 0.5)
+    s.controls.k1[0].value = 40.0
+    run = s.live.run
+    assert run.sc.k1[0] == 40.0 and run.t > 0.5  # no restart: the same run, later
+    change = [e for e in run.recent_events() if e.kind == "change"]
+    assert len(change) == 1 and change[0].text == "k1"
+    assert run.scenario_at(int(round(change[0].t / run.h))).k1[0] == 40.0
+    assert wait(lambda: np.isfinite(s.live.plots.handles["e"].data[1 + 2]).sum() == 2)  # the marker on the e plot
+    s.controls.beta[0].value = 999.0  # a bad value is refused as in batch mode, and the live status says so
+    assert wait(lambda: "live · t =" in s.results.status.content and "not run: β1: 999 is outside" in s.results.status.content)
+    assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 15.0
+
+
+def test_kick_buttons_push_the_joint_and_the_row_says_when_it_is_back(session):
+    s = session
+    turn_on(s)
+    assert wait(lambda: s.live.run.t > 2.5)
+    s.live.controls.kick_size.value = 200.0
+    s.live.controls.kick.value = "1"
+    run = s.live.run
+    kick = [e for e in run.recent_events() if e.kind == "kick"]
+    assert kick and kick[0].text == "kick joint 1: 200 N·m for 0.05 s"
+    assert wait(lambda: run.recovery.recovered is not None, 10)
+    assert wait(lambda: "back within ±band" in s.live.plots.text.content, 2)
+
+
+def test_dragging_the_tool_handle_pulls_with_k_times_the_stretch_and_release_stops(session):
+    s = session
+    turn_on(s)
+    view, run = s.live.view, s.live.run
+    with s.live.lock:
+        tool = run.kinematics.position(run.q)
+    pulled = tool + np.array([0.3, 0.0, 0.0])
+    asyncio.run(view._dragged(handle_event(view.drag, "start", tool)))
+    asyncio.run(view._dragged(handle_event(view.drag, "update", pulled)))
+    assert wait(lambda: run.spring is not None and view.arrow.visible)
+    with s.live.lock:  # F = K·(handle − tool) and τ_ext = Jᵀ·F at the present state
+        force, stretch = run.drag_force(), pulled - run.kinematics.position(run.q)
+        torque, jacobian = run.kinematics.external_torque(run.q, force), run.kinematics.jacobian(run.q)
+    assert np.allclose(force, 200.0 * stretch) and np.allclose(torque, jacobian.T @ force)
+    assert wait(lambda: np.abs(s.live.run.external()[-1]).max() > 1.0)
+    asyncio.run(view._dragged(handle_event(view.drag, "end", pulled)))
+    assert wait(lambda: run.spring is None and not view.arrow.visible)
+    assert wait(lambda: np.all(run.external()[-20:] == 0.0))
+    assert [e.text for e in run.recent_events() if e.kind == "drag"] == ["drag, K = 200 N/m", "drag released"]
+
+
+def test_the_target_handle_moves_the_reference_and_says_when_it_is_out_of_reach(session):
+    s = session
+    turn_on(s)
+    s.live.controls.target.value = True
+    view, run = s.live.view, s.live.run
+    assert view.target.visible
+    with s.live.lock:
+        goal = run.kinematics.position(run.q) + np.array([0.2, 0.0, -0.2])
+    asyncio.run(view._targeted(handle_event(view.target, "start", goal)))
+    assert wait(lambda: run.target_q is not None and "target reached" in s.results.status.content)
+    assert wait(lambda: np.linalg.norm(run.kinematics.position(run.q) - goal) < 5e-3, 15)
+    asyncio.run(view._targeted(handle_event(view.target, "update", (5.0, 0.0, 0.0))))
+    assert wait(lambda: "target out of reach" in s.results.status.content)
+    assert [e.kind for e in run.recent_events()].count("target") == 1  # a drag of the handle is one mark
+
+
+def test_a_loop_that_falls_behind_real_time_says_so_and_slows_down(session, monkeypatch):
+    s = session
+    slow = LiveRun.advance
+
+    def advance(self, steps):
+        time.sleep(0.002 * steps)  # each step costs twice its simulated time: the loop cannot keep up
+        slow(self, steps)
+
+    monkeypatch.setattr(LiveRun, "advance", advance)
+    turn_on(s)
+    assert wait(lambda: "falling behind real time" in s.results.status.content, 10)
+    wall = time.monotonic()
+    t0 = s.live.run.t
+    time.sleep(1.5)
+    rate = (s.live.run.t - t0) / (time.monotonic() - wall)
+    assert rate < 0.9  # slower than real time, not catching up with a pile of steps
+    with s.live.lock:  # a backlog never grows beyond max_lag (0.1 s of simulated time)
+        assert s.live.pacer.due(time.perf_counter() + 5.0, s.live.run.t) <= 100
+
+
+def test_a_diverging_live_run_stops_with_its_status(session):
+    s = session
+    turn_on(s)
+    s.live.submit(dataclasses.replace(s.live.run.sc, controller="ctc", kp=1e6, kd=5e3))
+    assert wait(lambda: s.live.run.status == "diverged")
+    assert wait(lambda: "live run diverged at t = " in s.results.status.content)
+    t = s.live.run.t
+    time.sleep(0.3)
+    assert s.live.run.t == t
+
+
+def test_a_robot_change_restarts_the_live_arm(session):
+    s = session
+    turn_on(s)
+    s.controls.robot.value = ROBOT_TITLES["puma560"]
+    assert wait(lambda: s.live.run.sc.robot == "puma560" and s.live.frames > 5)
+    assert s.live.controls.kick.options == ("1", "2", "3") and len(live_threads()) == 1
+    assert wait(lambda: s.live.plots.handles["e"].data[0][-1] > 0.3)
+
+
+def test_closing_the_tab_ends_its_loop_and_frees_its_slot():
+    app = App(port=0)
+    try:
+        before = {t.ident for t in threading.enumerate()}
+        s = Session(app.server, scheduler=app.scheduler)
+        assert s.wait_idle(60)
+        used = live_view.BUDGET.used
+        turn_on(s)
+        assert len(live_threads()) == 1 and live_view.BUDGET.used == pytest.approx(used + live_view.live_cost(2))
+        s.close()
+        assert live_threads() == [] and live_view.BUDGET.used == pytest.approx(used)
+        assert wait(lambda: {t.ident for t in threading.enumerate()} <= before, 10)  # the thread count is back
+    finally:
+        app.stop()
+
+
+def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
+    app = App(port=0)
+    fits = int(live_view.LIVE_BUDGET // live_view.live_cost(2))  # planar arms that fit at once
+    sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(fits + 1)]
+    try:
+        for s in sessions:
+            assert s.wait_idle(60)
+        for s in sessions[:-1]:
+            turn_on(s)
+        last = sessions[-1]
+        last.live.controls.switch.value = True
+        assert not last.live.on and last.live.controls.switch.value is False  # refused, said
+        sessions[0].live.controls.switch.value = False  # one stops: its share is free again
+        turn_on(last)
+        # the last one switches to the Panda (7 joints): no room, so live mode ends and the Panda runs as a batch run
+        last.controls.robot.value = ROBOT_TITLES["panda"]
+        assert wait(lambda: not last.live.on)
+        assert last.wait_idle(120) and last.result.scenario.robot == "panda"
+        assert live_view.BUDGET.used == pytest.approx((fits - 1) * live_view.live_cost(2))
+    finally:
+        for s in sessions:
+            s.close()
+        app.stop()
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_live_mode_in_the_page(app_page):
+    """Live on, a kick: the e plot scrolls and the arm moves (two screenshots differ); Live off."""
+    app, page, session = app_page
+    page.get_by_text("Live: the arm runs in real time", exact=True).click()
+    wait_for(lambda: session.live.on and "live · t =" in page.inner_text("body"), what="live mode")
+    wait_for(lambda: session.live.run.t > 2.5, what="2.5 s of live motion")
+    plot = page.locator(".uplot", has=page.get_by_text("Live · Tracking error", exact=False))
+    canvas = page.locator("canvas").first
+
+    boxes = {}
+    wait_for(lambda: boxes.setdefault("plot", box_of(page, plot))["width"] > 0 or boxes.pop("plot") is None,
+             what="the live e plot laid out")  # (uPlot redraws 10 times a second: keep one box)
+
+    def pictures():
+        return page.screenshot(clip=boxes["plot"]), page.screenshot(clip=box_of(page, canvas))
+
+    before_plot, before_canvas = pictures()
+    shot(page, "live_before_kick.png", settle=0.0)
+    row(page, "Kick joint").get_by_role("button", name="1", exact=True).click()
+    wait_for(lambda: any(e.kind == "kick" for e in session.live.run.recent_events()), what="the kick")
+    time.sleep(0.6)
+    after_plot, after_canvas = pictures()
+    shot(page, "live_after_kick.png", settle=0.0)
+    assert before_plot != after_plot, "the live e plot did not change"
+    assert before_canvas != after_canvas, "the 3D view did not change"
+    kick = next(e for e in session.live.run.recent_events() if e.kind == "kick")
+    assert session.live.plots.handles["e"].data[0][-1] > kick.t  # the plot has scrolled past the kick
+    page.get_by_text("Live: the arm runs in real time", exact=True).click()
+    wait_for(lambda: not session.live.on, what="live mode off")
+    assert session.wait_idle(60)
+    wait_for(lambda: page.locator(".tsmc-metrics table").count() >= 1, what="the batch metric row")
+    shot(page, "live_off.png", settle=1.0)
