@@ -326,3 +326,59 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
         assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1"]
     finally:
         sched.close()
+
+
+class Recorder:
+    """A fake tab display for app.ui.runs.Runs: every status and progress call, in order."""
+
+    def __init__(self):
+        self.events, self.lock, self.done = [], threading.Lock(), threading.Event()
+
+    def on_status(self, text):
+        with self.lock:
+            self.events.append(("status", text))
+
+    def on_progress(self, fraction):
+        with self.lock:
+            self.events.append(("progress", fraction))
+
+    def on_stream(self, part):
+        with self.lock:
+            self.events.append(("stream", part.t_end))
+
+    def on_result(self):
+        self.done.set()
+
+    def on_extra(self):
+        pass
+
+    def on_error(self, title, text):
+        with self.lock:
+            self.events.append(("error", text))
+
+
+def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
+    """Issue 10: a started run said "queued (next)" until its first progress (or its end)."""
+    from app.ui.runs import Runs
+
+    sched = Scheduler(workers=1)
+    release = threading.Event()
+    try:
+        assert sched.wait_ready(60)
+        blocker = Job("other tab", "main", SHORT, lambda job, res: None, run=lambda progress, cancel: release.wait(30))
+        sched.submit(blocker)
+        wait_running(sched)
+        display = Recorder()
+        Runs(sched, "tab", display).submit(lambda: SHORT)
+        time.sleep(0.5)  # the worker is busy: the run waits, and says so last
+        with display.lock:
+            assert display.events[-1] == ("status", "queued (next)"), display.events
+        release.set()
+        assert display.done.wait(60)
+        with display.lock:
+            events = list(display.events)
+        last_queued = max(i for i, e in enumerate(events) if e[1] == "queued (next)")
+        assert events[last_queued + 1] == ("status", "running…"), events
+    finally:
+        release.set()
+        sched.close()

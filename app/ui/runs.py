@@ -85,16 +85,17 @@ class Runs:
         with self.lock:
             sc = read()
             job = Job(self.key, "main", sc, self._done, self._progress, self._error, self._queued,
-                      remote=(simulate, (sc,)))
+                      on_started=self._started, remote=(simulate, (sc,)))
             self._seq += 1
             job.seq = self._seq  # type: ignore[attr-defined]
             self.job, self.wanted = job, sc
             self._queued_at = None
             self._jobs = {"check": None, "predict": None, "compare": None}
+            # said before the scheduler may say "queued (k ahead)", so that a queued run never reads "running…"
+            self.display.on_status("running…")
             self.scheduler.submit(job)
             if self.b_side is not None:
                 self.scheduler.cancel(self.key, "compare")
-        self.display.on_status("running…")
         return sc
 
     def set_compare(self, b_side: Scenario | None, effort_kind: str | None = None) -> None:
@@ -128,9 +129,18 @@ class Runs:
 
     # ---- scheduler callbacks (worker threads) ------------------------------------------------
     def _queued(self, job: Job, ahead: int) -> None:
-        if job is self.job and not job.started and ahead != self._queued_at:
-            self._queued_at = ahead
-            self.display.on_status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
+        # under the lock, as _started: a position told while the job was being taken cannot
+        # come after its "running…" (job.started is set by the scheduler before _started runs)
+        with self.lock:
+            if job is self.job and not job.started and ahead != self._queued_at:
+                self._queued_at = ahead
+                self.display.on_status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
+
+    def _started(self, job: Job) -> None:
+        with self.lock:
+            if job is self.job and self._queued_at is not None:  # it was said to wait
+                self._queued_at = None
+                self.display.on_status("running…")
 
     def _progress(self, job: Job, fraction: float, snapshot: Callable[[], Result] | None) -> None:
         if job is not self.job:

@@ -65,6 +65,7 @@ class Job:
     on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
+    on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job
     run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
     remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
     cancelled: bool = field(default=False)
@@ -272,6 +273,8 @@ class Scheduler:
             self._announce()
             self.started += 1
             self.by_kind[job.kind, "started"] += 1
+            if job.on_started is not None:  # a queued job says it runs now, not at its first progress
+                self._safe(job, job.on_started, job)
             stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
             try:
                 def progress(f: float, snap: Callable[[], Result] | None = None, j: Job = job) -> None:
