@@ -331,10 +331,11 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
 class Recorder:
     """A fake tab display for app.ui.runs.Runs: every status and progress call, in order."""
 
-    def __init__(self):
-        self.events, self.lock, self.done = [], threading.Lock(), threading.Event()
+    def __init__(self, cost=0.0):
+        self.events, self.lock, self.done, self.cost = [], threading.Lock(), threading.Event(), cost
 
     def on_status(self, text):
+        time.sleep(self.cost)  # what a tab's status line costs (a message to the page)
         with self.lock:
             self.events.append(("status", text))
 
@@ -381,4 +382,33 @@ def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
         assert events[last_queued + 1] == ("status", "running…"), events
     finally:
         release.set()
+        sched.close()
+
+
+def test_tabs_submitting_at_once_never_deadlock_and_each_gets_its_last_change():
+    """Real parallel threads, one per tab, on one worker (so that every submit tells the other
+    tabs their queue positions): each submit thread ends, and each tab gets its last change."""
+    from app.ui.runs import Runs
+
+    sched = Scheduler(workers=1)
+    try:
+        assert sched.wait_ready(60)
+        tabs = [(Runs(sched, f"tab {i}", Recorder(cost=0.001)), i) for i in range(6)]
+
+        def drag(runs, i):
+            for k in range(200):
+                sc = dataclasses.replace(SHORT, duration=0.05, k1=(2.0 + 0.01 * k + i, 5.0))
+                runs.submit(lambda sc=sc: sc)
+                time.sleep(0.002)
+
+        threads = [threading.Thread(target=drag, args=tab, daemon=True) for tab in tabs]
+        for t in threads:
+            t.start()
+        deadline = time.monotonic() + 30
+        for t in threads:
+            t.join(max(0.0, deadline - time.monotonic()))
+        assert not any(t.is_alive() for t in threads), "a tab's submit never returned (deadlock)"
+        for runs, _ in tabs:
+            assert runs.wait_for(lambda runs=runs: runs.result is not None and runs.result.scenario == runs.wanted, 60)
+    finally:
         sched.close()

@@ -60,6 +60,7 @@ class Runs:
     def __init__(self, scheduler: Scheduler, key: Any, display: Display):
         self.scheduler, self.key, self.display = scheduler, key, display
         self.lock = threading.RLock()
+        self._said = threading.Lock()  # the run's status lines, in order; a leaf: nothing else is taken under it
         self.wanted: Scenario | None = None  # the newest scenario submitted
         self.job: Job | None = None
         self.result: Result | None = None  # the finished run on show
@@ -92,7 +93,8 @@ class Runs:
             self._queued_at = None
             self._jobs = {"check": None, "predict": None, "compare": None}
             # said before the scheduler may say "queued (k ahead)", so that a queued run never reads "running…"
-            self.display.on_status("running…")
+            with self._said:
+                self.display.on_status("running…")
             self.scheduler.submit(job)
             if self.b_side is not None:
                 self.scheduler.cancel(self.key, "compare")
@@ -129,15 +131,16 @@ class Runs:
 
     # ---- scheduler callbacks (worker threads) ------------------------------------------------
     def _queued(self, job: Job, ahead: int) -> None:
-        # under the lock, as _started: a position told while the job was being taken cannot
-        # come after its "running…" (job.started is set by the scheduler before _started runs)
-        with self.lock:
+        # under _said, as _started: a position told while the job was being taken cannot come
+        # after its "running…" (job.started is set by the scheduler before _started runs). Not
+        # under self.lock: another tab's submit calls this while it holds its own tab's lock
+        with self._said:
             if job is self.job and not job.started and ahead != self._queued_at:
                 self._queued_at = ahead
                 self.display.on_status(f"queued ({ahead} ahead)" if ahead else "queued (next)")
 
     def _started(self, job: Job) -> None:
-        with self.lock:
+        with self._said:
             if job is self.job and self._queued_at is not None:  # it was said to wait
                 self._queued_at = None
                 self.display.on_status("running…")
