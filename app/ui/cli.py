@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import secrets
+import faulthandler
 import signal
 import sys
 import threading
@@ -85,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(banner(app, generated), flush=True)
-    serve_until_stopped(app)
+    serve_until_stopped(app, banner(app, generated))
     return 0
 
 
@@ -112,15 +112,22 @@ def _on_sigterm(signum: int, _frame: object) -> None:
     raise Stopped(signum)
 
 
-def serve_until_stopped(app: App) -> None:
-    """Block until Ctrl+C or SIGTERM, then stop ``app`` (sessions, workers, dask, server).
+STOP_GRACE = 8.0  # s: a stop that takes longer prints every thread's stack (to see what holds it)
 
-    Without the SIGTERM handler ``docker stop`` kills the process after its grace period
-    instead of letting the worker processes and the dask cluster shut down.
+
+def serve_until_stopped(app: App, announce: str = "") -> None:
+    """Print ``announce`` (the banner), block until Ctrl+C or SIGTERM, then stop ``app``
+    (sessions, workers, dask, server).
+
+    The SIGTERM handler is in place before the banner, so a SIGTERM sent as soon as the banner
+    appears stops the app gracefully too. Without it ``docker stop`` kills the process after its
+    grace period instead of letting the worker processes and the dask cluster shut down.
     """
     in_main = threading.current_thread() is threading.main_thread()  # signal.signal needs it
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
+        if announce:
+            print(announce, flush=True)
         while True:
             time.sleep(3600)
     except (KeyboardInterrupt, Stopped):
@@ -128,8 +135,10 @@ def serve_until_stopped(app: App) -> None:
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
+        faulthandler.dump_traceback_later(STOP_GRACE, exit=False)
         try:
             app.stop()
         finally:
+            faulthandler.cancel_dump_traceback_later()
             if in_main:
                 signal.signal(signal.SIGTERM, previous)
