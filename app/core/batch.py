@@ -103,18 +103,22 @@ def simulate_batch(
     per_noise = sc0.noise_sample_time / h
     act = setup.actuation
 
-    def accel(Q, V, A_cmd, w):
-        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T  # (runs, dof)
-        tau, net = act.applied_arrays(tau, w[None, :], V)
+    def plant_accel(Q, V, net):
+        """q̈ of the plant under the net torque ``net`` (runs, dof)."""
         if plant_pool is not None:
-            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T, tau
+            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T
         hook, model, data, aba = plant.state_hook, plant.model, plant.data, pin.aba
         out = np.empty((runs, n))
         net = np.ascontiguousarray(net)
         for r in range(runs):  # state-dependent plant (eq. 17): its parameters per run
             hook(Q[r])
             out[r] = aba(model, data, Q[r], V[r], net[r])
-        return out, tau
+        return out
+
+    def accel(Q, V, A_cmd, w):
+        tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T  # (runs, dof)
+        tau, net = act.applied_arrays(tau, w[None, :], V)
+        return plant_accel(Q, V, net), tau
 
     def stage(Q, V, qd, vd, ad, w):
         A_cmd, S = law(Q - qd, V - vd, ad)
@@ -124,14 +128,7 @@ def simulate_batch(
     def held_accel(Q, V, tau, w):
         """The plant under the held τ (sampled control): the actuators at the stage's velocity."""
         _, net = act.applied_arrays(tau, w[None, :], V)
-        if plant_pool is not None:
-            return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T
-        out = np.empty((runs, n))
-        net = np.ascontiguousarray(net)
-        for r in range(runs):
-            plant.state_hook(Q[r])
-            out[r] = pin.aba(plant.model, plant.data, Q[r], V[r], net[r])
-        return out
+        return plant_accel(Q, V, net)
 
     sampled, hold = sc0.control != "continuous", sc0.hold_steps
     held = np.zeros((runs, n))

@@ -461,11 +461,13 @@ class LiveRun:
         friction); with ``points``, at most that many samples, evenly spread, first and last kept."""
         k, d = self._window.view()
         pick = np.unique(np.linspace(0, len(k) - 1, points).astype(int)) if points and len(k) > points else slice(None)
-        k, d = k[pick].copy(), {name: a[pick].copy() for name, a in d.items()}
-        t = k * self.h
+        return self._result(k[pick].copy(), {name: a[pick].copy() for name, a in d.items()})
+
+    def _result(self, k: np.ndarray, d: dict[str, np.ndarray]) -> Result:
+        """Window rows (step indices ``k``, :data:`RECORDED` arrays ``d``) as a Result."""
         status = "running" if self.running else self.status
-        return Result(self.sc, t, d["q"], d["v"], d["qd"], d["vd"], d["q"] - d["qd"], d["v"] - d["vd"], d["sigma"], d["tau"],
-                      d["tau"] + d["w"], status, self.message)
+        return Result(self.sc, k * self.h, d["q"], d["v"], d["qd"], d["vd"], d["q"] - d["qd"], d["v"] - d["vd"], d["sigma"],
+                      d["tau"], d["tau"] + d["w"], status, self.message)
 
     def external(self) -> np.ndarray:
         """τ_ext of the window's steps, (K, dof) N·m."""
@@ -474,9 +476,7 @@ class LiveRun:
     def metrics(self) -> list[dict]:
         """Per joint over the window: ``iae`` (rad·s), ``tv`` (N·m) and the rest of
         :func:`app.core.metrics.joint_metrics`, plus ``e_now``, ``sigma_now`` (the last |e|, |σ|)."""
-        k, d = self._window.view()
-        res = Result(self.sc, k * self.h, d["q"], d["v"], d["qd"], d["vd"], d["q"] - d["qd"], d["v"] - d["vd"], d["sigma"],
-                     d["tau"], d["tau"], "running" if self.running else self.status)
+        res = self._result(*self._window.view())
         if len(res.t) == 0:
             return [{"iae": 0.0, "tv": 0.0, "e_now": 0.0, "sigma_now": 0.0} for _ in range(self.n)]
         rows = joint_metrics(res.t, res.e, res.sigma, res.tau_cmd, self.sc.band, status=res.status)

@@ -55,12 +55,6 @@ MARKER_LABELS = {label for label, _ in MARKERS}
 KIND_OF = {"change": "change", "kick": "push", "drag": "push", "target": "target"}  # event kind -> its marker
 LIVE_KINDS = ("e", "sigma", "tau")
 SIGNAL = {"e": "e", "sigma": "sigma", "tau": "tau_cmd"}
-STYLE = """<style>
-.tsmc-live table { border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }
-.tsmc-live th, .tsmc-live td { padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }
-.tsmc-live th { font-weight: 600; border-bottom: 1px solid #ccc; }
-.tsmc-live td:first-child, .tsmc-live th:first-child { text-align: left; }
-</style>"""
 
 
 def live_cost(dof: int) -> float:
@@ -263,13 +257,14 @@ def _full_height(marks: np.ndarray) -> np.ndarray:
 
 def metric_row(metrics: list[dict], recovery: str, note: str) -> str:
     """The rolling metric row (HTML): per joint IAE and TV over the window, |e| and |σ| now; then
-    the recovery after the last disturbance and ``note`` (the newest event)."""
+    the recovery after the last disturbance and ``note`` (the newest event). Styled by the page's
+    stylesheet (:func:`app.ui.style.stylesheet`, as the run's metric row)."""
     head = "".join(f"<th>{h}</th>" for h in ("joint", f"IAE {WINDOW:g} s", f"TV {WINDOW:g} s", "|e| now", "|σ| now"))
     rows = "".join(
         f"<tr><td>{j + 1}</td><td>{m['iae']:.3g}</td><td>{m['tv']:.3g}</td><td>{m['e_now']:.2e}</td><td>{m['sigma_now']:.2e}</td></tr>"
         for j, m in enumerate(metrics))
     lines = "<br>".join(html.escape(x) for x in (recovery, note) if x)
-    return (f'{STYLE}<div class="tsmc-live"><table><tr>{head}</tr>{rows}</table>'
+    return (f'<div class="tsmc-live"><table><tr>{head}</tr>{rows}</table>'
             f'<div class="tsmc-note">IAE (rad·s), TV (N·m), over the last {WINDOW:g} s. {lines}</div></div>')
 
 

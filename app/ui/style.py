@@ -23,10 +23,10 @@ def stylesheet(size: str = "normal") -> str:
     root, _ = SIZES[size]
     return f"""<style>
 html {{ font-size: {root}px; }}
-.tsmc-metrics table {{ border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }}
-.tsmc-metrics th, .tsmc-metrics td {{ padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }}
-.tsmc-metrics th {{ font-weight: 600; border-bottom: 1px solid #ccc; }}
-.tsmc-metrics td:first-child, .tsmc-metrics th:first-child {{ text-align: left; }}
+.tsmc-metrics table, .tsmc-live table {{ border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }}
+.tsmc-metrics th, .tsmc-metrics td, .tsmc-live th, .tsmc-live td {{ padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }}
+.tsmc-metrics th, .tsmc-live th {{ font-weight: 600; border-bottom: 1px solid #ccc; }}
+.tsmc-metrics td:first-child, .tsmc-metrics th:first-child, .tsmc-live td:first-child, .tsmc-live th:first-child {{ text-align: left; }}
 .tsmc-metrics .hl {{ background: {HIGHLIGHT}33; outline: 2px solid {HIGHLIGHT}; }}
 .tsmc-metrics .flag {{ color: #b35900; }}
 .tsmc-metrics .bad {{ color: #b00020; }}
