@@ -96,6 +96,13 @@ def inside(b, width, height):
     return b["x"] >= 0 and b["y"] >= 0 and b["x"] + b["width"] <= width + 1 and b["y"] + b["height"] <= height + 1
 
 
+def settled(cond, timeout=15.0):
+    """Wait up to ``timeout`` s for ``cond`` (the caller asserts it next, with its message)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not cond():
+        time.sleep(0.1)
+
+
 def plot(page, title):
     """The uPlot chart whose title starts with ``title``."""
     return page.locator(".uplot", has=page.get_by_text(title, exact=False))
@@ -126,7 +133,8 @@ def test_lab_bench_at_1280x720_shows_slider_plots_and_metrics_at_once(app_page):
         "e plot": plot(page, "Tracking error"),
         "σ plot": plot(page, "Sliding variable"),
     }
-    for name, locator in parts.items():
+    for name, locator in parts.items():  # the layout settles within seconds of the page's canvas reports
+        settled(lambda: inside(box_of(page, locator), 1280, 720))
         assert inside(box_of(page, locator), 1280, 720), f"{name} is outside the 1280x720 viewport: {box_of(page, locator)}"
     metrics = page.locator(".tsmc-metrics").inner_text()
     for head in ("IAE", "t_e", "TV", "peak |τ|", "joint 2"):
@@ -143,12 +151,30 @@ def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
     time.sleep(1.5)
     titles = ("Tracking error", "Sliding variable", "Torque τ", "Joint angle q", "Phase portrait, joint 1", "Phase portrait, joint 2")
     for title in titles:
+        settled(lambda: inside(box_of(page, plot(page, title)), 1920, 1080))
         assert inside(box_of(page, plot(page, title)), 1920, 1080), f"{title} is outside the 1920x1080 viewport"
     table = page.locator("table", has=page.get_by_text("2-norm", exact=False))
     assert inside(box_of(page, table), 1920, 1080), "the full table is outside the viewport"
     assert "Accuracy check" in page.inner_text("body") and "Predicted" in page.inner_text("body")
     assert canvas_visible(page, 1920, 1080)
     shot(page, "lab_1920x1080.png", settle=2.5)
+
+
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_a_wrong_two_column_layout_on_a_projector_mends_itself(app_page):
+    """A slow page may report its canvas before the columns dock, so a 1280 px tab can be told
+    to go wide; the squeezed canvas that follows must bring it back to one column (it used to
+    stay: canvas + the widths asked for claimed a 1607 px window)."""
+    app, page, session = app_page
+    wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
+    with session.results.lock:
+        session.results.set_wide(True)
+    session._rebuild()
+    wait_for(lambda: session.results.more is not None, what="the second column")
+    wait_for(lambda: not session.results.wide, timeout=20, what="one column again")
+    wait_for(lambda: inside(box_of(page, page.locator(".tsmc-metrics table")), 1280, 720), timeout=10,
+             what="the metric row back in the viewport")
+    assert canvas_visible(page, 1280, 720)
 
 
 def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(app_page):

@@ -7,13 +7,15 @@ portraits; :mod:`app.ui.plots`) and the full table (every metric, the accurate v
 predictions; :mod:`app.ui.table`). The column is a viser panel docked right, its tabs "Run",
 "Gain map" and "Study" (the long jobs get the column's width).
 
-On a wide window (≥ :data:`WIDE` px, known from the 3D canvas's size plus the docked columns) a
-second column ("More") docks beside it with the full table and the phase portraits, so that
-everything is visible at once; on a narrower one they follow in the first column (scroll).
+On a wide window a second column ("More") docks beside it with the full table and the phase
+portraits, so that everything is visible at once; on a narrower one they follow in the first
+column (scroll). The page tells the server only its 3D canvas's width, so the choice is made on
+that width in the layout it was measured in (:func:`wants_wide`).
 """
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 from ..core import Result
@@ -23,7 +25,24 @@ from .style import SIZES
 from .table import compare_table, full_table, metric_row_html
 
 
-WIDE = 1700  # px: a window at least this wide gets the second column
+MIN_VIEW = 400  # px: the narrowest 3D view the two-column layout may leave
+HYSTERESIS = 100  # px: going wide needs this much more than staying wide
+RESEND = 10.0  # s after a layout change during which the columns' width is sent again on each canvas report
+
+
+def wants_wide(canvas: int, wide: bool, size: str = "normal") -> bool:
+    """Whether a tab should show two results columns, from its 3D canvas's width ``canvas`` (px)
+    as measured in the current layout (``wide``: two columns docked now).
+
+    In the one-column layout the second column would take ``SIZES[size][1]`` px from the canvas:
+    go wide when at least ``MIN_VIEW + HYSTERESIS`` px would remain (normal size: a 1800 px window).
+    In the two-column layout stay wide while the canvas keeps ``MIN_VIEW`` px (a 1700 px window).
+    The page shrinks docked columns rather than the canvas below ~300 px, so a squeezed canvas is
+    itself the sign that two columns do not fit: a window sum (canvas + the widths asked for)
+    would overestimate such a window and keep a wrong two-column layout for good."""
+    if wide:
+        return canvas >= MIN_VIEW
+    return canvas - SIZES[size][1] >= MIN_VIEW + HYSTERESIS
 
 
 class Results:
@@ -47,6 +66,7 @@ class Results:
         self.more: Any = None  # the second column on wide windows
         self.wide = False
         self._table_box: Any = None
+        self._changed_at = 0.0
         self.table: Any = None
         self._place_table()
         self.plots = Plots(gui)
@@ -75,6 +95,7 @@ class Results:
         if wide == self.wide:
             return False
         self.wide = wide
+        self._changed_at = time.monotonic()
         if wide and self.more is None:
             self.more = self.gui.add_panel()
             self.more_tab = self.more.add_tab("More: phase portraits, all numbers")
@@ -118,10 +139,14 @@ class Results:
         """The column widths for ``size`` (the right region holds one or two columns)."""
         self.panel.set_width(SIZES[size][1] * (2 if self.more is not None else 1))
 
-    def window_width(self, canvas: int) -> int:
-        """The browser window's width from the 3D canvas's (the docked columns beside it)."""
-        columns = 360 + SIZES[self.size][1] * (2 if self.more is not None else 1)
-        return canvas + columns
+    def confirm_width(self) -> None:
+        """Send the columns' width again while the layout is new (:data:`RESEND` s). The page
+        applies a width that arrives before it has docked (or removed) the second column to the
+        old layout: seen in Chromium, two columns left at 300 px each, or one column left at the
+        ~240 px share it had beside the removed one. Later reports come from the user resizing a
+        column, which this leaves alone."""
+        if time.monotonic() - self._changed_at < RESEND:
+            self.set_size(self.size)
 
     def set_lesson(self, html_text: str, highlight: tuple[str, ...]) -> None:
         """Show a lesson's callout (empty: none) and remember what it highlights."""

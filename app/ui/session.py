@@ -32,7 +32,7 @@ from .links import share_link
 from .live import Live
 from .longjobs import LongJobs
 from .playback import Playback
-from .results import WIDE, Results
+from .results import Results, wants_wide
 from .runs import Runs
 from .scene import ArmScene
 from .scheduler import Scheduler
@@ -310,7 +310,7 @@ class Session:
         """A wide window gets the second results column (see :mod:`app.ui.results`). The page
         reports its canvas's width while the columns dock, so: during the first EARLY s the narrowest
         report counts (the canvas with its columns docked), later the last one, 0.5 s after it
-        came (debounced), with a hysteresis of ±100 px."""
+        came (debounced); :func:`app.ui.results.wants_wide` decides."""
         if canvas <= 0 or self._closed.is_set():
             return
         early = time.monotonic() < self._born + EARLY
@@ -325,10 +325,10 @@ class Session:
     def _relayout(self) -> None:
         if self._closed.is_set():
             return
-        window = self.results.window_width(self._canvas)
-        wide = window >= WIDE + 100 if not self.results.wide else window > WIDE - 100  # hysteresis
         with self.results.lock:
-            changed = self.results.set_wide(wide)
+            changed = self.results.set_wide(wants_wide(self._canvas, self.results.wide, self.results.size))
+            if not changed:
+                self.results.confirm_width()
         if changed:
             self._rebuild()
 
