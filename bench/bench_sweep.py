@@ -1,4 +1,4 @@
-"""Gain-map speed per executor: ``python bench/bench_sweep.py [--cells 12] [--duration 10] [--robots planar_rr,puma560,ur5]``.
+"""Gain-map speed per executor: ``python bench/bench_sweep.py [--cells 12] [--duration 10] [--robots planar_rr,puma560,ur5] [--repeat 1]``.
 
 Times a cells × cells gain map (k2 × β around the paper preset, 10 s each) per robot, in the same
 run of this script, three ways: on the embedded executor (one batch in a child process, what
@@ -6,7 +6,9 @@ run of this script, three ways: on the embedded executor (one batch in a child p
 workers (:class:`app.core.executors.DaskExecutor` with ``reserve=0``: the map may take every
 worker, so it is cut into as many row blocks as there are workers). Reports wall time, cells/s
 and the speed-up of 2 workers over the embedded executor, and checks that the three maps are
-equal bit for bit. Each cluster is started (and warmed) before its clock starts.
+equal bit for bit. Each cluster is started (and warmed) before its clock starts. ``--repeat N``
+times each map N times and reports the median (this machine's speed drifts by ±20 % from one
+minute to the next).
 """
 from __future__ import annotations
 
@@ -26,10 +28,14 @@ from app.core.executors import DaskExecutor, EmbeddedExecutor  # noqa: E402
 from app.core.sweep import axis, gain_map  # noqa: E402
 
 
-def timed(runner, base, xs, ys):
-    t0 = time.perf_counter()
-    gm = runner.call(gain_map, base, "k2", xs, "beta", ys)
-    return gm, time.perf_counter() - t0
+def timed(runner, base, xs, ys, repeat=1):
+    """The map and its median wall time over ``repeat`` calls (s)."""
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        gm = runner.call(gain_map, base, "k2", xs, "beta", ys)
+        walls.append(time.perf_counter() - t0)
+    return gm, float(np.median(walls))
 
 
 def main() -> None:
@@ -37,6 +43,7 @@ def main() -> None:
     parser.add_argument("--cells", type=int, default=12)
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--robots", default="planar_rr,puma560,ur5")
+    parser.add_argument("--repeat", type=int, default=1)
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     robots = args.robots.split(",")
@@ -46,17 +53,18 @@ def main() -> None:
     embedded = EmbeddedExecutor(1).runner()
     embedded.start()
     for r in robots:
-        maps[r, "embedded"] = timed(embedded, bases[r], xs, ys)
+        maps[r, "embedded"] = timed(embedded, bases[r], xs, ys, args.repeat)
     embedded.close()
     for workers in (1, 2):
         executor = DaskExecutor.local(workers, reserve=0)
         try:
             for r in robots:
-                maps[r, workers] = timed(executor.runner(), bases[r], xs, ys)
+                maps[r, workers] = timed(executor.runner(), bases[r], xs, ys, args.repeat)
         finally:
             executor.close()
     cells = args.cells ** 2
-    print(f"{os.cpu_count()} cores; a {args.cells} × {args.cells} map of {args.duration:g} s runs per robot\n")
+    print(f"{os.cpu_count()} cores; a {args.cells} × {args.cells} map of {args.duration:g} s runs per robot; "
+          f"median of {args.repeat}\n")
     print("| robot | cells | embedded (s) | dask, 1 worker (s) | dask, 2 workers (s) | cells/s: embedded / 1 / 2 | "
           "2 workers vs embedded | equal |")
     print("|---|---|---|---|---|---|---|---|")

@@ -56,6 +56,20 @@ def test_planar_plant_equals_closed_form_with_state_dependent_load(u):
         np.testing.assert_allclose(plant.forward_dynamics(q, v, np.ones(2)), acc, atol=1e-10)
 
 
+def test_the_batch_masses_of_eq17_equal_the_hooks():
+    """The batch engine sets eq. (17)'s mass run by run from VaryingMass.masses (vectorised); the
+    single-run path calls the hook. Both give 1.5 + u·0.5·max(0, sin q2) kg (the closed form)."""
+    plant = load_arm("planar_rr").plant(uncertainty=1.3)
+    load = plant.state_hook
+    Q = np.random.default_rng(5).uniform(-np.pi, np.pi, (200, 2))
+    masses = load.masses(Q)
+    for q, m in zip(Q, masses):
+        load(q)
+        assert load.inertia.mass == pytest.approx(m, rel=1e-15)
+        assert m == pytest.approx(1.5 + 1.3 * 0.5 * max(0.0, np.sin(q[1])), rel=1e-14)
+    assert (masses == 1.5).any() and (masses > 1.5).any()  # both sides of the max
+
+
 def test_planar_printed_coriolis_row_is_wrong():
     """The paper's printed second row (q̇2²) differs from the physics Pinocchio computes."""
     arm = load_arm("planar_rr")

@@ -47,14 +47,16 @@ def test_live_mode_streams_the_arm_plots_and_metrics_and_turns_off(session):
     assert not np.allclose(arm_pose(s), pose)  # the arm moves (the reference of eq. 16 is moving)
     e = s.live.plots.handles["e"]
     assert e.visible and np.isfinite(e.data[1]).sum() > 100 and e.data[0][-1] > 1.0
-    assert "IAE 10 s" in s.live.plots.text.content and "|σ| now" in s.live.plots.text.content
+    assert "over the last 10 s" in s.live.plots.text.content and "|σ| now" in s.live.plots.text.content
     assert s.results.status.content.startswith("**Status:** live · t = ")
     assert not s.playback.buttons.visible  # the replay controls give way to the live ones
+    assert s.results.table_note.visible  # the full table is the last batch run's, and says so
     assert s.scheduler.by_kind[("main", "started")] == started  # no batch run while live
     s.live.controls.switch.value = False
     assert not s.live.on and live_threads() == []
     assert s.wait_idle(60) and s.result.scenario == s.runs.wanted
     assert s.results.metrics.visible and all(h.visible for h in s.results.plots.handles.values())
+    assert not s.results.table_note.visible
 
 
 def test_the_plots_scroll_over_the_last_ten_seconds(session, monkeypatch):

@@ -107,13 +107,12 @@ def simulate_batch(
         """q̈ of the plant under the net torque ``net`` (runs, dof)."""
         if plant_pool is not None:
             return pin.abaInParallel(threads, plant_pool, Q.T.copy(), V.T.copy(), np.ascontiguousarray(net.T)).T
-        hook, model, data, aba = plant.state_hook, plant.model, plant.data, pin.aba
-        out = np.empty((runs, n))
-        net = np.ascontiguousarray(net)
-        for r in range(runs):  # state-dependent plant (eq. 17): its parameters per run
-            hook(Q[r])
-            out[r] = aba(model, data, Q[r], V[r], net[r])
-        return out
+        model, data, aba, inertia = plant.model, plant.data, pin.aba, plant.state_hook.inertia
+        out = []
+        for m, q, v, t in zip(plant.state_hook.masses(Q).tolist(), Q, V, net):  # eq. 17: the load's mass per run
+            inertia.mass = m
+            out.append(aba(model, data, q, v, t))
+        return np.array(out)
 
     def accel(Q, V, A_cmd, w):
         tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T  # (runs, dof)

@@ -27,7 +27,6 @@ import math
 import re
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -58,10 +57,10 @@ class ArmDynamics:
     """Rigid-body terms of one arm model (Pinocchio ``Model`` + its own ``Data``).
 
     ``state_hook(q)``, if given, updates state-dependent parameters before each evaluation
-    (the plant of eq. 17); it accepts an array or a list of floats. All methods take and return NumPy arrays of length ``dof``.
+    (the plant of eq. 17: a :class:`VaryingMass`); it accepts an array or a list of floats. All methods take and return NumPy arrays of length ``dof``.
     """
 
-    def __init__(self, model: pin.Model, state_hook: Callable[[np.ndarray], None] | None = None):
+    def __init__(self, model: pin.Model, state_hook: VaryingMass | None = None):
         self.model = model
         self.data = model.createData()
         self.state_hook = state_hook
@@ -119,7 +118,7 @@ def uncertain_parameters(spec: RobotSpec) -> tuple[str, ...]:
     return UNCERTAIN[spec.uncertainty["kind"]]
 
 
-def _planar_load(model: pin.Model, spec: RobotSpec, u: tuple[float, float, float]) -> Callable[[np.ndarray], None]:
+def _planar_load(model: pin.Model, spec: RobotSpec, u: tuple[float, float, float]) -> "VaryingMass":
     """Apply eq. (17), each bound scaled by its entry of ``u``; return the hook that sets Δm2(q)."""
     unc = spec.uncertainty
     u_m, u_l, u_i = u
@@ -130,16 +129,29 @@ def _planar_load(model: pin.Model, spec: RobotSpec, u: tuple[float, float, float
     m_true = float(base.mass)
     new_lever = lever * (length + u_l * float(unc["dl"])) / length
     model.inertias[jid] = pin.Inertia(m_true, new_lever, np.array(base.inertia) + u_i * float(unc["dI"]) * np.eye(3))
-    inertia = model.inertias[jid]  # a reference into the model: set its mass in place
-    amplitude = u_m * float(unc["dm_amplitude"])
-    index = int(unc["sin_joint"])
-    sin = math.sin
+    return VaryingMass(model.inertias[jid], m_true, u_m * float(unc["dm_amplitude"]), int(unc["sin_joint"]))
 
-    def hook(q: np.ndarray) -> None:
-        inertia.mass = m_true + amplitude * max(0.0, sin(q[index]))
 
-    hook(np.zeros(model.nq))
-    return hook
+class VaryingMass:
+    """Eq. (17)'s state-dependent load: body mass m(q) = m + a·max(0, sin q[i]) (kg), with the
+    body's centre of mass and rotational inertia fixed.
+
+    Called with ``q`` (rad), it sets m(q) in place on ``inertia`` (a reference into the plant's
+    model) before an evaluation. :meth:`masses` gives m(q) for many states at once, for batch
+    code (:mod:`app.core.batch`) that sets the mass run by run itself."""
+
+    __slots__ = ("inertia", "mass", "amplitude", "index")
+
+    def __init__(self, inertia: pin.Inertia, mass: float, amplitude: float, index: int):
+        self.inertia, self.mass, self.amplitude, self.index = inertia, mass, amplitude, index
+        self(np.zeros(index + 1))
+
+    def __call__(self, q: np.ndarray) -> None:
+        self.inertia.mass = self.mass + self.amplitude * max(0.0, math.sin(q[self.index]))
+
+    def masses(self, Q: np.ndarray) -> np.ndarray:
+        """m(q) of each row of ``Q`` (runs, nq), kg."""
+        return self.mass + self.amplitude * np.maximum(0.0, np.sin(Q[:, self.index]))
 
 
 def _payload(model: pin.Model, spec: RobotSpec, u: tuple[float, float]) -> None:

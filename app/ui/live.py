@@ -259,13 +259,13 @@ def metric_row(metrics: list[dict], recovery: str, note: str) -> str:
     """The rolling metric row (HTML): per joint IAE and TV over the window, |e| and |σ| now; then
     the recovery after the last disturbance and ``note`` (the newest event). Styled by the page's
     stylesheet (:func:`app.ui.style.stylesheet`, as the run's metric row)."""
-    head = "".join(f"<th>{h}</th>" for h in ("joint", f"IAE {WINDOW:g} s", f"TV {WINDOW:g} s", "|e| now", "|σ| now"))
+    head = "".join(f"<th>{h}</th>" for h in ("joint", "IAE", "TV", "|e| now", "|σ| now"))
     rows = "".join(
         f"<tr><td>{j + 1}</td><td>{m['iae']:.3g}</td><td>{m['tv']:.3g}</td><td>{m['e_now']:.2e}</td><td>{m['sigma_now']:.2e}</td></tr>"
         for j, m in enumerate(metrics))
     lines = "<br>".join(html.escape(x) for x in (recovery, note) if x)
     return (f'<div class="tsmc-live"><table><tr>{head}</tr>{rows}</table>'
-            f'<div class="tsmc-note">IAE (rad·s), TV (N·m), over the last {WINDOW:g} s. {lines}</div></div>')
+            f'<div class="tsmc-note">IAE (rad·s) and TV (N·m) over the last {WINDOW:g} s. {lines}</div></div>')
 
 
 class Live:

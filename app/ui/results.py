@@ -27,6 +27,7 @@ from .table import compare_table, full_table, metric_row_html
 
 MIN_VIEW = 400  # px: the narrowest 3D view the two-column layout may leave
 HYSTERESIS = 100  # px: going wide needs this much more than staying wide
+LIVE_NOTE = "*These are the last batch run's numbers: live mode's own are in the Run column.*"
 RESEND = 10.0  # s after a layout change during which the columns' width is sent again on each canvas report
 
 
@@ -67,6 +68,7 @@ class Results:
         self.wide = False
         self._table_box: Any = None
         self._changed_at = 0.0
+        self._live = False
         self.table: Any = None
         self._place_table()
         self.plots = Plots(gui)
@@ -125,15 +127,18 @@ class Results:
             with self.run_tab:
                 self._table_box = self.gui.add_folder("All metrics, accuracy, predictions", expand_by_default=False, order=1e6)
         with self._table_box:
+            self.table_note = self.gui.add_markdown(LIVE_NOTE, visible=self._live)
             self.table = self.gui.add_markdown(content)
 
     def set_live(self, on: bool) -> None:
         """Live mode (:mod:`app.ui.live`) shows its own metric row and plots in this column, in
         place of the run's metric row, progress, log toggle, legend and plots (the table stays)."""
         with self.lock:
+            self._live = on
             for handle in (self.metrics, self.progress, self.log, self.legend):
                 handle.visible = not on
             self.plots.set_hidden(on)
+            self.table_note.visible = on
 
     def set_size(self, size: str) -> None:
         """The column widths for ``size`` (the right region holds one or two columns)."""
