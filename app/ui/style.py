@@ -23,6 +23,7 @@ def stylesheet(size: str = "normal") -> str:
     root, _ = SIZES[size]
     return f"""<style>
 html {{ font-size: {root}px; }}
+.tsmc-metrics, .tsmc-live {{ padding-right: 0.7em; }}
 .tsmc-metrics table, .tsmc-live table {{ border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }}
 .tsmc-metrics th, .tsmc-metrics td, .tsmc-live th, .tsmc-live td {{ padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }}
 .tsmc-metrics th, .tsmc-live th {{ font-weight: 600; border-bottom: 1px solid #ccc; }}
