@@ -89,6 +89,34 @@ def test_sigterm_stops_the_app_gracefully():
     assert "Traceback" not in served.stderr, served.stderr
 
 
+def test_a_sigterm_that_another_thread_takes_still_stops_the_app():
+    """The kernel gives a process-directed signal to any thread that does not block it (here one
+    of viser's, dask's or OpenMP's); Python runs the handler in the main thread only once that
+    wakes. The main thread slept for an hour at a time, so such a SIGTERM went unseen until the
+    test's 15 s kill (seen twice: CI, and a local full run). Here the signal goes to a helper
+    thread on purpose."""
+    stopped = []
+
+    class Fake:
+        def stop(self):
+            stopped.append(time.monotonic())
+
+    def send():
+        time.sleep(0.3)
+        sent.append(time.monotonic())
+        signal.pthread_kill(threading.get_ident(), signal.SIGTERM)  # this thread, not the main one
+        time.sleep(5.0)
+        if not stopped:  # the broken behaviour: wake the main thread so the test can fail, not hang
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+
+    sent: list[float] = []
+    helper = threading.Thread(target=send, daemon=True)
+    helper.start()
+    cli.serve_until_stopped(Fake())
+    assert stopped and stopped[0] - sent[0] < 1.0, "the SIGTERM waited for the main thread to wake"
+    assert signal.getsignal(signal.SIGTERM) is not cli._on_sigterm  # the previous handler is back
+
+
 def animate_threads() -> int:
     return sum(1 for t in threading.enumerate() if t.name == "animate" and t.is_alive())
 

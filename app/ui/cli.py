@@ -113,6 +113,7 @@ def _on_sigterm(signum: int, _frame: object) -> None:
 
 
 STOP_GRACE = 8.0  # s: a stop that takes longer prints every thread's stack (to see what holds it)
+WAKE = 0.2  # s: the longest a Ctrl+C or SIGTERM waits for its handler
 
 
 def serve_until_stopped(app: App, announce: str = "") -> None:
@@ -128,8 +129,8 @@ def serve_until_stopped(app: App, announce: str = "") -> None:
     try:
         if announce:
             print(announce, flush=True)
-        while True:
-            time.sleep(3600)
+        while True:  # short naps: a signal the kernel gives to another thread (any thread may take a
+            time.sleep(WAKE)  # process-directed signal) runs its Python handler only when the main thread wakes
     except (KeyboardInterrupt, Stopped):
         pass
     finally:
