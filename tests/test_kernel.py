@@ -158,3 +158,17 @@ def test_source_compiles_for_every_dof(n, sampled):
     text = _source(inline.code, tuple(inline.shared), tuple(inline.joint), n, sampled, True)
     compile(text, "<test>", "exec")
     assert text.count("aba(") == 4 and text.count("rnea(") == (1 if sampled else 4)
+
+
+def test_the_noise_sample_of_a_step_is_the_same_scalar_vector_and_inline():
+    """Ts/dt = 50 (paper: 50 ms over 1 ms) and a ratio with round-off (0.3 / 0.1 = 2.9999…):
+    step k holds sample floor(k·dt/Ts). The kernel's generated loop writes the same expression."""
+    from app.core.noise import step_sample
+
+    for per in (50.0, 0.3 / 0.1, 1.0):
+        ks = np.arange(0, 400)
+        vector = step_sample(ks, per)
+        assert [step_sample(int(k), per) for k in ks] == vector.tolist()
+        assert vector.tolist() == [int(k // round(per)) for k in ks]  # the exact integer ratio
+    inline = make_controller(paper_scenario("planar_rr")).inline()
+    assert "noise[int((k0 + i) / spn + 1e-9)]" in _source(inline.code, tuple(inline.shared), tuple(inline.joint), 2, False, True)

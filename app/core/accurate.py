@@ -42,6 +42,7 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 
 from .controllers import soft_sig
+from .noise import step_sample
 from .scenario import Scenario
 from .simulate import FIELDS, Result, Setup, build_result, checkpoint, prepare
 
@@ -187,7 +188,7 @@ def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.
             tau, sigma = held, setup.controller.law(q.tolist(), v.tolist(), qd, vd, ad)[1]
         rec["q"][kk], rec["v"][kk], rec["sigma"][kk], rec["tau"][kk], rec["w"][kk] = q, v, sigma, tau, w
     if last == len(grid):  # the final row's noise: the sample held at T (as the fixed-step record)
-        rec["w"][last - 1] = setup.noise[int((len(grid) - 1) / round(setup.scenario.noise_sample_time / setup.scenario.dt) + 1e-9)]
+        rec["w"][last - 1] = setup.noise[step_sample(len(grid) - 1, round(setup.scenario.noise_sample_time / setup.scenario.dt))]
 
 
 def accuracy_cost(sc: Scenario) -> dict[str, Any]:

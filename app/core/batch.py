@@ -26,6 +26,7 @@ import pinocchio as pin
 from .compare import CONDITIONS
 from .controllers import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
 from .metrics import Accumulator
+from .noise import step_sample
 from .scenario import Scenario
 from .simulate import CHUNK, Q_LIMIT, V_LIMIT, prepare
 
@@ -146,7 +147,7 @@ def simulate_batch(
             qd0, vd0, ad0 = traj(t0)
             qdm, vdm, adm = traj(t0[:-1] + h2)
             for i in range(stop - k):
-                w = noise[int((k + i) / per_noise + 1e-9)]
+                w = noise[step_sample(k + i, per_noise)]
                 if sampled:  # σ at every step, τ every ``hold`` steps and held through the stages
                     A_cmd, S = law(Q - qd0[i], V - vd0[i], ad0[i])
                     if (k + i) % hold == 0:

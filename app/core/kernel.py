@@ -114,7 +114,7 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
     L.append(f"{I}qm, vm, am = mid")
     L.append(f"{I}for i in range(steps):")
     I = " " * 12
-    L.append(f"{I}w = noise[int((k0 + i) / spn + 1e-9)]")
+    L.append(f"{I}w = noise[int((k0 + i) / spn + 1e-9)]")  # app.core.noise.step_sample, inline
     L.append(f"{I}{_tup('w', n)}= w")
     L.append(f"{I}{_tup('Pq', n)}= qd[i]; {_tup('Pv', n)}= vd[i]; {_tup('Pa', n)}= ad[i]")  # at t_k
     L.append(f"{I}Q.append(({_tup('x', n)})); V.append(({_tup('y', n)})); W.append(w)")

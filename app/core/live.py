@@ -40,6 +40,7 @@ from .dynamics import load_arm
 from .ik import IKResult, ToolKinematics
 from .kernel import make_loop
 from .metrics import DWELL, joint_metrics
+from .noise import step_sample
 from .scenario import Scenario
 from .simulate import CHUNK, Q_LIMIT, V_LIMIT, Result, Setup, checkpoint, prepare
 
@@ -172,12 +173,12 @@ class _Noise:
 
     def index(self, k: int) -> int:
         k0, i0 = self.origin
-        return i0 + int((k - k0) / self.spn + 1e-9)
+        return i0 + step_sample(k - k0, self.spn)
 
     def rows(self, k: int, steps: int) -> np.ndarray:
         """The noise of steps k … k + steps − 1, (steps, dof)."""
         k0, i0 = self.origin
-        idx = i0 + ((np.arange(k, k + steps) - k0) / self.spn + 1e-9).astype(np.int64)  # as index(), per step
+        idx = i0 + step_sample(np.arange(k, k + steps) - k0, self.spn)
         z = self.stream.get(int(idx[0]), int(idx[-1]) + 1)
         self.stream.forget(int(idx[0]))
         return z[idx - idx[0]] * self.scale

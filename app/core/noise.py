@@ -26,6 +26,16 @@ def band_limited_noise(power: float | Sequence[float], sample_time: float, durat
     return rng.standard_normal(size=(count, dof)) * scale
 
 
+def step_sample(k, steps_per_sample: float):
+    """Index of the noise sample held at integration step ``k`` when a sample lasts
+    ``steps_per_sample`` = Ts/dt steps: floor(k / (Ts/dt)), robust to round-off. ``k`` an int
+    (gives an int) or an integer array (gives an int64 array). The generated kernel
+    (:mod:`app.core.kernel`) writes the same expression inline."""
+    if isinstance(k, np.ndarray):
+        return (k / steps_per_sample + 1e-9).astype(np.int64)
+    return int(k / steps_per_sample + 1e-9)
+
+
 def noise_index(t: float, sample_time: float) -> int:
     """Index k of the noise sample held at time t: floor(t / Ts) (robust to round-off)."""
     return int(math.floor(t / sample_time + 1e-9))

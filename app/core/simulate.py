@@ -35,7 +35,7 @@ from .controllers import ComputedTorquePD, ContinuousTSM, Controller, Convention
 from .dynamics import ArmDynamics, joint_limits, load_arm
 from .kernel import make_loop
 from .metrics import Limits, joint_metrics
-from .noise import band_limited_noise, measurement_noise
+from .noise import band_limited_noise, measurement_noise, step_sample
 from .robots import robot_spec
 from .scenario import Scenario
 from .trajectory import ExpTrajectory
@@ -302,7 +302,7 @@ def simulate(
             a_cmd, _ = setup.controller.law(qc, vc, qd, vd, ad)
             raw = pin.rnea(nominal.model, nominal.data, np.array(qc), np.array(vc), np.array(a_cmd)).tolist()
             tau = tuple(setup.actuation.saturated(t, j) for j, t in enumerate(raw))
-        rec.append(q=q, v=v, sigma=sigma, tau=tau, w=noise[int(steps / steps_per_noise + 1e-9)])
+        rec.append(q=q, v=v, sigma=sigma, tau=tau, w=noise[step_sample(steps, steps_per_noise)])
     else:
         _trim_bad(rec)
         if status == "diverged":
