@@ -42,7 +42,7 @@ from .kernel import make_loop
 from .metrics import DWELL, joint_metrics
 from .noise import step_sample
 from .scenario import Scenario
-from .simulate import CHUNK, Q_LIMIT, V_LIMIT, Result, Setup, checkpoint, prepare
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT, Result, Setup, checkpoint, prepare, thin
 
 WINDOW = 10.0  # s of records kept (the scrolling plots' width)
 DRAG_HOLD = 10  # steps over which the drag spring's τ_ext is held (10 ms at dt = 1 ms)
@@ -461,7 +461,7 @@ class LiveRun:
         or how the run stopped; ``tau`` = τ_cmd + noise + τ_ext, the torque the plant gets before
         friction); with ``points``, at most that many samples, evenly spread, first and last kept."""
         k, d = self._window.view()
-        pick = np.unique(np.linspace(0, len(k) - 1, points).astype(int)) if points and len(k) > points else slice(None)
+        pick = thin(len(k), points) if points else slice(None)
         return self._result(k[pick].copy(), {name: a[pick].copy() for name, a in d.items()})
 
     def _result(self, k: np.ndarray, d: dict[str, np.ndarray]) -> Result:

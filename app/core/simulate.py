@@ -46,6 +46,14 @@ CHUNK = 250  # steps between checks of divergence, cancel and progress
 FIELDS = ("q", "v", "sigma", "tau", "w")  # what a run records per step (tau = τ_cmd after saturation)
 
 
+def thin(k: int, max_points: int) -> np.ndarray:
+    """Indices of at most ``max_points`` samples out of ``k``, evenly spread, first and last
+    included (what a plot draws of a long record)."""
+    if k <= max_points:
+        return np.arange(k)
+    return np.unique(np.linspace(0, k - 1, max_points).astype(int))
+
+
 @dataclass
 class Result:
     """Recorded run, sampled at every integrator step t_k = k·dt (arrays are (K, dof)).

@@ -40,7 +40,7 @@ import viser.uplot as uplot
 from ..core import Result, Scenario
 from ..core.ik import ToolKinematics
 from ..core.live import DRAG_STIFFNESS, FIXED, KICK_TIME, WINDOW, Event, LiveRun, Pacer, default_kick
-from .plots import TITLES, Overlay, line_series, thin, time_axes, with_overlay
+from .plots import TITLES, Overlay, line_series, time_axes, with_overlay
 from .scene import ArmScene
 from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
 
@@ -228,17 +228,17 @@ class LivePlots:
                 h.visible = on
 
     def update(self, res: Result, events: list[Event]) -> None:
-        """Draw the window ``res`` (thinned) with ``events`` marked."""
+        """Draw the window ``res`` (thinned already: :meth:`app.core.live.LiveRun.window`) with
+        ``events`` marked."""
         with self.lock:
             if len(res.t) < 2 or res.scenario.dof != self.dof:
                 return
-            idx = thin(len(res.t), PLOT_POINTS)
-            t = res.t[idx]
+            t = res.t
             times: dict[str, list[float]] = {label: [] for label, _ in MARKERS}
             for e in events:
                 times[KIND_OF[e.kind]].append(e.t)
             for kind, handle in self.handles.items():
-                curves = [getattr(res, SIGNAL[kind])[idx, j] for j in range(self.dof)]
+                curves = [getattr(res, SIGNAL[kind])[:, j] for j in range(self.dof)]
                 overlay = Overlay([], [], res.scenario.band if kind != "tau" else None, [], events=times)
                 data = with_overlay(t, curves, self.extra[kind], overlay, False)
                 signals, extra = data[:1 + self.dof], data[1 + self.dof:]

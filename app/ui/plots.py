@@ -25,6 +25,7 @@ import viser.uplot as uplot
 
 from ..core import Result
 from ..core.metrics import manifold_for
+from ..core.simulate import thin as thin_indices
 from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
 
 MAX_POINTS = 400
@@ -39,10 +40,9 @@ TITLES = {
 
 
 def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
-    """Indices of at most ``max_points`` samples out of ``k``, first and last included."""
-    if k <= max_points:
-        return np.arange(k)
-    return np.unique(np.linspace(0, k - 1, max_points).astype(int))
+    """Indices of at most ``max_points`` (default :data:`MAX_POINTS`) samples out of ``k``
+    (:func:`app.core.simulate.thin`)."""
+    return thin_indices(k, max_points)
 
 
 @dataclass
