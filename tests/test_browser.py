@@ -231,6 +231,26 @@ def test_a_rejected_value_returns_the_box_and_says_so(app_page):
     assert session.result.scenario == shown
 
 
+def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
+    """A teacher types ρ = 0.7 key by key: the page sends "0" first, outside 0 < ρ < 1. The
+    refusal waits for the typing to end (it reset the box to 0.4 at once, so 0.7 could not be
+    typed; found in a review at 1280x720). A value left invalid is still refused."""
+    app, page, session = app_page
+    box = number_box(page, "ρ (0 < ρ < 1)")
+    box.click()
+    box.press("Control+a")
+    page.keyboard.type("0.7", delay=150)
+    box.press("Enter")
+    wait_for(lambda: session.result is not None and session.result.scenario.rho == 0.7, timeout=30, what="ρ = 0.7 run")
+    assert box.input_value() == "0.7"
+    assert "not run" not in session.results.status.content
+    box.click()
+    box.press("Control+a")
+    page.keyboard.type("0", delay=150)  # and stops there
+    wait_for(lambda: "not run: ρ" in page.inner_text("body"), timeout=10, what="the refusal of ρ = 0")
+    wait_for(lambda: box.input_value() == "0.7", what="the box back at the value on show")
+
+
 def test_a_lesson_is_one_click(app_page):
     app, page, session = app_page
     page.get_by_text("next ▶", exact=True).click()

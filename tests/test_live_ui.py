@@ -79,6 +79,7 @@ def test_a_gain_change_applies_to_the_running_arm_and_is_marked(session):
     change = [e for e in run.recent_events() if e.kind == "change"]
     assert len(change) == 1 and change[0].text == "k1"
     assert run.scenario_at(int(round(change[0].t / run.h))).k1[0] == 40.0
+    assert wait(lambda: f"t = {change[0].t:.2f} s: changed k1" in s.live.plots.text.content)  # the row says what changed
     assert wait(lambda: np.isfinite(s.live.plots.handles["e"].data[1 + 2]).sum() == 2)  # the marker on the e plot
     s.controls.beta[0].value = 999.0  # a bad value is refused as in batch mode, and the live status says so
     assert wait(lambda: "live · t =" in s.results.status.content and "not run: β1: 999 is outside" in s.results.status.content)

@@ -12,7 +12,7 @@ from app.core import paper_scenario
 from app.core.scenario import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
-from app.ui.session import Session
+from app.ui.session import REFUSE_AFTER, Session
 
 
 @pytest.fixture()
@@ -88,24 +88,38 @@ def test_same_gains_on_every_joint_drives_all_joints(session):
 
 def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(session):
     shown = session.result.scenario
-    started = session.scheduler.started
+    started = session.scheduler.by_kind[("main", "started")]
     session.controls.k1[1].value = -1.0
-    time.sleep(0.3)
+    time.sleep(0.3)  # at once: a word, but the box is left alone (the user may be typing)
+    assert "waiting: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
+    assert session.controls.k1[1].value == -1.0
+    time.sleep(REFUSE_AFTER + 0.5)
     status = session.results.status.content
     assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in status
     assert session.controls.k1[1].value == shown.k1[1] == session.result.scenario.k1[1]
-    assert session.scheduler.started == started
+    assert session.scheduler.by_kind[("main", "started")] == started  # (the accuracy check may start meanwhile)
     session.wait_checked(60)  # a later background update does not hide the refusal
     assert "not run" in session.results.status.content
 
 
 def test_a_nan_seed_is_refused_with_a_message(session):
     session.controls.seed.value = float("nan")
-    time.sleep(0.2)
+    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: Noise seed: nan is not a number" in session.results.status.content
     session.controls.seed.value = 2.5
-    time.sleep(0.2)
+    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
+
+
+def test_a_value_typed_on_within_the_grace_is_not_refused(session):
+    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is not refused (the panel would
+    jump back to 0.4 under the typing hand); the 0.7 runs."""
+    session.controls.rho.value = 0.0
+    time.sleep(0.3)
+    session.controls.rho.value = 0.7
+    assert session.wait_idle(30) and session.result.scenario.rho == 0.7
+    time.sleep(REFUSE_AFTER + 0.3)
+    assert "not run" not in session.results.status.content and session.controls.rho.value == 0.7
 
 
 def test_a_nan_replay_time_leaves_the_replay_where_it_was(session):
@@ -176,6 +190,7 @@ def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(
     assert not flags[0]["tv"] and all(row["iae"] for row in flags)
     acc = session.runs.accurate.metrics[0]["tv"]
     assert f"≈{acc:.4g}" in session.results.metrics.content
+    assert "≈: the continuous-time value" in session.results.metrics.content  # said, not only in a tooltip
     assert "Integrator artefacts" in session.results.table.content
     assert "Predicted" in session.results.table.content
     h = session.results.plots.handles["e"]

@@ -255,6 +255,12 @@ def _full_height(marks: np.ndarray) -> np.ndarray:
     return out
 
 
+def event_line(event: Event) -> str:
+    """The newest event for the metric row: "t = 4.20 s: changed k2", "t = 6.00 s: kick joint 1 …"."""
+    text = f"changed {event.text}" if event.kind == "change" else event.text
+    return f"t = {event.t:.2f} s: {text}"
+
+
 def metric_row(metrics: list[dict], recovery: str, note: str) -> str:
     """The rolling metric row (HTML): per joint IAE and TV over the window, |e| and |σ| now; then
     the recovery after the last disturbance and ``note`` (the newest event). Styled by the page's
@@ -485,7 +491,7 @@ class Live:
                 if plot is not None:
                     self.plots.update(plot, events)
                 if text is not None:
-                    note = events[-1].text if events else ""
+                    note = event_line(events[-1]) if events else ""
                     self.plots.text.content = metric_row(text[0], text[1], note)
                     self.results.set_status(status)
             except Exception:  # a disconnecting client must not kill the loop

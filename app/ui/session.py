@@ -42,6 +42,7 @@ from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
+REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
 
 
 class Session:
@@ -68,6 +69,8 @@ class Session:
         self._canvas = 0  # the 3D canvas's last reported width (px)
         self._born = time.monotonic()
         self._layout_timer: threading.Timer | None = None
+        self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
+        self._edit_lock = threading.Lock()
         self._notice = ""  # said with the status until the next run is shown
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
@@ -155,13 +158,33 @@ class Session:
 
     def _submit(self, read: Callable[[], Scenario]) -> None:
         """Run the scenario ``read()`` gives (in live mode: apply it to the running arm)."""
+        with self._edit_lock:
+            self._edits += 1
+            edit = self._edits
         try:
             if self.live.on:
                 self.live.submit(read())
             else:
                 self.runs.submit(read)
         except ValueError as exc:  # the core (or a slider's range) names the field
-            self._refuse(str(exc))
+            self._refuse_later(str(exc), edit)
+
+    def _refuse_later(self, message: str, edit: int) -> None:
+        """A bad value, maybe half typed: the page sends a number box's text at every key, so
+        typing ρ = 0.7 sends 0 first (outside 0 < ρ < 1). The status says so at once; the panel
+        returns to the values on show (:meth:`_refuse`) only if no other change came within
+        :data:`REFUSE_AFTER` s."""
+        self.results.set_status(f"waiting: {message} (still typing?)")
+
+        def refuse() -> None:
+            with self._edit_lock:
+                latest = self._edits == edit
+            if latest and not self._closed.is_set():
+                self._refuse(message)
+
+        timer = threading.Timer(REFUSE_AFTER, refuse)
+        timer.daemon = True
+        timer.start()
 
     def _changed(self, handle: Any) -> None:
         if self._muted():

@@ -63,6 +63,7 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
     sc = res.scenario
     head = "".join(f'<th title="{unit}">{name}</th>' for _, name, unit in ROW)
     rows = []
+    approximated = False  # some cell shows the accurate value
     if not comparable(res.status):
         rows.append(f'<tr><td colspan="{len(ROW) + 1}" class="bad">{html.escape(status_line(res))}: no metrics to compare</td></tr>')
     else:
@@ -74,6 +75,7 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
                 text = fmt(value)
                 tip = ""
                 if replaced:
+                    approximated = True
                     text = "≈" + text
                     tip = f' title="continuous-time value; the fixed-step RK4 gave {fmt(res.metrics[j][key])} (an integrator artefact)"'
                 elif key in ("tv", "l2") and checking:
@@ -94,6 +96,8 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
     note = "A / B, the better in bold" if b is not None else "▼▲ vs the previous run"
     if b is not None and not comparable(b.status):
         note = f"B {html.escape(status_line(b))}: never the better"
+    if approximated:
+        note += " · ≈: the continuous-time value (the fixed step was > 2 % off)"
     tip = f"t_e: the first time after which |e| ≤ {sc.band:g} rad for good, held at least 0.5 s (∞: never within the run)"
     return (f'<div class="tsmc-metrics"><table><tr><th>joint</th>{head}</tr>{"".join(rows)}</table>'
             f'<div class="tsmc-note" title="{tip}">{note} · t_e: |e| ≤ {sc.band:g} rad for good (∞: never)</div></div>')
