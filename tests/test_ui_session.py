@@ -387,3 +387,22 @@ def test_parallel_callbacks_never_lose_a_tabs_last_change():
         for s in sessions:
             s.close()
         app.stop()
+
+
+def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(session, monkeypatch):
+    """Typing k2 = 120 key by key runs k2 = 1, 12, 120: the ▼▲ of 120 must be against the run on
+    show before (the opening case), not against the 12 shown for a fraction of a second."""
+    import app.ui.results as results
+
+    base = session.result
+    monkeypatch.setattr(results, "SETTLED", 60.0)  # every run of the burst is on show < 60 s
+    time.sleep(0.05)
+    for k2 in (1.0, 12.0, 120.0):
+        session.controls.k2[0].value = k2
+        assert session.wait_idle(30) and session.result.scenario.k2[0] == k2
+    assert session.results._previous is base
+    monkeypatch.setattr(results, "SETTLED", 0.0)  # now every run counts as read
+    shown = session.result
+    session.controls.k2[0].value = 60.0
+    assert session.wait_idle(30) and session.result.scenario.k2[0] == 60.0
+    assert session.results._previous is shown

@@ -27,6 +27,7 @@ from .table import compare_table, full_table, metric_row_html
 
 MIN_VIEW = 400  # px: the narrowest 3D view the two-column layout may leave
 HYSTERESIS = 100  # px: going wide needs this much more than staying wide
+SETTLED = 1.0  # s a run must have been on show to become the ▼▲ baseline (not a keystroke's or a drag's step)
 LIVE_NOTE = "*These are the last batch run's numbers: live mode's own are in the Run column.*"
 RESEND = 10.0  # s after a layout change during which the columns' width is sent again on each canvas report
 
@@ -75,8 +76,9 @@ class Results:
         self.lock = self.plots.lock  # layout changes and redraws do not overlap
         self.highlight: tuple[str, ...] = ()
         self.size = "normal"  # or "projector"
-        self._previous: Result | None = None  # the run shown before the current one (for the deltas)
+        self._previous: Result | None = None  # the baseline of the ▼▲ deltas: the last run on show ≥ SETTLED s
         self._shown: Result | None = None
+        self._shown_at = 0.0  # when the run on show was first drawn (time.monotonic)
 
     # ---- layout -------------------------------------------------------------------------
     def build(self, dof: int, compare: bool = False) -> None:
@@ -177,8 +179,13 @@ class Results:
 
     def _show(self, res: Result, b: Result | None, accurate: list[dict] | None, flags: list[dict] | None,
               predictions: list[dict] | None, checking: bool, compare: bool) -> None:
+        now = time.monotonic()
         if self._shown is not None and res is not self._shown:
-            self._previous = self._shown
+            if now - self._shown_at >= SETTLED or self._previous is None:
+                self._previous = self._shown
+            self._shown_at = now
+        elif self._shown is None:
+            self._shown_at = now
         self._shown = res
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
                                                b if compare else None)
