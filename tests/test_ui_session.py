@@ -257,6 +257,17 @@ def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
     assert session.runs.b_side is None and not plots.compare
 
 
+def test_the_metric_row_says_b_is_computing_until_it_arrives(session):
+    """Compare mode (a lesson's A/B) before B's run is back: the row must not read as the answer."""
+    from app.ui.table import metric_row_html
+
+    assert "B: computing…" in metric_row_html(session.result, b_pending=True)
+    assert "B: computing…" not in metric_row_html(session.result)
+    session.controls.b_controller.value = "computed torque PD"
+    assert wait(lambda: session.result_b is not None and " / " in session.results.metrics.content)
+    assert "B: computing…" not in session.results.metrics.content
+
+
 def test_compare_at_equal_peak_torque(session):
     c = session.controls
     c.effort.value = "equal peak |τ|"

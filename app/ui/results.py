@@ -188,7 +188,7 @@ class Results:
             self._shown_at = now
         self._shown = res
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
-                                               b if compare else None)
+                                               b if compare else None, b_pending=compare and b is None)
         self.plots.update(res, b, overlays(res, predictions))
         self.table.content = compare_table(res, b) if compare else full_table(res, accurate, flags, predictions, checking)
         self.progress.value = 100.0

@@ -56,7 +56,7 @@ def _delta(now: float, before: float | None) -> str:
 
 def metric_row_html(res: Result, previous: Result | None = None, accurate: list[dict] | None = None,
                     flags: list[dict] | None = None, checking: bool = False, highlight: tuple[str, ...] = (),
-                    b: Result | None = None) -> str:
+                    b: Result | None = None, b_pending: bool = False) -> str:
     """The compact metric row: per joint IAE, t_e, TV, peak |τ| (A / B in compare mode), with the
     change since the previous run, the accurate value where the fixed step was off, and the
     cells a lesson points at highlighted."""
@@ -94,6 +94,8 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
                 cells.append(f"<td{cls}{tip}>{text}</td>")
             rows.append(f"<tr><td>joint {j + 1}</td>{''.join(cells)}</tr>")
     note = "A / B, the better in bold" if b is not None else "▼▲ vs the previous run"
+    if b is None and b_pending:  # compare mode, B still running: A alone would read as the answer
+        note = "<b>B: computing…</b> (A shown)"
     if b is not None and not comparable(b.status):
         note = f"B {html.escape(status_line(b))}: never the better"
     if approximated:
