@@ -417,3 +417,19 @@ def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(sessi
     session.controls.k2[0].value = 60.0
     assert session.wait_idle(30) and session.result.scenario.k2[0] == 60.0
     assert session.results._previous is shown
+
+
+def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
+    """The opening case settles in 0.31 s of a 10 s run: on the whole axis the transient has ~12
+    of the 400 plotted samples. "first 2 s" plots [0, 2] s with every sample there (dt = 1 ms,
+    thinned to ≤ 400); the phase portraits keep the whole run."""
+    h, phase = session.results.plots.handles["e"], session.results.plots.handles["phase0"]
+    whole = len(phase.data[0])
+    session.results.zoom.value = True
+    assert wait(lambda: h.data[0][-1] <= 2.0)
+    t = h.data[0]
+    assert t[-1] > 1.99 and 300 <= len(t) <= 420 and np.all(np.diff(t) <= 0.0065)  # 5 ms (whole run: 25 ms); ≤ 400 samples + the markers' points
+    assert h.scales["x"]["range"] == (0.0, 2.0)
+    assert len(session.results.plots.handles["phase0"].data[0]) == whole
+    session.results.zoom.value = False
+    assert wait(lambda: session.results.plots.handles["e"].data[0][-1] == session.result.t[-1])

@@ -67,7 +67,8 @@ def line_series(label: str, color: str, width: float, dash: list[int] | None = N
 def time_axes(ylabel: str, size: str) -> tuple[uplot.Axis, uplot.Axis]:
     font, label_font, _ = plot_font(size)
     return (uplot.Axis(label="t (s)", font=font, labelFont=label_font, labelSize=22),
-            uplot.Axis(label=ylabel, font=font, labelFont=label_font, size=70, labelSize=22))
+            uplot.Axis(label=ylabel, font=font, labelFont=label_font, size=70, labelSize=22,
+                       space=18 if size == "normal" else 26))  # px between y ticks: 3 or more on a 125 px plot
 
 
 def legend_html(dof: int, compare: bool) -> str:
@@ -108,6 +109,7 @@ class Plots:
         self.order: tuple[str, ...] = KINDS
         self.height: int | None = None
         self.hidden = False  # live mode shows its own plots in their place
+        self.zoom: float | None = None  # s: the time plots show [0, zoom] only (every sample there), None: the run
         self.lock = threading.RLock()  # builds (GUI threads) and updates (workers) do not overlap
 
     def set_hidden(self, hidden: bool) -> None:
@@ -160,7 +162,7 @@ class Plots:
             with place(kind):
                 self.handles[kind] = self.gui.add_uplot(
                     (zero,) * len(series), tuple(series), title=mark + title + (" — log scale" if logged else ""),
-                    scales=scales, axes=time_axes(log_label if logged else ylabel, self.size), height=self.height or (150 if self.size == "normal" else 240),
+                    scales=scales, axes=time_axes(log_label if logged else ylabel, self.size), height=self.height or (140 if self.size == "normal" else 240),
                     legend=uplot.Legend(show=kind == "q" or compare, live=False),  # the others: one HTML legend (legend_html)
                     order=first + len(self.handles), visible=not self.hidden,
                 )
@@ -203,7 +205,11 @@ class Plots:
     def _update(self, res: Result, other: Result | None, overlays: dict[str, Overlay] | None) -> None:
         if len(res.t) < 2 or self.dof != res.scenario.dof or not self.handles:
             return
-        idx = thin(len(res.t))
+        full = thin(len(res.t))  # the phase portraits show the whole run
+        idx = full
+        if self.zoom is not None and res.t[-1] > self.zoom:  # the first seconds, at full resolution
+            start = np.flatnonzero(res.t <= self.zoom)
+            idx = start[thin(len(start))]
         t = res.t[idx]
         overlays = overlays or {}
         for kind in self.order:
@@ -223,15 +229,17 @@ class Plots:
             y = uplot.Scale(auto=False, range=y_range(data[1:]))
             handle = self.handles[kind]
             end = max(float(t[-1]), res.scenario.duration if res.status == "running" else float(t[-1]))
+            if self.zoom is not None:
+                end = min(end, self.zoom)
             handle.scales = {"x": uplot.Scale(time=False, auto=False, range=(0.0, end)), "y": y}
             handle.data = data
         for j in range(self.dof):
             handle = self.handles[f"phase{j}"]
             if not self.compare:
-                e, ed = res.e[idx, j], res.ed[idx, j]
+                e, ed = res.e[full, j], res.ed[full, j]
                 handle.data = (e, ed, manifold_for(res.scenario, j, e))
                 continue
-            data = phase_pair(res, other, j, idx)
+            data = phase_pair(res, other, j, full)
             handle.scales = {"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=False, range=y_range(data[1:]))}
             handle.data = data
 

@@ -27,6 +27,7 @@ from .table import compare_table, full_table, metric_row_html
 
 MIN_VIEW = 400  # px: the narrowest 3D view the two-column layout may leave
 HYSTERESIS = 100  # px: going wide needs this much more than staying wide
+ZOOM = 2.0  # s: what "first 2 s" shows of the time plots
 SETTLED = 1.0  # s a run must have been on show to become the ▼▲ baseline (not a keystroke's or a drag's step)
 LIVE_NOTE = "*These are the last batch run's numbers: live mode's own are in the Run column.*"
 RESEND = 10.0  # s after a layout change during which the columns' width is sent again on each canvas report
@@ -64,6 +65,8 @@ class Results:
             self.lesson = gui.add_html("", visible=False)
             self.metrics = gui.add_html('<div class="tsmc-note">simulating…</div>')
             self.log = gui.add_checkbox("log |e|, |σ|", False, hint="finite time shows as a plunge, exponential decay as a straight slope")
+            self.zoom = gui.add_checkbox(f"first {ZOOM:g} s", False, hint=f"the e, σ, τ and q plots show the first {ZOOM:g} s, "
+                                         "where the finite-time transient is, with every sample there")
             self.legend = gui.add_html("")
         self.more: Any = None  # the second column on wide windows
         self.wide = False
@@ -137,7 +140,7 @@ class Results:
         place of the run's metric row, progress, log toggle, legend and plots (the table stays)."""
         with self.lock:
             self._live = on
-            for handle in (self.metrics, self.progress, self.log, self.legend):
+            for handle in (self.metrics, self.progress, self.log, self.zoom, self.legend):
                 handle.visible = not on
             self.plots.set_hidden(on)
             self.table_note.visible = on
@@ -165,8 +168,12 @@ class Results:
     def set_status(self, text: str) -> None:
         self.status.content = f"**Status:** {text}"
 
+    def _sync_zoom(self) -> None:
+        self.plots.zoom = ZOOM if self.zoom.value else None
+
     def stream(self, part: Result) -> None:
         """A partial result while a run goes."""
+        self._sync_zoom()
         self.plots.update(part)
         self.set_status(f"running: t = {part.t_end:.2f} s of {part.scenario.duration:g} s")
 
@@ -187,6 +194,7 @@ class Results:
         elif self._shown is None:
             self._shown_at = now
         self._shown = res
+        self._sync_zoom()
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
                                                b if compare else None, b_pending=compare and b is None)
         self.plots.update(res, b, overlays(res, predictions))

@@ -122,6 +122,7 @@ class Session:
         c.effort.on_update(lambda _e: None if self._muted() else self._restart_compare())
         c.compare_off.on_click(lambda _e: self.stop_compare())
         self.results.log.on_update(lambda _e: self._rebuild())
+        self.results.zoom.on_update(lambda _e: self.on_extra())  # a redraw: the same plots, a shorter axis
         c.text_size.on_click(lambda event: self._projector(event.target.value))
 
     def apply(self, sc: Scenario, case: str = "") -> None:
