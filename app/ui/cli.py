@@ -3,9 +3,9 @@ and stopping on Ctrl+C or SIGTERM (``docker stop``)."""
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import os
 import secrets
-import faulthandler
 import signal
 import sys
 import threading

@@ -186,14 +186,11 @@ class Results:
 
     def _show(self, res: Result, b: Result | None, accurate: list[dict] | None, flags: list[dict] | None,
               predictions: list[dict] | None, checking: bool, compare: bool) -> None:
-        now = time.monotonic()
-        if self._shown is not None and res is not self._shown:
-            if now - self._shown_at >= SETTLED or self._previous is None:
+        if res is not self._shown:  # a new run (a check or case B re-shows the same one)
+            now = time.monotonic()
+            if self._shown is not None and (self._previous is None or now - self._shown_at >= SETTLED):
                 self._previous = self._shown
-            self._shown_at = now
-        elif self._shown is None:
-            self._shown_at = now
-        self._shown = res
+            self._shown, self._shown_at = res, now
         self._sync_zoom()
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
                                                b if compare else None, b_pending=compare and b is None)
