@@ -3,9 +3,9 @@
 For each robot, the paper preset (§4.1.1 / §4.2.1: u = 1, noise P = 0.1, Ts = 0.1 s, 10 s,
 continuous control) is solved with both β conventions, and again without uncertainty and noise
 (u = 0, P = 0). Every number is that of the continuous-time solution, from the accurate
-integrator (:mod:`app.core.accurate`); a second table shows where the fixed-step RK4 at
+integrator (:mod:`app.core.sim.accurate`); a second table shows where the fixed-step RK4 at
 dt = 1 ms differs from it by more than 2 % (the integrator artefact in TV and the 2-norm). Our
-metrics are defined in :mod:`app.core.metrics`; the paper's are not defined (docs/paper-notes.md,
+metrics are defined in :mod:`app.core.sim.metrics`; the paper's are not defined (docs/paper-notes.md,
 print error 4), so its numbers are printed beside ours, not matched.
 """
 from __future__ import annotations
@@ -17,8 +17,8 @@ import math
 import sys
 
 from .core import METRIC_KEYS, paper_scenario, robot_spec, simulate
-from .core.accuracy import agrees
-from .core.accurate import EPS, RTOL, simulate_accurate
+from .core.sim.accuracy import agrees
+from .core.sim.accurate import EPS, RTOL, simulate_accurate
 
 CASES = (
     ("paper (u=1, P=0.1)", dict()),

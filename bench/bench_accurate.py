@@ -2,8 +2,8 @@
 
 For each paper case (both robots, both β conventions, the paper's u = 1 and P = 0.1), the
 discontinuous TSM (sign, eq. 10-11) and a 200 Hz sampled run, it times the fixed-step RK4 run
-(:func:`app.core.simulate`) and the accurate continuous-time solution
-(:func:`app.core.accurate.simulate_accurate`), best of ``--repeat``, and reports the ratio and
+(:func:`app.core.sim.simulate`) and the accurate continuous-time solution
+(:func:`app.core.sim.accurate.simulate_accurate`), best of ``--repeat``, and reports the ratio and
 how far RK4's TV is from the accurate one. This is the price of the background accuracy check
 that follows every run in the app.
 """
@@ -16,9 +16,7 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from app.core import paper_scenario, simulate  # noqa: E402
-from app.core.accurate import simulate_accurate  # noqa: E402
-from app.core.scenario import switch_controller  # noqa: E402
+from app.core import paper_scenario, simulate, simulate_accurate, switch_controller
 
 
 def cases():

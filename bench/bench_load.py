@@ -194,10 +194,7 @@ def load(args: argparse.Namespace) -> None:
 
 def cost() -> None:
     """CPU seconds of the opening case's run, check and predictions per robot, in this process."""
-    from app.core import simulate
-    from app.core.accurate import simulate_accurate
-    from app.core.scenario import opening_scenario
-    from app.core.theory import predict
+    from app.core import opening_scenario, predict, simulate, simulate_accurate
 
     def cpu(fn, *args, repeat: int = 3) -> float:
         best = float("inf")
@@ -220,8 +217,7 @@ def cost() -> None:
 def overhead(sc) -> None:
     """Wall time of one streamed run through each executor's runner (what a tab waits for when
     nothing else runs), median of 10, and the same run in this process."""
-    from app.core import simulate
-    from app.core.executors import DaskExecutor, EmbeddedExecutor
+    from app.core import DaskExecutor, EmbeddedExecutor, simulate
 
     def wall(call) -> float:
         times = []
@@ -254,8 +250,8 @@ def serve(counts: list[int], seconds: float) -> None:
     clients = []
     me = psutil.Process()
     app.warmup.join(60)
-    print(f"| open tabs | server RSS (MB) | server CPU (cores, its own threads) | CPU per tab (% of a core) | "
-          f"animation frames/s per tab |")
+    print("| open tabs | server RSS (MB) | server CPU (cores, its own threads) | CPU per tab (% of a core) | "
+          "animation frames/s per tab |")
     print("|---|---|---|---|---|")
     rss0 = me.memory_info().rss / 2**20
     print(f"| 0 | {rss0:.0f} | — | — | — |")

@@ -12,17 +12,17 @@ ratio ≤ 3.
 from __future__ import annotations
 
 import argparse
-import pathlib
-import sys
 import dataclasses
 import json
+import pathlib
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from app.core import load_arm, paper_scenario, simulate  # noqa: E402
+from app.core import load_arm, paper_scenario, simulate
 
 
 def pinocchio_floor(robot: str, steps: int, rnea_per_step: float, aba_per_step: int) -> float:

@@ -3,7 +3,7 @@
 Times a cells × cells gain map (k2 × β around the paper preset, 10 s each) per robot, in the same
 run of this script, three ways: on the embedded executor (one batch in a child process, what
 ``python -m app`` does by default), and on a LocalCluster of 1 and of 2 single-threaded dask
-workers (:class:`app.core.executors.DaskExecutor` with ``reserve=0``: the map may take every
+workers (:class:`app.core.run.executors.DaskExecutor` with ``reserve=0``: the map may take every
 worker, so it is cut into as many row blocks as there are workers). Reports wall time, cells/s
 and the speed-up of 2 workers over the embedded executor, and checks that the three maps are
 equal bit for bit. Each cluster is started (and warmed) before its clock starts. ``--repeat N``
@@ -23,9 +23,7 @@ import warnings
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
-from app.core import paper_scenario  # noqa: E402
-from app.core.executors import DaskExecutor, EmbeddedExecutor  # noqa: E402
-from app.core.sweep import axis, gain_map  # noqa: E402
+from app.core import DaskExecutor, EmbeddedExecutor, axis, gain_map, paper_scenario
 
 
 def timed(runner, base, xs, ys, repeat=1):

@@ -4,7 +4,7 @@ A browserless session (the server's own GUI and scene, so the same code path as 
 the websocket) per robot: for N parameter changes (β1 alternating), the time from setting the
 handle to the first streamed plot update and to the finished result in the results column
 (metric row, plots, table); then the frames per second the animation loop actually sends over
-3 s. Medians are reported. Each robot opens on its opening case (app.core.scenario).
+3 s. Medians are reported. Each robot opens on its opening case (app.core.scenario.definition).
 """
 from __future__ import annotations
 

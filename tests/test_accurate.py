@@ -1,4 +1,4 @@
-"""The accurate integrator (app.core.accurate) against independent solutions, and the accuracy check."""
+"""The accurate integrator (app.core.sim.accurate) against independent solutions, and the accuracy check."""
 import dataclasses
 import math
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.accuracy import agrees, compare
-from app.core.accurate import simulate_accurate
-from app.core.scenario import switch_controller
+from app.core.scenario.cases import switch_controller
+from app.core.sim.accuracy import agreement, agrees
+from app.core.sim.accurate import simulate_accurate
 
 
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
@@ -20,7 +20,7 @@ def test_smooth_problem_agrees_with_fixed_step_rk4(robot):
     assert acc.status == "ok" and acc.method == "accurate" and len(acc.t) == len(fixed.t)
     np.testing.assert_allclose(acc.q, fixed.q, atol=1e-8)
     np.testing.assert_allclose(acc.tau_cmd, fixed.tau_cmd, atol=1e-6)
-    assert all(compare(fixed.metrics, acc.metrics, sc.dt)[j][k] for j in range(sc.dof) for k in ("iae", "tv", "l2"))
+    assert all(agreement(fixed.metrics, acc.metrics, sc.dt)[j][k] for j in range(sc.dof) for k in ("iae", "tv", "l2"))
 
 
 def test_sampled_control_agrees_with_fixed_step_rk4():
@@ -53,7 +53,7 @@ def test_the_check_flags_exactly_the_metrics_that_differ_by_more_than_2_percent(
     keys = ("iae", "tv", "l2", "t_sigma", "t_e", "max_tau", "at_limit", "v_ratio")
     acc = [{"iae": 1.0, "tv": 100.0, "l2": 10.0, "t_sigma": 0.5, "t_e": math.inf, "max_tau": 50.0, "at_limit": 0.10, "v_ratio": 0.5}]
     fixed = [{"iae": 1.019, "tv": 102.1, "l2": 9.79, "t_sigma": 0.5019, "t_e": 9.9, "max_tau": 50.0, "at_limit": 0.125, "v_ratio": 0.5}]
-    flags = compare(fixed, acc, dt=1e-3)[0]
+    flags = agreement(fixed, acc, dt=1e-3)[0]
     assert set(flags) == set(keys)
     assert [k for k in keys if not flags[k]] == ["tv", "l2", "t_e", "at_limit"]
     assert agrees("t_e", 1.0, 1.002, 1e-3)  # two steps
@@ -63,7 +63,7 @@ def test_the_check_flags_exactly_the_metrics_that_differ_by_more_than_2_percent(
 
 def test_on_the_paper_case_the_check_flags_the_torque_metrics_not_the_errors():
     sc = dataclasses.replace(paper_scenario("puma560"), duration=3.0)
-    flags = compare(simulate(sc).metrics, simulate_accurate(sc).metrics, sc.dt)
+    flags = agreement(simulate(sc).metrics, simulate_accurate(sc).metrics, sc.dt)
     assert not flags[0]["tv"] and not flags[1]["tv"]
     assert all(row["iae"] and row["max_tau"] for row in flags)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.core import load_arm
-from app.core.actuators import Actuation, actuation
+from app.core.model.actuators import Actuation, actuation
 
 DATA = json.loads((pathlib.Path(__file__).parent / "data" / "puma560_rtb_friction.json").read_text())
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.batch import check_batch, simulate_batch
-from app.core.sweep import axis, gain_map
+from app.core.sim.batch import check_batch, simulate_batch
+from app.core.studies.sweep import axis, gain_map
 
 
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560"])

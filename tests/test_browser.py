@@ -1,7 +1,9 @@
 """End-to-end in Debian's chromium (Playwright, no browser download). Screenshots go to
 ``test-output/`` at the top of the repository, for a person to look at."""
+import os
 import pathlib
 import shutil
+import threading
 import time
 
 import numpy as np
@@ -11,6 +13,9 @@ pytestmark = pytest.mark.browser
 
 OUT = pathlib.Path(__file__).resolve().parents[1] / "test-output"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+# the one generous deadline of a wait on an event (a result, a stop) that must come: a busy machine
+# is slow, not wrong; TSMC_LAB_TEST_DEADLINE (s) raises it further
+DEADLINE = float(os.environ.get("TSMC_LAB_TEST_DEADLINE", "300"))
 ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
     "--disable-component-update", "--disable-sync", "--no-first-run", "--use-angle=swiftshader",
@@ -285,23 +290,31 @@ def test_closing_the_tab_releases_its_session(browser):
 
 
 def test_the_page_is_there_before_the_first_result(browser):
-    """Issue "newcomer": the panel and the scene show at once, "simulating…" in place of results."""
+    """Issue "newcomer": the panel and the scene show at once, "simulating…" in place of results.
+    Every worker is held busy by a job of another tab, so the tab's first run cannot finish: its
+    page must be there all the same (an ordering, not a stopwatch: it holds on a busy machine)."""
+    from app.core import opening_scenario
+    from app.ui.scheduler import Job
     from app.ui.server import App
 
     app = App(port=0)
+    gate = threading.Event()
     try:
+        for _ in range(app.scheduler.workers):
+            app.scheduler.submit(Job(object(), "main", opening_scenario("planar_rr"), on_done=lambda *_: None,
+                                     run=lambda progress, cancel: gate.wait(DEADLINE)))
         page = browser.new_page(viewport={"width": 1280, "height": 720})
-        start = time.monotonic()
         page.goto(app.url)
         wait_for(lambda: "Move a gain" in page.inner_text("body"), what="the header")
-        header = time.monotonic() - start
         session = next(iter(app.sessions.values()))
-        assert session.wait_idle(30)
-        first = time.monotonic() - start
-        print(f"\npage: header after {header:.2f} s, first result after {first:.2f} s")
-        assert header < 3.0
+        assert session.runs.result is None and not session.wait_idle(0.0)  # no result yet: the page did not wait for one
+        text = page.inner_text("body")
+        assert "simulating" in text or "queued" in text, text[:400]
+        gate.set()
+        assert session.wait_idle(DEADLINE)  # and the first result follows once a worker is free
         page.close()
     finally:
+        gate.set()
         app.stop()
 
 
@@ -309,7 +322,7 @@ def test_a_share_link_opens_the_prepared_case(browser):
     import dataclasses
 
     from app.core import paper_scenario
-    from app.core.presets import encode
+    from app.core.scenario.presets import encode
     from app.ui.links import share_link
     from app.ui.server import App
 

@@ -5,7 +5,8 @@ import math
 import pytest
 
 from app.core import paper_scenario
-from app.core.compare import CONDITIONS, better, same_conditions
+from app.core.scenario.definition import CONDITIONS
+from app.core.studies.compare import better, same_conditions
 
 
 def test_b_keeps_its_controller_and_takes_a_situation():

@@ -20,10 +20,9 @@ import numpy as np
 import psutil
 import pytest
 import yaml
-
 from serving import READY, ROOT, Served, free_port
 
-from app.core.isolated import IsolatedSimulator
+from app.core.run.isolated import IsolatedSimulator
 from app.ui.runs import predictions
 from app.ui.server import App
 from app.ui.session import Session

@@ -10,8 +10,7 @@ import urllib.error
 import urllib.request
 
 import pytest
-
-from serving import ROOT, READY, Served, free_port, fresh_venv, run_pip
+from serving import READY, ROOT, Served, free_port, fresh_venv, run_pip
 
 TOKEN = "token-given-with-docker-run-e"
 

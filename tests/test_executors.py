@@ -1,4 +1,4 @@
-"""Executors (app.core.executors): a split gain map equals the whole batch bit for bit; the dask
+"""Executors (app.core.run.executors): a split gain map equals the whole batch bit for bit; the dask
 runner on a LocalCluster keeps the runner contract of the child processes (streamed partial
 results, cancel of a running and of a waiting task, errors); the scheduler follows the
 cluster's threads."""
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.batch import simulate_batch
-from app.core.executors import DaskExecutor, EmbeddedExecutor, make_executor, parse_workers
-from app.core.montecarlo import local_client
-from app.core.sweep import axis, gain_map, split_map
+from app.core.run.cluster import local_client
+from app.core.run.executors import DaskExecutor, EmbeddedExecutor, make_executor, parse_workers
+from app.core.sim.batch import simulate_batch
+from app.core.studies.sweep import axis, gain_map, split_map
 
 SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)
 

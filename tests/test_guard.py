@@ -9,16 +9,16 @@ import urllib.error
 import urllib.request
 
 import pytest
+from serving import handshake_status, open_tabs
+from test_browser import ARGS, CHROMIUM, wait_for
 from websockets.datastructures import Headers
 
 from app.core import paper_scenario
-from app.core.presets import encode
+from app.core.scenario.presets import encode
+from app.ui.cli import main
 from app.ui.guard import CSP, Policy, decide, response_headers, websockets_server
 from app.ui.links import Origin, check_token, page_url, parse_origin, share_link
-from app.ui.cli import main
 from app.ui.server import App
-from serving import handshake_status, open_tabs
-from test_browser import ARGS, CHROMIUM, wait_for
 
 TOKEN = "s3cret-token_42"
 LAN = Policy(port=8080, loopback=False)

@@ -1,4 +1,4 @@
-"""Simulations in a child process (app.core.isolated) equal in-process ones; cancel; start failure."""
+"""Simulations in a child process (app.core.run.isolated) equal in-process ones; cancel; start failure."""
 import dataclasses
 import pathlib
 import subprocess
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.isolated import SNAPSHOT_PERIOD, IsolatedSimulator, Reporter, Stream
+from app.core.run.isolated import SNAPSHOT_PERIOD, IsolatedSimulator, Reporter, Stream
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -50,7 +50,7 @@ def test_a_child_that_cannot_start_raises_child_start_error(tmp_path):
         sys.path.insert(0, {str(ROOT)!r})
         if __name__ == "__mp_main__":
             raise ImportError("this main module cannot be imported twice")
-        from app.core.isolated import ChildStartError, IsolatedSimulator
+        from app.core.run.isolated import ChildStartError, IsolatedSimulator
         try:
             IsolatedSimulator().start()
         except ChildStartError as exc:

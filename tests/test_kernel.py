@@ -1,21 +1,21 @@
-"""The generated hot loop (app.core.kernel) against a plain, slow RK4 written here from the docs."""
+"""The generated hot loop (app.core.sim.kernel.python) against a plain, slow RK4 written here from the docs."""
 import dataclasses
 
 import numpy as np
 import pytest
 
 from app.core import load_arm, paper_scenario, simulate
-from app.core.controllers import Inline
-from app.core.kernel import _source, make_loop
-from app.core.noise import band_limited_noise
-from app.core.simulate import make_controller
-from app.core.trajectory import ExpTrajectory
+from app.core.control.laws import Inline
+from app.core.model.noise import band_limited_noise
+from app.core.model.trajectory import ExpTrajectory
+from app.core.sim.kernel.python import _source, make_loop
+from app.core.sim.setup import make_controller
 
 
 def reference_run(sc, steps):
     """RK4 on x = (q, q̇) with NumPy arrays and the controller's ``law`` (no generated code):
     continuous = the law in every stage; sampled = τ computed every ``hold_steps`` and held.
-    Actuators written out here from the docs of app.core.actuators: τ clipped at the URDF effort
+    Actuators written out here from the docs of app.core.model.actuators: τ clipped at the URDF effort
     limits (``saturate``), Corke's friction B·G²·q̇ + |G|·Tc±·tanh(q̇/v_s) subtracted (``friction``);
     a sampled controller sees q + measurement noise and, with ``velocity = "filtered"``, the
     low-passed difference of the measured angles."""
@@ -163,7 +163,7 @@ def test_source_compiles_for_every_dof(n, sampled):
 def test_the_noise_sample_of_a_step_is_the_same_scalar_vector_and_inline():
     """Ts/dt = 50 (paper: 50 ms over 1 ms) and a ratio with round-off (0.3 / 0.1 = 2.9999…):
     step k holds sample floor(k·dt/Ts). The kernel's generated loop writes the same expression."""
-    from app.core.noise import step_sample
+    from app.core.model.noise import step_sample
 
     for per in (50.0, 0.3 / 0.1, 1.0):
         ks = np.arange(0, 400)

@@ -6,8 +6,8 @@ import re
 import pytest
 
 from app.core import simulate
-from app.core.lessons import lessons, paper_claims
-from app.core.scenario import opening_scenario
+from app.core.scenario.cases import opening_scenario
+from app.core.studies.lessons import lessons, paper_claims
 
 LESSONS = lessons()
 

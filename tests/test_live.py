@@ -1,4 +1,4 @@
-"""Live mode's core (app.core.live, app.core.ik): the same numbers as a batch run, changes at the
+"""Live mode's core (app.core.sim.live, app.core.model.kinematics): the same numbers as a batch run, changes at the
 next step, kicks and drags as torques, a target reached through IK and the prefilter."""
 import dataclasses
 
@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from app.core import load_arm, simulate
-from app.core.ik import TOLERANCE, ToolKinematics
-from app.core.live import DRAG_HOLD, LiveRun, Pacer, Prefilter
-from app.core.noise import band_limited_noise
-from app.core.scenario import Scenario, opening_scenario, paper_scenario
-from app.core.simulate import make_controller, prepare
+from app.core.model.kinematics import TOLERANCE, ToolKinematics
+from app.core.model.noise import band_limited_noise
+from app.core.scenario.cases import opening_scenario, paper_scenario
+from app.core.scenario.definition import Scenario
+from app.core.sim.live import DRAG_HOLD, LiveRun, Pacer, Prefilter
+from app.core.sim.setup import make_controller, prepare
 
 SCENARIOS = {
     "planar opening": opening_scenario("planar_rr"),
@@ -76,7 +77,7 @@ def test_a_gain_change_takes_effect_at_the_next_step():
     assert b.scenario_at(699).k1 == (5.0, 5.0) and b.scenario_at(700).k1 == (40.0, 40.0)  # the recorded gains switch there
     assert [(e.t, e.kind) for e in b.recent_events()] == [(pytest.approx(0.7), "change")]
     setup = prepare(new)  # the torque at the change's step is the new law's (eq. 13 through RNEA)
-    qd, vd, ad = setup.traj.at(0.7)
+    qd, vd, ad = setup.reference.at(0.7)
     a_cmd, _ = make_controller(new).law(wb.q[700].tolist(), wb.v[700].tolist(), qd, vd, ad)
     tau = setup.nominal.inverse_dynamics(wb.q[700], wb.v[700], np.array(a_cmd))
     assert np.allclose(wb.tau_cmd[700], tau, rtol=1e-12, atol=1e-12)
@@ -172,7 +173,7 @@ def test_the_arm_follows_a_moved_target_with_a_smooth_reference():
     live.advance(5000)
     assert np.linalg.norm(live.kinematics.position(live.q) - target) < 2e-3
     w = live.window()
-    qd, vd, _ = live.setup.traj.at(2.0)  # the prefilter starts on the paper's reference (16): no jump
+    qd, vd, _ = live.setup.reference.at(2.0)  # the prefilter starts on the paper's reference (16): no jump
     assert np.allclose(w.q_ref[2000], qd, atol=1e-12) and np.allclose(w.v_ref[2000], vd, atol=1e-12)
     for x, bound in ((w.q_ref, 1e-5), (w.v_ref, 1e-3)):  # second differences ≈ h²·(q̈_d, q_d''') through the switch
         assert np.abs(np.diff(x[1990:2010], n=2, axis=0)).max() < bound

@@ -8,14 +8,14 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from test_browser import app_page, box_of, browser, row, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
+from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a server of its own)
 
-from app.core.live import LiveRun
+from app.core.sim.live import LiveRun
 from app.ui import live as live_view
 from app.ui.controls import ROBOT_TITLES
 from app.ui.server import App
 from app.ui.session import Session
-from test_browser import app_page, box_of, browser, row, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
-from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a server of its own)
 
 
 def live_threads():

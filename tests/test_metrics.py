@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
-from app.core.batch import simulate_batch
-from app.core.compare import better, effort, match_effort, same_conditions
-from app.core.metrics import Accumulator, Limits, dwell, joint_metrics, settle_time
+from app.core.model.dynamics import Limits
+from app.core.sim.batch import simulate_batch
+from app.core.sim.metrics import Accumulator, dwell, joint_metrics, settle_time
+from app.core.studies.compare import better, effort, match_effort, same_conditions
 
 
 def test_a_signal_that_only_touches_the_band_at_the_end_never_settled():

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario
-from app.core.montecarlo import connect, draw_cases, local_client, run_case, study
+from app.core.run.cluster import connect, local_client
+from app.core.studies.montecarlo import draw_cases, run_case, study
 
 BASE = dataclasses.replace(paper_scenario("planar_rr"), duration=1.0, surface="inverse")
 CONTROLLERS = {"TSM": BASE, "SMC": dataclasses.replace(BASE, controller="smc")}

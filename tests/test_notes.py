@@ -3,7 +3,7 @@ arm's teaching material is its lessons, tests/test_lessons.py)."""
 import pytest
 
 from app.core import ROBOT_NAMES
-from app.core.notes import holds, measure, notes
+from app.core.studies.notes import holds, measure, notes
 
 CASES = [(robot, i) for robot in ROBOT_NAMES for i in range(len(notes(robot)))]
 

@@ -7,8 +7,8 @@ import zlib
 import pytest
 
 from app.core import paper_scenario
-from app.core.notes import holds, notes
-from app.core.presets import decode, encode, from_preset_json, to_preset_json
+from app.core.scenario.presets import decode, encode, from_preset_json, to_preset_json
+from app.core.studies.notes import holds, notes
 from app.ui.links import code_from_path, share_link
 from app.ui.server import App
 from app.ui.session import Session

@@ -6,7 +6,6 @@ import shutil
 import subprocess
 
 import pytest
-
 from serving import READY, ROOT, Served, free_port, wait_http
 
 
@@ -69,4 +68,4 @@ def test_the_readme_commands_work_in_a_fresh_checkout(tmp_path):
     out = bash(f". .venv/bin/activate && {install_tests} && python -m pytest --collect-only -q", repo)
     collected = re.search(r"(\d+) tests? collected", out)
     assert collected and int(collected.group(1)) > 100, out[-2000:]
-    bash(f". .venv/bin/activate && python -m pytest -q -p no:cacheprovider tests/test_packaging.py", repo)
+    bash(". .venv/bin/activate && python -m pytest -q -p no:cacheprovider tests/test_packaging.py", repo)

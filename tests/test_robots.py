@@ -2,7 +2,7 @@
 import importlib.util
 
 from app.core import ROBOT_NAMES, robot_spec
-from app.core.robots import ROBOTS_DIR
+from app.core.model.robots import ROBOTS_DIR
 
 
 def test_committed_urdfs_equal_the_generator_output():

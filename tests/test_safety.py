@@ -4,8 +4,8 @@ import pathlib
 import pytest
 
 from app.core import ROBOT_NAMES, robot_spec
-from app.ui.controls import ROBOT_TITLES
 from app.ui.cli import main
+from app.ui.controls import ROBOT_TITLES
 from app.ui.server import App
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -87,7 +87,7 @@ def test_bad_input_raises_value_error_naming_the_field(change, message):
 def test_work_budget_names_the_longest_run_allowed():
     """10 s at dt = 1 ms fits every robot; the budget is joint-steps, so the 7-joint Panda gets
     a shorter maximum than the 2-link arm at the same dt."""
-    from app.core.scenario import MAX_WORK
+    from app.core.scenario.definition import MAX_WORK
 
     assert dataclasses.replace(paper_scenario("panda"), duration=20.0).duration == 20.0
     with pytest.raises(ValueError, match=r"at most 142.857 s"):
@@ -98,7 +98,7 @@ def test_work_budget_names_the_longest_run_allowed():
 def test_the_discontinuous_tsm_is_eq_10_11_by_default():
     """Picking the discontinuous TSM gives sign switching and k1 = 0 (eq. 10: σ̇ = −k·sign σ);
     the boundary layer is an option; back to the continuous TSM restores k1 > 0 (eq. 12)."""
-    from app.core.scenario import controller_label, switch_controller
+    from app.core.scenario.cases import controller_label, switch_controller
 
     paper = paper_scenario("planar_rr")
     d = switch_controller(paper, "tsm_discontinuous")
@@ -115,7 +115,7 @@ def test_the_discontinuous_tsm_is_eq_10_11_by_default():
 
 def test_noise_power_follows_the_robot_preset():
     """The paper's P = 0.1 suits its own arms; the other arms' presets scale it to their torques."""
-    from app.core.scenario import noise_level, with_noise_level
+    from app.core.scenario.cases import noise_level, with_noise_level
 
     assert paper_scenario("planar_rr").noise_power == (0.1, 0.1)
     assert Scenario(robot="so100").noise_power == paper_scenario("so100").noise_power

@@ -7,7 +7,7 @@ import pytest
 import viser
 
 from app.core import load_arm
-from app.core.robots import robot_spec
+from app.core.model.robots import robot_spec
 from app.ui.scene import ArmScene, shared_urdf
 
 

@@ -10,7 +10,7 @@ import pytest
 
 import app.ui.scheduler as scheduler_mod
 from app.core import paper_scenario
-from app.core.isolated import IsolatedSimulator
+from app.core.run.isolated import IsolatedSimulator
 from app.ui.scheduler import Job, Scheduler
 
 SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)

@@ -11,11 +11,11 @@ import urllib.error
 import urllib.request
 
 import pytest
+from serving import open_tabs, start_app, wait_for
 
 from app.ui import cli, links, server
 from app.ui.cli import main
 from app.ui.server import App, check_bind
-from serving import open_tabs, start_app, wait_for
 
 UNASSIGNED = "203.0.113.77"  # TEST-NET-3 (RFC 5737): an address no machine of ours has
 
@@ -299,6 +299,7 @@ def test_the_addresses_to_open(monkeypatch):
 def test_python_m_app_on_every_interface_prints_addresses_students_can_type():
     served = start_app(["--host", "0.0.0.0"])
     try:
+        served.wait_for("made for this run")  # the banner's last line (its lines may arrive one by one)
         out = served.stdout
         urls = [line.strip() for line in out.splitlines() if line.startswith("    http")]
         token = urls[-1].partition("?token=")[2]

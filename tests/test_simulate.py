@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.core import ExpTrajectory, Scenario, load_arm, paper_scenario, simulate
-from app.core.metrics import sliding_time
+from app.core.sim.metrics import sliding_time
 
 
 def exact(robot="planar_rr", **kw):

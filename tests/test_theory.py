@@ -1,4 +1,4 @@
-"""Predictions of app.core.theory against runs (each formula against the phase it describes)."""
+"""Predictions of app.core.studies.theory against runs (each formula against the phase it describes)."""
 import dataclasses
 import math
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from app.core import Scenario, paper_scenario, simulate
-from app.core.metrics import sliding_time
-from app.core.scenario import switch_controller
-from app.core.theory import predict, steady_offset
+from app.core.scenario.cases import switch_controller
+from app.core.sim.metrics import sliding_time
+from app.core.studies.theory import predict, steady_offset
 
 
 def nominal(robot="planar_rr", **kw):

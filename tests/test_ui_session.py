@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario
-from app.core.scenario import opening_scenario
+from app.core.scenario.cases import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
 from app.ui.session import REFUSE_AFTER, Session

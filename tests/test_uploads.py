@@ -5,7 +5,7 @@ import uuid
 from viser import _messages
 
 from app.core import paper_scenario
-from app.core.presets import MAX_JSON, from_preset_json, to_preset_json
+from app.core.scenario.presets import MAX_JSON, from_preset_json, to_preset_json
 from app.ui.server import App
 from app.ui.session import Session
 

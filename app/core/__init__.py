@@ -1,36 +1,73 @@
-"""tsmc-lab simulation core: arm models, controllers, paper scenarios, simulation, metrics.
+"""tsmc-lab's science: arm models, control laws, scenarios, simulation, studies. Never imports the UI.
 
-Public API (the UI and notebooks use only this)::
+Every public name is importable from here (the UI and notebooks use only this)::
 
-    from app.core import load_arm, paper_scenario, simulate
-    arm = load_arm("planar_rr")                  # or "puma560"
-    arm.nominal.mass_matrix(q); arm.plant(uncertainty=1.0).gravity(q)
+    from app.core import load_arm, paper_scenario, simulate, simulate_accurate, predict
+    arm = load_arm("planar_rr")                  # or "puma560", "ur5", …
     sc = paper_scenario("puma560")               # frozen; dataclasses.replace(sc, beta=...)
     res = simulate(sc)                           # arrays + res.metrics (one dict per joint)
 
-This package never imports the UI.
-"""
-from .controllers import CONTROLLERS
-from .dynamics import Arm, ArmDynamics, load_arm
-from .metrics import METRIC_KEYS
-from .robots import ROBOT_NAMES, robot_spec
-from .scenario import SURFACES, SWITCHINGS, Scenario, paper_scenario
-from .simulate import Result, simulate
-from .trajectory import ExpTrajectory
+The sub-packages are the layers, each importing only those before it:
 
-__all__ = [
-    "CONTROLLERS",
-    "METRIC_KEYS",
-    "ROBOT_NAMES",
-    "SURFACES",
-    "SWITCHINGS",
-    "Arm",
-    "ArmDynamics",
-    "ExpTrajectory",
-    "Result",
-    "Scenario",
-    "load_arm",
-    "paper_scenario",
-    "robot_spec",
-    "simulate",
-]
+    model/     the arm: robots, Pinocchio models and the plant's uncertainty, reference, actuators, noise, kinematics
+    control/   the control laws (eqs. 8-13 corrected, SMC, computed torque), written once
+    scenario/  what a run is: Scenario and its rules, named cases, preset files and codes
+    sim/       running one: setup (the arm resolved once), kernels (C++ and Python), simulate, batch, accurate, live, metrics
+    run/       where runs happen: child processes, executors (embedded or dask)
+    studies/   questions over many runs: predictions, compare, gain maps, Monte Carlo, lessons, notes
+
+Names are resolved on first use (PEP 562), so ``import app.core`` stays light: a child process
+or ``python -m app --help`` loads only what it uses.
+"""
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# public name -> the module (under app.core) that defines it
+_EXPORTS: dict[str, str] = {}
+for _module, _names in {
+    "model.robots": "ROBOT_NAMES RobotSpec robot_spec",
+    "model.dynamics": "Arm ArmDynamics Limits joint_limits load_arm",
+    "model.trajectory": "ExpTrajectory",
+    "model.kinematics": "ToolKinematics",
+    "control.laws": "CONTROLLERS",
+    "scenario.definition": "CONDITIONS MAX_WORK SURFACES SWITCHINGS Scenario",
+    "scenario.cases": "controller_label noise_level opening_scenario paper_scenario preset_noise switch_controller "
+                      "with_noise_level",
+    "scenario.presets": "MAX_JSON decode encode from_preset_json to_preset_json",
+    "sim.metrics": "METRIC_KEYS comparable manifold_for",
+    "sim.result": "Result thin",
+    "sim.setup": "prepare",
+    "sim.simulate": "simulate",
+    "sim.accurate": "simulate_accurate",
+    "sim.accuracy": "agreement",
+    "sim.batch": "simulate_batch",
+    "sim.export": "to_csv to_json",
+    "sim.live": "DRAG_STIFFNESS FIXED KICK_TIME WINDOW Event LiveRun Pacer default_kick",
+    "run.isolated": "ChildStartError IsolatedSimulator",
+    "run.executors": "DaskExecutor EmbeddedExecutor Executor InThread Runner make_executor parse_workers",
+    "run.cluster": "local_client",
+    "studies.theory": "predict",
+    "studies.compare": "better effort match_effort same_conditions",
+    "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map",
+    "studies.montecarlo": "Study check_study equal_effort study",
+    "studies.lessons": "Lesson lessons",
+    "studies.notes": "notes",
+}.items():
+    _EXPORTS.update(dict.fromkeys(_names.split(), _module))
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'app.core' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # the next lookup is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 
-from ..core.executors import parse_workers
+from ..core import parse_workers
 from .links import check_token
 from .server import App, is_loopback
 
@@ -28,7 +28,7 @@ def port_number(text: str) -> int:
 
 
 def workers_spec(text: str) -> str:
-    """argparse type of ``--workers``: ``N`` or ``local:N`` (:func:`app.core.executors.parse_workers`)."""
+    """argparse type of ``--workers``: ``N`` or ``local:N`` (:func:`app.core.run.executors.parse_workers`)."""
     try:
         parse_workers(text)
     except ValueError as exc:

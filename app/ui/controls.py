@@ -17,8 +17,7 @@ import dataclasses
 import math
 from typing import Any, Callable
 
-from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, robot_spec
-from ..core.scenario import noise_level, preset_noise
+from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, noise_level, preset_noise, robot_spec
 
 MAX_DOF = 7
 LINKED_BY_DEFAULT = 3  # arms with more joints open with one set of gains for all joints

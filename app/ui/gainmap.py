@@ -6,7 +6,7 @@ outlined, the best cell starred and a warning when it lies on the grid's edge ("
 range"). Under them, the trade-off between accuracy and effort: Σ TV against Σ IAE for every
 cell with its Pareto front (uPlot), which also loads a front cell. The map chosen in "Shown in
 3D" is laid out as clickable tiles beside the arm: clicking a tile loads those gains. Computation
-is :func:`app.core.sweep.gain_map` as a long job of the shared scheduler (it waits its turn and
+is :func:`app.core.studies.sweep.gain_map` as a long job of the shared scheduler (it waits its turn and
 can be cancelled).
 """
 from __future__ import annotations
@@ -17,8 +17,7 @@ from typing import Any, Callable
 import numpy as np
 import viser.uplot as uplot
 
-from ..core import Scenario, robot_spec
-from ..core.sweep import GAINS, MAX_CELLS, SUMMARY, GainMap, axis, check_axes, check_map, gain_map
+from ..core import GAINS, MAP_SUMMARY, MAX_CELLS, GainMap, Scenario, axis, check_axes, check_map, gain_map, robot_spec
 from .background import BackgroundView, short
 
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
@@ -110,7 +109,7 @@ class GainMapView(BackgroundView):
             "value; click a tile in the 3D view, or a front point below, to load its gains.",
         )
         self.best = gui.add_button("Load the best cell (lowest Σ IAE)", visible=False)
-        self.heat = {key: gui.add_html("", visible=False) for key in SUMMARY}
+        self.heat = {key: gui.add_html("", visible=False) for key in MAP_SUMMARY}
         self.front_box = gui.add_folder("Accuracy against effort (Pareto front)", visible=False)
         self.front_plot: Any = None
         with self.front_box:

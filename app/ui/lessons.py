@@ -1,6 +1,6 @@
 """The lessons navigator: one click sets up a lesson's case, says what to look at, highlights it.
 
-The lessons themselves (cases, texts, claims) live in :mod:`app.core.lessons`; this view shows
+The lessons themselves (cases, texts, claims) live in :mod:`app.core.studies.lessons`; this view shows
 the step list in the left column (a dropdown and ◀ ▶), and hands the chosen lesson to the
 session (``start``), which applies its scenario, its case B and its display settings, and puts
 the lesson's callout at the top of the results column (:func:`callout`).
@@ -10,7 +10,7 @@ from __future__ import annotations
 import html
 from typing import Any, Callable
 
-from ..core.lessons import Lesson, lessons
+from ..core import Lesson, lessons
 
 OFF = "— (free tuning)"
 

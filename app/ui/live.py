@@ -12,8 +12,8 @@ a rolling metric row (IAE and TV over the last 10 s, |e| and |σ| now, the recov
 last disturbance) and plots of e, σ and τ scrolling over the last 10 s, with the changes (grey),
 the kicks and drags (red) and the target moves (purple) marked on the time axis.
 
-Calls :class:`app.core.live.LiveRun` (the arm: the batch runs' plant, controller and kernel) and
-:class:`app.core.live.Pacer` (real time); it computes nothing itself.
+Calls :class:`app.core.sim.live.LiveRun` (the arm: the batch runs' plant, controller and kernel) and
+:class:`app.core.sim.live.Pacer` (real time); it computes nothing itself.
 
 Threads and cost: each live tab has one thread of its own (``live-…``) in the server process.
 Every 1/:data:`FPS` s it runs the steps the clock owes, poses the arm, and every few frames
@@ -37,9 +37,20 @@ from typing import Any, Callable
 import numpy as np
 import viser.uplot as uplot
 
-from ..core import Result, Scenario
-from ..core.ik import ToolKinematics
-from ..core.live import DRAG_STIFFNESS, FIXED, KICK_TIME, WINDOW, Event, LiveRun, Pacer, default_kick
+from ..core import (
+    DRAG_STIFFNESS,
+    FIXED,
+    KICK_TIME,
+    WINDOW,
+    Event,
+    LiveRun,
+    Pacer,
+    Result,
+    Scenario,
+    ToolKinematics,
+    default_kick,
+    load_arm,
+)
 from .plots import TITLES, Overlay, line_series, time_axes, with_overlay
 from .scene import ArmScene
 from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
@@ -117,7 +128,7 @@ class LiveControls:
     def fit(self, sc: Scenario) -> None:
         """Kick buttons for the arm's joints, a kick size that suits it."""
         self.kick.options = tuple(str(j + 1) for j in range(sc.dof))
-        size = default_kick(sc.robot)
+        size = default_kick(load_arm(sc.robot))
         self.kick_size.max, self.kick_size.step = 10.0 * size, max(size / 100.0, 0.01)
         self.kick_size.value = size
 
@@ -180,7 +191,7 @@ def _moving_axes(kin: ToolKinematics) -> tuple[bool, bool, bool]:
 
 
 class LivePlots:
-    """Scrolling uPlot charts of e, σ and τ over the last :data:`~app.core.live.WINDOW` s."""
+    """Scrolling uPlot charts of e, σ and τ over the last :data:`~app.core.sim.live.WINDOW` s."""
 
     def __init__(self, gui: Any, tab: Any, order: float):
         self.gui, self.tab, self.order = gui, tab, order
@@ -228,7 +239,7 @@ class LivePlots:
                 h.visible = on
 
     def update(self, res: Result, events: list[Event]) -> None:
-        """Draw the window ``res`` (thinned already: :meth:`app.core.live.LiveRun.window`) with
+        """Draw the window ``res`` (thinned already: :meth:`app.core.sim.live.LiveRun.window`) with
         ``events`` marked."""
         with self.lock:
             if len(res.t) < 2 or res.scenario.dof != self.dof:

@@ -3,8 +3,8 @@
 At most one runs per tab (a new one replaces it); they go to the shared scheduler as ``sweep``
 jobs, which run one at a time across the server and never take the last worker from
 interactive runs (:mod:`app.ui.scheduler`); while one waits, its status says its place in the
-queue. A gain map runs in a worker's child process (:func:`app.core.sweep.gain_map`); a study
-drives dask from the worker thread (:func:`app.core.montecarlo.study`).
+queue. A gain map runs in a worker's child process (:func:`app.core.studies.sweep.gain_map`); a study
+drives dask from the worker thread (:func:`app.core.studies.montecarlo.study`).
 """
 from __future__ import annotations
 

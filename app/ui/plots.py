@@ -2,7 +2,7 @@
 
 What each plot carries, so that it teaches (issue "plots that teach"): axis labels with units;
 the ±band of t_σ and t_e (grey, dotted); vertical markers at the measured t_σ / t_e (grey) and the
-predicted ones (purple, :mod:`app.core.theory`); the predicted ultimate bound (purple, dashed);
+predicted ones (purple, :mod:`app.core.studies.theory`); the predicted ultimate bound (purple, dashed);
 the effort limits on τ when the arm saturates; in compare mode case B dashed. The log view plots
 log₁₀|e| and log₁₀|σ| on a linear axis (finite time shows as a plunge, exponential decay as a
 straight slope; uPlot's own log axis labels small values "0").
@@ -23,9 +23,8 @@ from typing import Any, Callable
 import numpy as np
 import viser.uplot as uplot
 
-from ..core import Result
-from ..core.metrics import manifold_for
-from ..core.simulate import thin as thin_indices
+from ..core import Result, manifold_for
+from ..core import thin as thin_indices
 from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
 
 MAX_POINTS = 400
@@ -41,7 +40,7 @@ TITLES = {
 
 def thin(k: int, max_points: int = MAX_POINTS) -> np.ndarray:
     """Indices of at most ``max_points`` (default :data:`MAX_POINTS`) samples out of ``k``
-    (:func:`app.core.simulate.thin`)."""
+    (:func:`app.core.sim.simulate.thin`)."""
     return thin_indices(k, max_points)
 
 

@@ -18,12 +18,10 @@ import threading
 import time
 from typing import Any
 
-from ..core import Result
-from ..core.dynamics import joint_limits
+from ..core import Result, joint_limits
 from .plots import KINDS, Overlay, Plots, legend_html
 from .style import SIZES
 from .table import compare_table, full_table, metric_row_html
-
 
 MIN_VIEW = 400  # px: the narrowest 3D view the two-column layout may leave
 HYSTERESIS = 100  # px: going wide needs this much more than staying wide
@@ -203,7 +201,7 @@ def overlays(res: Result, predictions: list[dict] | None) -> dict[str, Overlay]:
     """The markers and levels of each plot for ``res`` and its predictions."""
     sc, m = res.scenario, res.metrics
     pred = predictions or [{} for _ in m]
-    limits = list(joint_limits(sc.robot)[0]) if sc.saturate else None
+    limits = list(joint_limits(sc.robot).effort) if sc.saturate else None
     return {
         "e": Overlay([r["t_e"] for r in m], [p.get("t_e", float("nan")) for p in pred], sc.band,
                      [p.get("bound", float("nan")) for p in pred]),

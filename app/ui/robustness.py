@@ -1,21 +1,18 @@
 """The robustness tab: Monte Carlo over the uncertainty and noise seeds, per controller.
 
 Shows, per chosen controller, the distribution of Σ IAE and of the slowest t_e over the same
-random cases (:mod:`app.core.montecarlo`) as a table (median, quartiles, 95th percentile, max,
+random cases (:mod:`app.core.studies.montecarlo`) as a table (median, quartiles, 95th percentile, max,
 share of runs that settle) and as histograms (stepped outlines, lightly filled, on log-spaced bins). The runs
 go to dask (a LocalCluster, or the ``--scheduler`` the server was started with).
 """
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Callable
 
 import numpy as np
 import viser.uplot as uplot
 
-from ..core import CONTROLLERS, Scenario
-from ..core.montecarlo import Study, check_study, equal_effort, study
-from ..core.scenario import switch_controller
+from ..core import CONTROLLERS, Scenario, Study, check_study, equal_effort, study, switch_controller
 from .background import BackgroundView, short
 from .plots import COLORS
 

@@ -2,8 +2,8 @@
 
 Every change of the panel becomes a *main* job on the shared scheduler; its result, once
 finished, is followed by three background jobs about that same scenario: ``predict`` (the
-model's predictions, :func:`app.core.theory.predict`), ``check`` (the accurate integrator's
-solution, :func:`app.core.accurate.simulate_accurate`, compared metric by metric) and, in
+model's predictions, :func:`app.core.studies.theory.predict`), ``check`` (the accurate integrator's
+solution, :func:`app.core.sim.accurate.simulate_accurate`, compared metric by metric) and, in
 compare mode, ``compare`` (case B in A's situation, its gains scaled to A's effort if asked).
 
 Threads: viser runs the GUI callbacks in a pool, several at once, and the scheduler's workers
@@ -23,12 +23,7 @@ import threading
 import time
 from typing import Any, Callable, Protocol
 
-from ..core import Result, Scenario
-from ..core.accuracy import compare
-from ..core.accurate import simulate_accurate
-from ..core.compare import effort, match_effort, same_conditions
-from ..core.simulate import simulate
-from ..core.theory import predict
+from ..core import Result, Scenario, agreement, effort, match_effort, predict, same_conditions, simulate, simulate_accurate
 from .scheduler import Job, Scheduler
 
 STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
@@ -50,7 +45,7 @@ def matched_run(b: Scenario, target: float, kind: str, progress: Any = None, can
 
 
 def predictions(sc: Scenario, progress: Any = None, cancel: Any = None) -> list[dict]:
-    """:func:`app.core.theory.predict` with the job signature of the scheduler (a remote job)."""
+    """:func:`app.core.studies.theory.predict` with the job signature of the scheduler (a remote job)."""
     return predict(sc)
 
 
@@ -193,7 +188,7 @@ class Runs:
                 if value.status != "ok":
                     self.flags = [{k: False for k in m} for m in res.metrics]
                 else:
-                    self.flags = compare(res.metrics, value.metrics, res.scenario.dt)
+                    self.flags = agreement(res.metrics, value.metrics, res.scenario.dt)
             self.version += 1
         self.display.on_extra()
 

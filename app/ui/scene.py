@@ -16,8 +16,7 @@ import numpy as np
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from ..core import Result, load_arm, robot_spec
-from ..core.robots import RobotSpec
+from ..core import Result, RobotSpec, load_arm, robot_spec
 
 # ViserUrdf.remove() removes a robot's nodes, then each nested one again: viser warns about the
 # second removal (it has no effect). Only that message, from viser, is silenced.

@@ -11,7 +11,7 @@
   waits: under load, cancelling it at every change would leave a dragging tab with no finished
   result at all); a running job of any other kind is cancelled.
 * Five kinds, in priority order: ``main`` (what the user asked for), ``compare`` (case B of
-  compare mode), ``predict`` (the model's predictions for it, :mod:`app.core.theory`), ``sweep``
+  compare mode), ``predict`` (the model's predictions for it, :mod:`app.core.studies.theory`), ``sweep``
   (a gain map or a robustness study: *long* jobs) and ``check`` (the accurate integrator's
   solution of a finished run). ``sweep`` and ``check`` are *background* kinds: with more than
   one worker they may hold at most ``workers − 1`` workers together, so that interactive runs
@@ -22,14 +22,14 @@
   the worker thread. Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
-* Where the simulations run is the ``executor``'s business (:mod:`app.core.executors`): each
+* Where the simulations run is the ``executor``'s business (:mod:`app.core.run.executors`): each
   worker thread gets a runner and calls ``runner.call(fn, *args, progress=, cancel=,
-  priority=)``. By default (:class:`~app.core.executors.EmbeddedExecutor`, ``isolate``) each
+  priority=)``. By default (:class:`~app.core.run.executors.EmbeddedExecutor`, ``isolate``) each
   worker thread runs its simulations in a child process of its own
-  (:class:`app.core.isolated.IsolatedSimulator`): the runs use every core instead of sharing
+  (:class:`app.core.run.isolated.IsolatedSimulator`): the runs use every core instead of sharing
   the GIL with each other and with the server, and a crashed child costs one run (it is
   restarted); so do ``remote`` jobs (gain maps). A worker whose child cannot start warns and
-  simulates in its thread (``degraded``). With a :class:`~app.core.executors.DaskExecutor` the
+  simulates in its thread (``degraded``). With a :class:`~app.core.run.executors.DaskExecutor` the
   calls are tasks on a dask cluster, with the kind's :data:`PRIORITY`; the number of worker
   threads follows the cluster's worker threads (checked every :data:`FOLLOW` s,
   :meth:`Scheduler.resize`), so the rules above hold for the cluster's workers. ``run`` jobs
@@ -37,7 +37,6 @@
 """
 from __future__ import annotations
 
-import os
 import threading
 import traceback
 import warnings
@@ -45,9 +44,7 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from ..core import Result, Scenario, simulate
-from ..core.executors import EmbeddedExecutor, Executor, InThread, Runner
-from ..core.isolated import ChildStartError
+from ..core import ChildStartError, EmbeddedExecutor, Executor, InThread, Result, Runner, Scenario, simulate
 
 KINDS = ("main", "compare", "predict", "sweep", "check")  # priority order
 BACKGROUND = ("sweep", "check")  # at most workers − 1 workers run these together

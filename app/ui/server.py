@@ -16,9 +16,7 @@ from typing import Any
 import rich
 import viser
 
-from ..core.executors import make_executor
-from ..core.montecarlo import local_client
-from ..core.robots import ROBOT_NAMES, robot_spec
+from ..core import ROBOT_NAMES, local_client, make_executor, robot_spec
 from .guard import Policy, decide, install
 from .links import check_token, code_from_path, local_addresses, page_url, parse_origin, request_of
 from .scene import shared_urdf
@@ -156,7 +154,7 @@ class App:
         simulation, gain maps and robustness studies included; ``workers``: ``N`` child
         processes of this server, or ``local:N``, a LocalCluster of N dask workers (default:
         one child process per core, and studies on a LocalCluster started on the first study);
-        see :mod:`app.core.executors`. ``public_url``: the address students use
+        see :mod:`app.core.run.executors`. ``public_url``: the address students use
         (``http(s)://host[:port]``, e.g. behind a proxy); share links carry it. ``token``: the
         secret every request must carry (see :mod:`app.ui.guard`). ``allow_origins``: other
         web origins whose pages may connect. ValueError for a bad URL, token or workers, OSError

@@ -20,12 +20,23 @@ import threading
 import time
 from typing import Any, Callable
 
-from ..core import Result, Scenario, paper_scenario, robot_spec
-from ..core.export import to_csv, to_json
-from ..core.lessons import lessons
-from ..core.notes import notes
-from ..core.presets import MAX_JSON, decode, encode, from_preset_json, to_preset_json
-from ..core.scenario import opening_scenario, switch_controller
+from ..core import (
+    MAX_JSON,
+    Result,
+    Scenario,
+    decode,
+    encode,
+    from_preset_json,
+    lessons,
+    notes,
+    opening_scenario,
+    paper_scenario,
+    robot_spec,
+    switch_controller,
+    to_csv,
+    to_json,
+    to_preset_json,
+)
 from .controls import CONTROLLER_TITLES, Controls
 from .lessons import LessonsView, callout
 from .links import share_link

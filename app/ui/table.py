@@ -14,10 +14,7 @@ import html
 import math
 from typing import Any
 
-from ..core import Result, paper_scenario, robot_spec
-from ..core.compare import better
-from ..core.metrics import comparable
-from ..core.scenario import controller_label, noise_level
+from ..core import Result, better, comparable, controller_label, noise_level, paper_scenario, robot_spec
 
 ROW = (("iae", "IAE", "rad·s"), ("t_e", "t_e", "s"), ("tv", "TV", "N·m"), ("max_tau", "peak |τ|", "N·m"))
 FULL = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm (N·m·s^½)"), ("t_sigma", "t_σ (s)"),

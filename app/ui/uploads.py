@@ -1,6 +1,6 @@
 """A cap on what a tab may upload, applied before viser buffers the file.
 
-The only upload is a preset file (JSON, at most :data:`app.core.presets.MAX_JSON` bytes). viser
+The only upload is a preset file (JSON, at most :data:`app.core.scenario.presets.MAX_JSON` bytes). viser
 assembles an upload from parts in memory and hands the whole file to the callback, so a check in
 the callback comes after a 300 MB upload has been buffered. :func:`limit_uploads` replaces the
 tab's upload-start handler with one that refuses a transfer whose declared size is over the cap

@@ -8,7 +8,7 @@ the app does not show. Claims about chattering (TV) rest on sampled-control runs
 converged in dt, never on a continuous-mode fixed-step TV (an integrator artefact,
 docs/paper-notes.md, "Numerics").
 
-The lessons start from the opening case (:func:`~app.core.scenario.opening_scenario`: the
+The lessons start from the opening case (:func:`~app.core.scenario.definition.opening_scenario`: the
 paper's arm, β read as 1/β, k2 = 30) and change only what they are about.
 """
 from __future__ import annotations
@@ -20,9 +20,11 @@ from typing import Callable
 
 import numpy as np
 
+from ..scenario.cases import opening_scenario, paper_scenario, switch_controller
+from ..scenario.definition import Scenario
+from ..sim.result import Result
+from ..sim.simulate import simulate
 from .compare import effort, match_effort, same_conditions
-from .scenario import Scenario, opening_scenario, paper_scenario, switch_controller
-from .simulate import Result, simulate
 from .theory import predict
 
 ROBOT = "planar_rr"

@@ -31,7 +31,9 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
+from .actuators import Actuation, actuation
 from .robots import RobotSpec, robot_spec
+from .trajectory import ExpTrajectory
 
 
 @lru_cache(maxsize=None)
@@ -138,7 +140,7 @@ class VaryingMass:
 
     Called with ``q`` (rad), it sets m(q) in place on ``inertia`` (a reference into the plant's
     model) before an evaluation. :meth:`masses` gives m(q) for many states at once, for batch
-    code (:mod:`app.core.batch`) that sets the mass run by run itself."""
+    code (:mod:`app.core.sim.batch`) that sets the mass run by run itself."""
 
     __slots__ = ("inertia", "mass", "amplitude", "index")
 
@@ -169,16 +171,32 @@ def _payload(model: pin.Model, spec: RobotSpec, u: tuple[float, float]) -> None:
     model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + load
 
 
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint effort (N·m) and velocity (rad/s) limits of the arm's URDF."""
+
+    effort: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
 @dataclass
 class Arm:
-    """A robot: its spec, the controller's nominal model and a factory for the plant."""
+    """A robot resolved from its name once (:func:`load_arm`): its spec, the controller's nominal
+    model, the URDF's limits, the reference (eq. 16/18 or the arm's) and factories for the plant
+    and the actuators. A run carries it (:func:`app.core.sim.setup.prepare`)."""
 
     spec: RobotSpec
     nominal: ArmDynamics
+    limits: Limits
+    reference: ExpTrajectory
 
     @property
     def dof(self) -> int:
         return self.spec.dof
+
+    def actuation(self, saturate: bool, friction: bool) -> Actuation:
+        """The actuators between controller and plant: saturation at the effort limits, friction."""
+        return actuation(self.spec, self.limits.effort, saturate, friction)
 
     def end_effector_positions(self, qs: np.ndarray) -> np.ndarray:
         """World position (m) of the robot's end-effector frame for each row of ``qs`` (K, dof)."""
@@ -227,13 +245,15 @@ def nominal_model(spec: RobotSpec) -> pin.Model:
 
 
 @lru_cache(maxsize=None)
-def joint_limits(name: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """(effort limits in N·m, velocity limits in rad/s) of robot ``name``'s joints (its URDF)."""
+def joint_limits(name: str) -> Limits:
+    """The effort (N·m) and velocity (rad/s) limits of robot ``name``'s joints (its URDF)."""
     model = _urdf_model(robot_spec(name).name)
-    return tuple(float(x) for x in model.effortLimit), tuple(float(x) for x in model.velocityLimit)
+    return Limits(tuple(float(x) for x in model.effortLimit), tuple(float(x) for x in model.velocityLimit))
 
 
 def load_arm(name: str) -> Arm:
-    """Fresh :class:`Arm` for one of the known robots (``ValueError`` for an unknown name)."""
+    """Fresh :class:`Arm` for one of the known robots (``ValueError`` for an unknown name): the one
+    place where a robot's name becomes its models."""
     spec = robot_spec(name)
-    return Arm(spec=spec, nominal=ArmDynamics(nominal_model(spec)))
+    return Arm(spec=spec, nominal=ArmDynamics(nominal_model(spec)), limits=joint_limits(name),
+               reference=ExpTrajectory.from_spec(spec))

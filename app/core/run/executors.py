@@ -7,19 +7,19 @@ A :class:`Runner` runs one call at a time for one worker thread of the server's 
 
 ``fn`` is a module-level ``fn(*args, progress=, cancel=)`` (it and its arguments must pickle);
 ``progress(fraction, snapshot)`` is told as it goes (``snapshot()`` the partial
-:class:`~app.core.simulate.Result` of a streamed run, else None); ``cancel()`` is polled and,
+:class:`~app.core.sim.simulate.Result` of a streamed run, else None); ``cancel()`` is polled and,
 once True, the call stops ``fn`` early: it returns what ``fn`` returned when told to stop, or
 None if ``fn`` never started (or for a split job, below). ``fn``'s exceptions are raised.
 
 An :class:`Executor` makes one runner per worker thread and says how many threads it wants:
 
 * :class:`EmbeddedExecutor` (the default): each runner is a child process of the server
-  (:class:`~app.core.isolated.IsolatedSimulator`; ``isolate=False``: the worker thread itself),
+  (:class:`~app.core.run.isolated.IsolatedSimulator`; ``isolate=False``: the worker thread itself),
   one per core.
 * :class:`DaskExecutor`: a dask.distributed cluster (``python -m app --scheduler tcp://…`` or
   ``--workers local:N``). A call is a task on a worker: progress and the streamed *deltas* of
-  :mod:`app.core.isolated` (the same :class:`~app.core.isolated.Reporter` and
-  :class:`~app.core.isolated.Stream`) come back through a distributed ``Queue``; ``cancel()``
+  :mod:`app.core.run.isolated` (the same :class:`~app.core.run.isolated.Reporter` and
+  :class:`~app.core.run.isolated.Stream`) come back through a distributed ``Queue``; ``cancel()``
   sets a distributed ``Event`` the task polls (at most every :data:`POLL` s, between chunks of
   steps: a poll is a round trip to the dask scheduler), and a task that has not started is
   cancelled on the cluster. The server's thread count follows the cluster's worker threads
@@ -33,7 +33,7 @@ values. The dask runner runs the parts as tasks of their own, on up to ``threads
 background jobs never take the last worker, a gain map leaves one for interactive runs), and
 reports progress summed over the parts (each weighted). The embedded runner calls ``fn`` itself
 (one batch in one child): the two give the same value, bit for bit, for gain maps
-(:func:`app.core.sweep.split_map`). A part whose worker dies is run again on another worker by
+(:func:`app.core.studies.sweep.split_map`). A part whose worker dies is run again on another worker by
 dask (its streamed progress restarts: every attempt announces itself).
 
 Decisions (dask): ``fn`` and its arguments travel pickled by us, as one bytes argument, so dask
@@ -165,14 +165,14 @@ class DaskExecutor:
     @classmethod
     def local(cls, workers: int, local_directory: str | None = None, reserve: int = 1) -> "DaskExecutor":
         """A LocalCluster of ``workers`` single-threaded processes on loopback (no dashboard)."""
-        from .montecarlo import local_client
+        from .cluster import local_client
 
         return cls(local_client(workers, local_directory=local_directory), reserve)
 
     @classmethod
     def connect(cls, address: str, reserve: int = 1) -> "DaskExecutor":
         """The cluster whose scheduler is at ``address`` (``tcp://host:8786``, ``tls://…``)."""
-        from .montecarlo import connect
+        from .cluster import connect
 
         return cls(connect(address), reserve)
 
@@ -227,8 +227,8 @@ class Warm(WorkerPlugin):
     def setup(self, worker: Any) -> None:
         import dataclasses
 
-        from .scenario import paper_scenario
-        from .simulate import simulate
+        from ..scenario.cases import paper_scenario
+        from ..sim.simulate import simulate
 
         simulate(dataclasses.replace(paper_scenario("planar_rr"), duration=0.01))
 

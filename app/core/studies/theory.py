@@ -13,11 +13,11 @@ closed-form reaching time of eq. (12) alone, ln((k1|σ0|^(1−ρ) + k2)/k2)/(k1(
 factor bγ|ė|^(γ−1), which is 0 at the paper's initial state (ė(0) = 0) and far from 1 later (2-link
 arm: 0.1075 s from eq. 12 against 0.0146 s measured with the printed β, ≈ 2.44 s with the inverse
 one), so :func:`predict` integrates the per-joint system instead (adaptive Runge–Kutta, rtol
-1e-9; the powers p < 1 regularised at ε = 1e-9 rad, :func:`~app.core.controllers.soft_sig`, far
+1e-9; the powers p < 1 regularised at ε = 1e-9 rad, :func:`~app.core.control.laws.soft_sig`, far
 below the band) through the *reaching phase*, until |σ| ≤ 10⁻⁴·band, and then uses the exact
 *sliding* time: on σ = 0, ė = −sig(e/b)^(1/γ) takes e from e_h to the band in
 T_slide(e_h) − T_slide(band), T_slide(e) = γ/(γ−1)·b^(1/γ)·|e|^((γ−1)/γ)
-(:func:`~app.core.metrics.sliding_time`). Conventional SMC slides exponentially,
+(:func:`~app.core.sim.metrics.sliding_time`). Conventional SMC slides exponentially,
 e(t) = e_h·exp(−λ(t − t_h)); computed torque is integrated throughout. With the boundary layer
 sat(σ/Δ) the reaching is exponential inside the layer: σ gets into the band in finite time but
 never to 0.
@@ -49,13 +49,11 @@ from functools import lru_cache
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .actuators import actuation
-from .controllers import soft_sig
-from .dynamics import ArmDynamics, load_arm
-from .metrics import settle_time, sliding_time
-from .scenario import Scenario
-from .simulate import make_controller
-from .trajectory import ExpTrajectory
+from ..control.laws import soft_sig
+from ..model.trajectory import ExpTrajectory
+from ..scenario.definition import Scenario
+from ..sim.metrics import settle_time, sliding_time
+from ..sim.setup import Setup, make_controller, prepare
 
 EPS = 1e-9  # regularisation of the powers p < 1 in the predictions (rad, rad/s)
 HANDOFF = 1e-4  # the reaching phase ends when |σ| ≤ HANDOFF·band
@@ -76,11 +74,10 @@ def _joint_law(sc: Scenario, j: int, exact: bool = False):
     return law
 
 
-def _settling(sc: Scenario, j: int, horizon: float) -> dict[str, float]:
+def _settling(sc: Scenario, j: int, horizon: float, reference: ExpTrajectory) -> dict[str, float]:
     """Predicted t_σ, t_e (s) and the sliding time of joint ``j`` on the nominal plant (part 1)."""
     law = _joint_law(sc, j)
-    traj = ExpTrajectory.from_spec(load_arm(sc.robot).spec)
-    qd0, vd0, _ = (r[0] for r in traj(np.array([0.0])))
+    qd0, vd0, _ = (r[0] for r in reference(np.array([0.0])))
     y0 = [sc.q0[j] - qd0[j], sc.v0[j] - vd0[j]]  # type: ignore[index]
     band = sc.band
     rhs = lambda _t, y: (y[1], law(y[0], y[1])[0])  # noqa: E731
@@ -115,18 +112,16 @@ def _settling(sc: Scenario, j: int, horizon: float) -> dict[str, float]:
     return {"t_sigma": t_sigma, "t_e": t_h + t_slide - sliding_time(band, b, g), "t_slide": t_slide}
 
 
-def _equivalent_accel(sc: Scenario, t: float, noise: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _equivalent_accel(setup: Setup, t: float, noise: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(v_eq without noise, the worst |v| the noise and stiction add) per joint, rad/s² (part 2), at the
     reference of time t displaced by the error ``e`` (q = q_d + e, q̇ = q̇_d, q̈ = q̈_d)."""
-    arm = load_arm(sc.robot)
-    plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(arm.nominal.model.copy())
-    qd, vd, ad = (r[0] for r in ExpTrajectory.from_spec(arm.spec)(np.array([t])))
+    qd, vd, ad = (r[0] for r in setup.reference(np.array([t])))
     q = qd if e is None else qd + np.where(np.isfinite(e), e, 0.0)
-    act = actuation(arm.spec, arm.nominal.model.effortLimit, False, sc.friction)
+    act = setup.actuation  # its friction (saturation plays no part at rest)
     friction = np.array([act.friction(float(x), j) for j, x in enumerate(vd)])
-    mismatch = plant.inverse_dynamics(q, vd, ad) + friction - arm.nominal.inverse_dynamics(q, vd, ad)
-    m_inv = np.linalg.inv(arm.nominal.mass_matrix(q))
-    stiction = np.zeros(sc.dof)  # at rest Coulomb friction holds the arm wherever the law pushes less
+    mismatch = setup.plant.inverse_dynamics(q, vd, ad) + friction - setup.nominal.inverse_dynamics(q, vd, ad)
+    m_inv = np.linalg.inv(setup.nominal.mass_matrix(q))
+    stiction = np.zeros(setup.scenario.dof)  # at rest Coulomb friction holds the arm wherever the law pushes less
     if act.has_friction:
         stiction = np.maximum(np.array(act.coulomb_pos), np.array(act.coulomb_neg))
     return m_inv @ mismatch, np.abs(m_inv) @ (noise + stiction)
@@ -156,15 +151,16 @@ def predict(sc: Scenario) -> list[dict[str, float]]:
     error e* at the end of the run under the scenario's uncertainty, without noise) and ``bound``
     (rad, |e*| with the worst noise added). See the module docstring for the derivations."""
     horizon = max(4.0 * sc.duration, 10.0)
+    setup = prepare(sc)
     noise = 3.0 * np.sqrt(np.array(sc.noise_power) / sc.noise_sample_time)  # 3 standard deviations per joint, N·m
     offset = None
     for _ in range(4):  # fixed point: the mismatch at q_d + e* (gravity moves with the offset)
-        v_eq, v_noise = _equivalent_accel(sc, sc.duration, noise, offset)
+        v_eq, v_noise = _equivalent_accel(setup, sc.duration, noise, offset)
         offset = steady_offset(sc, v_eq)
     worst = np.maximum(np.abs(steady_offset(sc, np.abs(v_eq) + v_noise)), np.abs(steady_offset(sc, -np.abs(v_eq) - v_noise)))
     out = []
     for j in range(sc.dof):
-        row = _settling(sc, j, horizon)
+        row = _settling(sc, j, horizon, setup.reference)
         row.update(offset=float(offset[j]), bound=float(worst[j]))
         out.append(row)
     return out

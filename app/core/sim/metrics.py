@@ -21,20 +21,13 @@ displays must not compare them with a finished run's (:func:`comparable`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.dynamics import Limits
+
 METRIC_KEYS = ("iae", "tv", "l2", "t_sigma", "t_e", "max_tau", "at_limit", "v_ratio")
 DWELL = 0.5  # s a signal must stay inside the band before the end of the run to count as settled
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Per-joint effort (N·m) and velocity (rad/s) limits of the arm's URDF."""
-
-    effort: tuple[float, ...]
-    velocity: tuple[float, ...]
 
 
 def dwell(duration: float) -> float:

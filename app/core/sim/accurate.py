@@ -11,9 +11,9 @@ Method (:func:`simulate_accurate`):
 
 * **Continuous control**: scipy's Radau (implicit Runge–Kutta of order 5, L-stable,
   error-controlled, rtol = ``rtol``, atol = 10⁻³·rtol rad and rad/s) on
-  ẋ = (q̇, ABA_plant(q, q̇, τ_net(q, q̇, t))), the same right-hand side as :mod:`app.core.simulate`
+  ẋ = (q̇, ABA_plant(q, q̇, τ_net(q, q̇, t))), the same right-hand side as :mod:`app.core.sim.simulate`
   (nominal RNEA of the law, actuators, noise). The law's powers with p < 1 are *regularised*,
-  sig(x)^p → x·(x² + ε²)^((p−1)/2) with ε = ``eps`` (:func:`~app.core.controllers.soft_sig`; sign →
+  sig(x)^p → x·(x² + ε²)^((p−1)/2) with ε = ``eps`` (:func:`~app.core.control.laws.soft_sig`; sign →
   its p = 0 case): at the exact powers the Newton iterations of an implicit method stall where
   the slope is infinite. Measured (tests/test_accurate.py, bench/bench_accurate.py): with
   ε = 1e-6 and rtol = 1e-7 every paper case's TV moves by < 0.5 % when rtol or ε is divided by
@@ -27,13 +27,12 @@ Method (:func:`simulate_accurate`):
   segments are at most ``SEGMENT`` long, for progress and ``cancel``.
 
 The result is recorded on the fixed-step grid t_k = k·dt (dense output), with τ evaluated by the
-same law at the recorded state, so :mod:`app.core.metrics` applies unchanged: TV is then the
+same law at the recorded state, so :mod:`app.core.sim.metrics` applies unchanged: TV is then the
 sampled total variation of the continuous-time torque. Cost (bench/bench_accurate.py): about
 2–5 s for the paper cases, against 0.15 s for RK4.
 """
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Callable
 
@@ -41,10 +40,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from .controllers import soft_sig
-from .noise import step_sample
-from .scenario import Scenario
-from .simulate import FIELDS, Result, Setup, build_result, checkpoint, prepare
+from ..control.laws import soft_sig
+from ..model.noise import step_sample
+from ..scenario.definition import Scenario
+from .result import FIELDS, Result, build_result
+from .setup import Setup, prepare
+from .simulate import checkpoint
 
 RTOL = 1e-7
 EPS = 1e-6  # rad (σ) and rad/s (ė): the regularisation of the powers p < 1
@@ -65,7 +66,7 @@ class _Closed:
             vm: np.ndarray | None = None) -> tuple[list[float], list[float]]:
         """(τ_act, σ): the law's torque after saturation at (t, q, q̇), and σ of that state; the
         controller sees (qm, vm) if given (measured state, sampled mode)."""
-        qd, vd, ad = self.s.traj.at(t)
+        qd, vd, ad = self.s.reference.at(t)
         qc, vc = (q, v) if qm is None else (qm, vm)
         a, sigma = self.s.controller.law(qc.tolist(), vc.tolist(), qd, vd, ad)
         raw = pin.rnea(self.nm, self.nd, qc, vc, np.array(a))
@@ -152,7 +153,7 @@ def simulate_accurate(
         rec["tau"][steps] = _sample(loop, setup, grid[steps], x, est, steps // hold)  # type: ignore[operator]
     count = steps + 1 if status == "ok" else k
     arrays = {name: rec[name][:count] for name in FIELDS}
-    return build_result(sc, arrays, status, message, time.perf_counter() - start, True, setup.limits, "accurate")
+    return build_result(sc, setup.reference, arrays, status, message, time.perf_counter() - start, True, setup.limits, "accurate")
 
 
 def _sample(loop: _Closed, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int) -> list[float]:
@@ -184,7 +185,7 @@ def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.
         if held is None:
             tau, sigma = loop.law(grid[kk], q, v)
         else:
-            qd, vd, ad = setup.traj.at(grid[kk])
+            qd, vd, ad = setup.reference.at(grid[kk])
             tau, sigma = held, setup.controller.law(q.tolist(), v.tolist(), qd, vd, ad)[1]
         rec["q"][kk], rec["v"][kk], rec["sigma"][kk], rec["tau"][kk], rec["w"][kk] = q, v, sigma, tau, w
     if last == len(grid):  # the final row's noise: the sample held at T (as the fixed-step record)

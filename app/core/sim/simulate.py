@@ -8,13 +8,15 @@ t = m/f only and holds τ in between (zero-order hold, what a real robot runs), 
 RK4 stages even when f = 1/dt. The last record, at t = T, carries the controller's σ there and
 τ_cmd = a fresh sample (continuous, or sampled with T on the sampling grid) or the held τ.
 
-Between controller and plant sit the actuators of :mod:`app.core.actuators` (optional torque
+Between controller and plant sit the actuators of :mod:`app.core.model.actuators` (optional torque
 saturation at the effort limits, optional joint friction); in sampled mode the controller may
 measure q with noise and estimate q̇ by a filtered difference (``q_noise``, ``velocity``).
 
-The steps themselves run in the generated loop of :mod:`app.core.kernel` (Python floats,
+The steps themselves run in the generated loop of :mod:`app.core.sim.kernel.python` (Python floats,
 unrolled per joint; see ``bench/bench_sim.py``); this module cuts the run into chunks of
-``CHUNK`` steps, checks divergence and ``cancel`` and reports progress between them.
+``CHUNK`` steps, checks divergence and ``cancel`` and reports progress between them. What the run
+is made of comes from :func:`~app.core.sim.setup.prepare`, its record is a
+:class:`~app.core.sim.result.Result`.
 
 A run stops early, cleanly, when the state leaves |q| ≤ 1e3 rad, |q̇| ≤ 1e4 rad/s or becomes
 non-finite ("diverged"), when ``cancel()`` returns True ("cancelled") or when Pinocchio raises
@@ -24,139 +26,20 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 import pinocchio as pin
 
-from .actuators import Actuation, actuation
-from .controllers import ComputedTorquePD, ContinuousTSM, Controller, ConventionalSMC, DiscontinuousTSM, sig
-from .dynamics import ArmDynamics, joint_limits, load_arm
-from .kernel import make_loop
-from .metrics import Limits, joint_metrics
-from .noise import band_limited_noise, measurement_noise, step_sample
-from .robots import robot_spec
-from .scenario import Scenario
-from .trajectory import ExpTrajectory
+from ..model.noise import step_sample
+from ..scenario.definition import Scenario
+from .kernel.python import make_loop
+from .result import FIELDS, Result, build_result
+from .setup import prepare
 
 Q_LIMIT = 1e3  # rad
 V_LIMIT = 1e4  # rad/s
 CHUNK = 250  # steps between checks of divergence, cancel and progress
-FIELDS = ("q", "v", "sigma", "tau", "w")  # what a run records per step (tau = τ_cmd after saturation)
-
-
-def thin(k: int, max_points: int) -> np.ndarray:
-    """Indices of at most ``max_points`` samples out of ``k``, evenly spread, first and last
-    included (what a plot draws of a long record)."""
-    if k <= max_points:
-        return np.arange(k)
-    return np.unique(np.linspace(0, k - 1, max_points).astype(int))
-
-
-@dataclass
-class Result:
-    """Recorded run, sampled at every integrator step t_k = k·dt (arrays are (K, dof)).
-
-    ``tau_cmd`` is the actuators' torque (the controller's, clipped at the effort limits when
-    the scenario saturates), ``tau`` the applied one (τ_cmd + noise).
-    ``status``: ``ok``, ``diverged``, ``cancelled``, ``error`` or ``running`` (a partial
-    snapshot). ``metrics`` holds one dict per joint (see :mod:`app.core.metrics`); ``method``
-    says which integrator made the run (``rk4`` or ``accurate``); ``theory`` holds the
-    predictions of :func:`app.core.theory.predict` when someone asked for them.
-    """
-
-    scenario: Scenario
-    t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    q_ref: np.ndarray
-    v_ref: np.ndarray
-    e: np.ndarray
-    ed: np.ndarray
-    sigma: np.ndarray
-    tau_cmd: np.ndarray
-    tau: np.ndarray
-    status: str = "ok"
-    message: str = ""
-    elapsed: float = 0.0  # wall-clock seconds
-    metrics: list[dict] = field(default_factory=list)
-    theory: list[dict] | None = None
-    method: str = "rk4"
-
-    @property
-    def t_end(self) -> float:
-        return float(self.t[-1]) if len(self.t) else 0.0
-
-    @property
-    def diverged_at(self) -> float | None:
-        """The time at which a diverged run stopped (None if it did not diverge)."""
-        return self.t_end if self.status == "diverged" else None
-
-
-def make_controller(sc: Scenario, power: Callable[[float, float], float] = sig) -> Controller:
-    """The controller object of ``sc.controller`` with the scenario's gains; ``power`` is the
-    sig(x)^p of the TSM and switching laws (exact; regularised in :mod:`app.core.accurate`)."""
-    if sc.controller == "tsm":
-        return ContinuousTSM(sc.b, sc.gamma, sc.k1, sc.k2, sc.rho, power)  # type: ignore[arg-type]
-    if sc.controller == "tsm_discontinuous":
-        return DiscontinuousTSM(sc.b, sc.gamma, sc.k1, sc.k2, sc.switching, sc.boundary, power)  # type: ignore[arg-type]
-    if sc.controller == "smc":
-        return ConventionalSMC(sc.lam, sc.k1, sc.k2, sc.switching, sc.boundary, power)  # type: ignore[arg-type]
-    return ComputedTorquePD(sc.kp, sc.kd)  # type: ignore[arg-type]
-
-
-@dataclass
-class Setup:
-    """Everything a run of ``scenario`` is made of, built once by :func:`prepare` for both the
-    fixed-step simulator and the accurate integrator (:mod:`app.core.accurate`)."""
-
-    scenario: Scenario
-    nominal: ArmDynamics
-    plant: ArmDynamics
-    traj: ExpTrajectory
-    controller: Controller
-    noise: np.ndarray  # (samples, dof), the torque noise held over [k·Ts, (k+1)·Ts)
-    actuation: Actuation
-    limits: Limits
-    measurement: np.ndarray | None  # (controller samples, dof) of q noise, sampled mode with measurement
-    filter_gains: tuple[float, float]  # (α, (1 − α)/T_s) of the filtered velocity
-
-    @property
-    def steps(self) -> int:
-        return int(round(self.scenario.duration / self.scenario.dt))
-
-    @property
-    def measured(self) -> str:
-        """"" (the controller sees the true state), "exact" (noisy q, true q̇) or "filtered"."""
-        return "" if self.measurement is None else self.scenario.velocity
-
-
-def prepare(sc: Scenario, power: Callable[[float, float], float] = sig) -> Setup:
-    """The models, reference, controller, noise sequences and actuators of one run of ``sc``."""
-    arm = load_arm(sc.robot)
-    nominal = arm.nominal
-    plant = arm.plant(sc.uncertainty, sc.uncertainty_mix) if sc.plant == "true" else ArmDynamics(nominal.model.copy())
-    n = sc.dof
-    measurement, gains = None, (0.0, 0.0)
-    if sc.control != "continuous" and (sc.q_noise > 0.0 or sc.velocity == "filtered"):
-        samples = int(round(sc.duration * float(sc.control))) + 2
-        measurement = measurement_noise(sc.q_noise, samples, n, sc.seed)
-        period = 1.0 / float(sc.control)
-        alpha = math.exp(-2.0 * math.pi * sc.velocity_cutoff * period)
-        gains = (alpha, (1.0 - alpha) / period)
-    return Setup(
-        scenario=sc,
-        nominal=nominal,
-        plant=plant,
-        traj=ExpTrajectory.from_spec(arm.spec),
-        controller=make_controller(sc, power),
-        noise=band_limited_noise(sc.noise_power, sc.noise_sample_time, sc.duration, n, sc.seed),
-        actuation=actuation(arm.spec, joint_limits(sc.robot)[0], bool(sc.saturate), sc.friction),
-        limits=Limits(*joint_limits(sc.robot)),
-        measurement=measurement,
-        filter_gains=gains,
-    )
 
 
 class _Recorder:
@@ -193,32 +76,6 @@ class _Recorder:
     def truncate(self, k: int) -> None:
         self.flush()
         self.count = min(self.count, k)
-
-
-STREAMED = ("q", "v", "sigma", "tau_cmd", "tau")  # the arrays a partial result is made of
-
-
-def result_from(sc: Scenario, arrays: dict[str, np.ndarray], status: str, message: str = "", elapsed: float = 0.0,
-                method: str = "rk4") -> Result:
-    """A :class:`Result` (no metrics) from its :data:`STREAMED` arrays on the grid t_k = k·dt; the
-    reference and the errors are computed here."""
-    q = arrays["q"]
-    t = np.arange(len(q)) * sc.dt
-    qd, vd, _ = ExpTrajectory.from_spec(robot_spec(sc.robot))(t)
-    return Result(sc, t, q, arrays["v"], qd, vd, q - qd, arrays["v"] - vd, arrays["sigma"], arrays["tau_cmd"],
-                  arrays["tau"], status, message, elapsed, method=method)
-
-
-def build_result(sc: Scenario, arrays: dict[str, np.ndarray], status: str, message: str, elapsed: float, final: bool,
-                 limits: Limits | None = None, method: str = "rk4") -> Result:
-    """A :class:`Result` from the recorded ``arrays`` (:data:`FIELDS`, on the grid t_k = k·dt);
-    with ``final``, its metrics too (the predictions of :mod:`app.core.theory` are separate)."""
-    tau_cmd = arrays["tau"]
-    res = result_from(sc, {"q": arrays["q"], "v": arrays["v"], "sigma": arrays["sigma"], "tau_cmd": tau_cmd,
-                           "tau": tau_cmd + arrays["w"]}, status, message, elapsed, method)
-    if final and len(res.t) > 0:
-        res.metrics = joint_metrics(res.t, res.e, res.sigma, tau_cmd, sc.band, res.v, limits, status)
-    return res
 
 
 def _bad_state(q: Any, v: Any) -> str:
@@ -261,7 +118,7 @@ def simulate(
     setup = prepare(sc)
     n, h = sc.dof, sc.dt
     steps = setup.steps
-    traj, nominal = setup.traj, setup.nominal
+    traj, nominal = setup.reference, setup.nominal
     noise = setup.noise.tolist()  # rows
     steps_per_noise = sc.noise_sample_time / h
     hold = sc.hold_steps
@@ -275,7 +132,7 @@ def simulate(
     tau: tuple = (0.0,) * n  # the held τ_cmd (sampled mode); the first step computes it
     status, message = "ok", ""
     rows = rec.rows
-    snapshot = lambda: build_result(sc, rec.arrays(), "running", "", time.perf_counter() - start, False)  # noqa: E731
+    snapshot = lambda: build_result(sc, setup.reference, rec.arrays(), "running", "", time.perf_counter() - start, False)  # noqa: E731
     k = 0
     try:
         while k < steps:
@@ -315,7 +172,7 @@ def simulate(
         _trim_bad(rec)
         if status == "diverged":
             message = f"diverged at t = {len(rec) * h:.3f} s: {message}"
-    return build_result(sc, rec.arrays(), status, message, time.perf_counter() - start, True, setup.limits)
+    return build_result(sc, setup.reference, rec.arrays(), status, message, time.perf_counter() - start, True, setup.limits)
 
 
 def _trim_bad(rec: _Recorder) -> None:

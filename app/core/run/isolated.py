@@ -1,5 +1,5 @@
 """Simulations in a child process: :meth:`IsolatedSimulator.run` has the signature of
-:func:`app.core.simulate` and runs it in a process of its own; :meth:`IsolatedSimulator.call`
+:func:`app.core.sim.simulate` and runs it in a process of its own; :meth:`IsolatedSimulator.call`
 does the same for any module-level ``fn(*args, progress=, cancel=)`` (e.g. a gain map).
 
 Why: the simulator is CPU-bound Python holding the GIL (Pinocchio's Python calls do not release
@@ -12,7 +12,7 @@ parent → child: ``("run", fn, args, report)``, ``("cancel",)``, ``("stop",)`` 
 the parent wants progress; if not, ``fn`` gets ``progress=None`` and builds no partial results);
 child → parent: ``("progress", fraction, delta or None)``, ``("done", value)``,
 ``("error", traceback text)``.
-When ``fn`` reports progress with a snapshot function (as :func:`~app.core.simulate` does), the
+When ``fn`` reports progress with a snapshot function (as :func:`~app.core.sim.simulate` does), the
 child sends, with the first report and then at most every :data:`SNAPSHOT_PERIOD` seconds, a
 *delta*: the samples recorded since its last one (:class:`Delta`), so streaming a run costs
 O(new samples) on both sides, not O(run so far). The parent joins the deltas
@@ -21,7 +21,7 @@ O(new samples) on both sides, not O(run so far). The parent joins the deltas
 The child polls for ``cancel`` between chunks of steps (every ``CHUNK`` steps, a few ms).
 
 The two ends of a stream, :class:`Reporter` (where ``fn`` runs) and :meth:`Stream.relay` (where
-the caller follows), do not depend on the pipe: :mod:`app.core.executors` streams the same deltas
+the caller follows), do not depend on the pipe: :mod:`app.core.run.executors` streams the same deltas
 from a dask worker through a distributed ``Queue``.
 """
 from __future__ import annotations
@@ -35,8 +35,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .scenario import Scenario
-from .simulate import STREAMED, Result, result_from, simulate
+from ..model.trajectory import ExpTrajectory
+from ..scenario.definition import Scenario
+from ..sim.result import STREAMED, Result, result_from
+from ..sim.simulate import simulate
 
 SNAPSHOT_PERIOD = 0.1  # s between partial results sent by the child
 POLL = 0.05  # s between the parent's checks of cancel() and of the child's health
@@ -52,14 +54,19 @@ class SimulationProcessDied(RuntimeError):
 
 
 class Delta:
-    """The rows ``start`` … of a partial result's :data:`~app.core.simulate.STREAMED` arrays."""
+    """The rows ``start`` … of a partial result's :data:`~app.core.sim.result.STREAMED` arrays, with
+    the run's reference q_d(t) (a few numbers) so that the receiving end rebuilds the errors."""
 
-    def __init__(self, scenario: Scenario, start: int, rows: dict[str, np.ndarray], elapsed: float):
-        self.scenario, self.start, self.rows, self.elapsed = scenario, start, rows, elapsed
+    def __init__(self, scenario: Scenario, reference: ExpTrajectory, start: int, rows: dict[str, np.ndarray],
+                 elapsed: float):
+        self.scenario, self.reference, self.start, self.rows, self.elapsed = scenario, reference, start, rows, elapsed
 
     @classmethod
     def since(cls, res: Result, start: int) -> "Delta":
-        return cls(res.scenario, start, {name: np.array(getattr(res, name)[start:]) for name in STREAMED}, res.elapsed)
+        if res.reference is None:
+            raise ValueError("delta: a streamed result must carry its reference")
+        rows = {name: np.array(getattr(res, name)[start:]) for name in STREAMED}
+        return cls(res.scenario, res.reference, start, rows, res.elapsed)
 
 
 class Stream:
@@ -69,6 +76,7 @@ class Stream:
         self.blocks: dict[str, list[np.ndarray]] = {name: [] for name in STREAMED}
         self.count = 0
         self.scenario: Scenario | None = None
+        self.reference: ExpTrajectory | None = None
         self.elapsed = 0.0
         self._cached: Result | None = None
 
@@ -78,7 +86,7 @@ class Stream:
         for name in STREAMED:
             self.blocks[name].append(delta.rows[name])
         self.count += len(delta.rows["q"])
-        self.scenario, self.elapsed, self._cached = delta.scenario, delta.elapsed, None
+        self.scenario, self.reference, self.elapsed, self._cached = delta.scenario, delta.reference, delta.elapsed, None
 
     def result(self) -> Result | None:
         """The partial result so far (joined once per new delta)."""
@@ -91,7 +99,7 @@ class Stream:
                 if len(blocks) > 1:
                     blocks[:] = [np.concatenate(blocks)]
                 arrays[name] = blocks[0]
-            self._cached = result_from(self.scenario, arrays, "running", "", self.elapsed)
+            self._cached = result_from(self.scenario, self.reference, arrays, "running", "", self.elapsed)  # type: ignore[arg-type]
         return self._cached
 
     def relay(self, progress: Callable | None, fraction: float, delta: Delta | None) -> None:
@@ -227,7 +235,7 @@ class IsolatedSimulator:
         progress: Callable[[float, Callable[[], Result]], None] | None = None,
         cancel: Callable[[], bool] | None = None,
     ) -> Result:
-        """:func:`app.core.simulate` ``(sc, progress, cancel)`` in the child (see :meth:`call`)."""
+        """:func:`app.core.sim.simulate` ``(sc, progress, cancel)`` in the child (see :meth:`call`)."""
         return self.call(simulate, sc, progress=progress, cancel=cancel)
 
     def call(self, fn: Callable, *args: Any, progress: Callable | None = None, cancel: Callable[[], bool] | None = None,
@@ -235,7 +243,7 @@ class IsolatedSimulator:
         """``fn(*args, progress=…, cancel=…)`` in the child (``fn`` and ``args`` must pickle:
         a module-level function). Raises :class:`SimulationProcessDied` if the child ends
         mid-run, ``RuntimeError`` with the child's traceback if ``fn`` raised there.
-        ``priority`` is part of the runner contract (:class:`app.core.executors.Runner`) and
+        ``priority`` is part of the runner contract (:class:`app.core.run.executors.Runner`) and
         means nothing here: the child runs one call at a time, in the order it gets them."""
         with self._lock:
             self._ensure()

@@ -15,7 +15,7 @@ import re
 import zlib
 from typing import Any
 
-from .scenario import Scenario
+from .definition import Scenario
 
 VERSION = 1
 MAX_JSON = 16_384  # bytes of JSON a preset may hold

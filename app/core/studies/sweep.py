@@ -1,4 +1,4 @@
-"""Gain maps: sweep two gains over a grid, all cells in one batch (:mod:`app.core.batch`).
+"""Gain maps: sweep two gains over a grid, all cells in one batch (:mod:`app.core.sim.batch`).
 
 A gain is a scenario field: the per-joint ``beta``, ``k1``, ``k2``, ``lam``, ``kp``, ``kd`` (the
 value is set for every joint) or the scalar ``gamma``, ``rho``, ``boundary``. Axes are spaced
@@ -7,7 +7,7 @@ over the joints: ``iae`` and ``tv`` summed, ``t_e`` the slowest joint (∞ if an
 diverged cells are NaN-free: their metrics are ∞.
 
 A map can also run as blocks of rows (:func:`split_map`, what an executor with many workers does,
-:mod:`app.core.executors`): each block is one batch of its cells (:func:`map_cells`), the rows
+:mod:`app.core.run.executors`): each block is one batch of its cells (:func:`map_cells`), the rows
 are joined in order. The result is the same bit for bit: the batch engine treats every run on
 its own (element-wise array arithmetic; Pinocchio's parallel calls run each row independently),
 so a cell's floats do not depend on which other cells share its batch (tests/test_executors.py
@@ -25,9 +25,9 @@ from typing import Callable
 
 import numpy as np
 
-from .batch import simulate_batch
-from .executors import Split, splittable
-from .scenario import Scenario
+from ..run.executors import Split, splittable
+from ..scenario.definition import Scenario
+from ..sim.batch import simulate_batch
 
 GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default high, log axis)
     "beta": (0.5, 50.0, True),
@@ -40,7 +40,7 @@ GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default 
     "kd": (1.0, 100.0, True),
     "boundary": (0.001, 1.0, True),
 }
-SUMMARY = ("iae", "tv", "t_e")
+MAP_SUMMARY = ("iae", "tv", "t_e")
 MAX_CELLS = 16  # per axis
 MAX_MAP_WORK = 40_000_000  # cells × joint-steps of one map (144 cells × 10 s at 1 ms on 7 joints = 1e7)
 
@@ -66,7 +66,7 @@ class GainMap:
     y_field: str
     x: np.ndarray  # (nx,)
     y: np.ndarray  # (ny,)
-    maps: dict[str, np.ndarray]  # SUMMARY key -> (ny, nx)
+    maps: dict[str, np.ndarray]  # MAP_SUMMARY key -> (ny, nx)
     status: np.ndarray  # (ny, nx) of "ok" / "diverged" / "cancelled"
     base: Scenario
     elapsed: float
@@ -112,7 +112,7 @@ def check_axes(x_field: str, y_field: str) -> None:
 def check_map(base: Scenario, x_values, y_values) -> None:
     """``ValueError`` unless a map of these axes around ``base`` fits the budget (cells per axis,
     cells × joint-steps) and the batch engine (no measurement noise)."""
-    from .batch import check_batch
+    from ..sim.batch import check_batch
 
     for name, values in (("x", x_values), ("y", y_values)):
         if not 2 <= len(values) <= MAX_CELLS:
@@ -130,7 +130,7 @@ def with_gains(sc: Scenario, x_field: str, x: float, y_field: str, y: float) -> 
 
 @dataclass
 class MapBlock:
-    """Some rows of a map: the :data:`SUMMARY` arrays and the status, (rows, columns) each."""
+    """Some rows of a map: the :data:`MAP_SUMMARY` arrays and the status, (rows, columns) each."""
 
     maps: dict[str, np.ndarray]
     status: np.ndarray
@@ -144,7 +144,7 @@ def map_cells(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, 
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
     res = simulate_batch(scenarios, progress=progress, cancel=cancel)
     shape = (len(y_values), len(x_values))
-    maps = {key: np.empty(shape) for key in SUMMARY}
+    maps = {key: np.empty(shape) for key in MAP_SUMMARY}
     for cell, (metrics, status) in enumerate(zip(res.metrics, res.status)):
         i, j = divmod(cell, len(x_values))
         ok = status == "ok"
@@ -170,7 +170,7 @@ def split_map(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, 
 def _join_rows(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
                blocks: list[MapBlock], elapsed: float) -> GainMap:
     """The :class:`GainMap` of row blocks in order."""
-    maps = {key: np.vstack([b.maps[key] for b in blocks]) for key in SUMMARY}
+    maps = {key: np.vstack([b.maps[key] for b in blocks]) for key in MAP_SUMMARY}
     return GainMap(x_field, y_field, np.asarray(x_values), np.asarray(y_values), maps,
                    np.vstack([b.status for b in blocks]), base, elapsed)
 

@@ -1,17 +1,17 @@
-"""Many runs at once: the same situation, different gains (gain maps, :mod:`app.core.sweep`).
+"""Many runs at once: the same situation, different gains (gain maps, :mod:`app.core.studies.sweep`).
 
-State arrays have shape (runs, dof); the controller laws of :mod:`app.core.controllers` are
+State arrays have shape (runs, dof); the controller laws of :mod:`app.core.control.laws` are
 evaluated on whole arrays, Pinocchio's ``rneaInParallel`` / ``abaInParallel`` on a
 ``ModelPool`` evaluate the nominal inverse dynamics and the plant for every run in one call
 (the planar arm's state-dependent load of eq. 17 needs its parameters per run, so its plant is
-called run by run). Integration, noise, actuators and reference are those of :func:`app.core.simulate`:
+called run by run). Integration, noise, actuators and reference are those of :func:`app.core.sim.simulate`:
 RK4 with the controller inside every stage (``continuous``) or sampled at a rate with the torque
 held through the stages, noise held over each step (measurement noise is not modelled here). The
-metrics are accumulated step by step (:class:`~app.core.metrics.Accumulator`), so a batch keeps
+metrics are accumulated step by step (:class:`~app.core.sim.metrics.Accumulator`), so a batch keeps
 no time series: its memory is O(runs × joints) whatever the horizon.
 
 Every run must share robot, plant, uncertainty, noise, seed, horizon, dt, q0 and v0 (the
-"situation", :data:`app.core.compare.CONDITIONS`) and the controller type; gains may differ.
+"situation", :data:`app.core.studies.compare.CONDITIONS`) and the controller type; gains may differ.
 A run that diverges is frozen at its last good state and reported ``diverged`` with its time.
 """
 from __future__ import annotations
@@ -23,12 +23,12 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from .compare import CONDITIONS
-from .controllers import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
+from ..control.laws import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
+from ..model.noise import step_sample
+from ..scenario.definition import CONDITIONS, Scenario
 from .metrics import Accumulator
-from .noise import step_sample
-from .scenario import Scenario
-from .simulate import CHUNK, Q_LIMIT, V_LIMIT, prepare
+from .setup import prepare
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT
 
 
 @dataclasses.dataclass
@@ -36,7 +36,7 @@ class BatchResult:
     scenarios: list[Scenario]
     status: list[str]  # "ok", "diverged" or "cancelled" per run
     t_end: np.ndarray  # s, per run
-    metrics: list[list[dict]]  # per run, per joint (app.core.metrics)
+    metrics: list[list[dict]]  # per run, per joint (app.core.sim.metrics)
     elapsed: float
 
 
@@ -88,14 +88,14 @@ def simulate_batch(
     cancel: Callable[[], bool] | None = None,
     threads: int = 1,
 ) -> BatchResult:
-    """Run all ``scenarios`` together; metrics per run as :func:`app.core.simulate` gives them
+    """Run all ``scenarios`` together; metrics per run as :func:`app.core.sim.simulate` gives them
     (accumulated step by step: no time series is kept, memory is O(runs × dof))."""
     start = time.perf_counter()
     check_batch(scenarios)
     sc0 = scenarios[0]
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
     setup = prepare(sc0)
-    nominal, plant, traj = setup.nominal, setup.plant, setup.traj
+    nominal, plant, traj = setup.nominal, setup.plant, setup.reference
     nom_pool = pin.ModelPool(nominal.model, threads)
     plant_pool = pin.ModelPool(plant.model, threads) if plant.state_hook is None else None
     law = _law(scenarios)

@@ -30,7 +30,7 @@ def step_sample(k, steps_per_sample: float):
     """Index of the noise sample held at integration step ``k`` when a sample lasts
     ``steps_per_sample`` = Ts/dt steps: floor(k / (Ts/dt)), robust to round-off. ``k`` an int
     (gives an int) or an integer array (gives an int64 array). The generated kernel
-    (:mod:`app.core.kernel`) writes the same expression inline."""
+    (:mod:`app.core.sim.kernel.python`) writes the same expression inline."""
     if isinstance(k, np.ndarray):
         return (k / steps_per_sample + 1e-9).astype(np.int64)
     return int(k / steps_per_sample + 1e-9)

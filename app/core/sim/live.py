@@ -1,28 +1,28 @@
 """Live mode: one arm simulated without end, a chunk at a time, that can be pushed, retargeted and retuned.
 
-:class:`LiveRun` is the closed loop of :func:`app.core.simulate.simulate` — the same
-:class:`~app.core.simulate.Setup` from :func:`~app.core.simulate.prepare` (plant, nominal model,
-controller, actuators) and the same generated RK4 loop of :mod:`app.core.kernel` — with its state
+:class:`LiveRun` is the closed loop of :func:`app.core.sim.simulate.simulate` — the same
+:class:`~app.core.sim.simulate.Setup` from :func:`~app.core.sim.simulate.prepare` (plant, nominal model,
+controller, actuators) and the same generated RK4 loop of :mod:`app.core.sim.kernel.python` — with its state
 (q, q̇, the held τ, the velocity estimator) kept between calls of :meth:`LiveRun.advance`. The
 kernel takes the reference rows and the torque rows as inputs; this module feeds them:
 
 * **reference** (q_d, q̇_d, q̈_d) at t_k and t_k + dt/2: the paper's (16)/(18) through
-  :class:`~app.core.trajectory.ExpTrajectory` (the default; the same rows as a batch run), or,
+  :class:`~app.core.model.trajectory.ExpTrajectory` (the default; the same rows as a batch run), or,
   once a target is set, the output of :class:`Prefilter` (a critically damped third-order filter
   per joint towards the target's joint angles, continuous in q_d, q̇_d and q̈_d);
 * **torque rows** w_k = n_k + τ_ext,k (N·m) added to the actuators' torque (eq. 7's τ side):
-  n_k the band-limited noise of :mod:`app.core.noise` (drawn here as an endless stream whose rows
-  are those of :func:`~app.core.noise.band_limited_noise`), τ_ext the external torques — kicks
+  n_k the band-limited noise of :mod:`app.core.model.noise` (drawn here as an endless stream whose rows
+  are those of :func:`~app.core.model.noise.band_limited_noise`), τ_ext the external torques — kicks
   (a pulse of A N·m for d s on one joint) and the drag spring τ_ext = J(q)ᵀ·K·(p_h − p(q))
-  (:mod:`app.core.ik`), re-evaluated every :data:`DRAG_HOLD` steps and held in between.
+  (:mod:`app.core.model.kinematics`), re-evaluated every :data:`DRAG_HOLD` steps and held in between.
 
 Without kicks, drag, target or changes a live run is the batch run step for step (same numbers;
 tests/test_live.py). :meth:`LiveRun.change` applies a new scenario at the next step (a new loop
 with the new constants, the state kept); every change, kick, drag and target is an
 :class:`Event` on the time axis. The last :data:`WINDOW` s are kept (:meth:`LiveRun.window`);
-:meth:`LiveRun.metrics` gives IAE and TV over it (:func:`app.core.metrics.joint_metrics`), |e| and
+:meth:`LiveRun.metrics` gives IAE and TV over it (:func:`app.core.sim.metrics.joint_metrics`), |e| and
 |σ| now and the recovery time after the last disturbance. A run that leaves the state limits of
-:mod:`app.core.simulate` stops with status ``diverged``.
+:mod:`app.core.sim.simulate` stops with status ``diverged``.
 
 :class:`Pacer` says how many steps a real-time loop owes at a wall-clock time (speed 0.1–1×), and
 slows down (rather than piling up work) when the loop falls behind.
@@ -30,19 +30,20 @@ slows down (rather than piling up work) when the loop falls behind.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .dynamics import load_arm
-from .ik import IKResult, ToolKinematics
-from .kernel import make_loop
+from ..model.dynamics import Arm
+from ..model.kinematics import IKResult, ToolKinematics
+from ..model.noise import step_sample
+from ..scenario.definition import Scenario
+from .kernel.python import make_loop
 from .metrics import DWELL, joint_metrics
-from .noise import step_sample
-from .scenario import Scenario
-from .simulate import CHUNK, Q_LIMIT, V_LIMIT, Result, Setup, checkpoint, prepare, thin
+from .result import Result, thin
+from .setup import Setup, prepare
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT, checkpoint
 
 WINDOW = 10.0  # s of records kept (the scrolling plots' width)
 DRAG_HOLD = 10  # steps over which the drag spring's τ_ext is held (10 ms at dt = 1 ms)
@@ -76,7 +77,7 @@ class Kick:
 @dataclass
 class Recovery:
     """The last disturbance: when it began and ended (s; end None while it acts), whether |e|
-    left the band, and when |e| came back within it for good (:data:`~app.core.metrics.DWELL` s)."""
+    left the band, and when |e| came back within it for good (:data:`~app.core.sim.metrics.DWELL` s)."""
 
     start: float
     end: float | None = None
@@ -149,7 +150,7 @@ class _Stream:
 
 
 class _Noise:
-    """The band-limited torque noise of :func:`app.core.noise.band_limited_noise` as an endless
+    """The band-limited torque noise of :func:`app.core.model.noise.band_limited_noise` as an endless
     stream: sample i = z_i·sqrt(P/Ts) (N·m) from ``default_rng(seed)``, held over the steps with
     i = i0 + floor((k − k0)/(Ts/dt)) (k0 = i0 = 0 unless Ts or the seed changed at step k0)."""
 
@@ -185,7 +186,7 @@ class _Noise:
 
 
 class _Measurement:
-    """The joint-angle measurement noise of :func:`app.core.noise.measurement_noise` as an endless
+    """The joint-angle measurement noise of :func:`app.core.model.noise.measurement_noise` as an endless
     stream: sample m = std·z_m from ``default_rng([seed, 1])``, one per controller sample, m = the
     sample's step k // hold (shifted when the rate or the seed changes)."""
 
@@ -257,8 +258,8 @@ class LiveRun:
         self.tau: tuple = (0.0,) * n
         self.est = list(sc.q0) + list(sc.v0)
         self.status, self.message = "running", ""
-        self.kinematics = ToolKinematics(load_arm(sc.robot))
         self.setup: Setup = prepare(sc)
+        self.kinematics = ToolKinematics(self.setup.arm)
         self.loop = self._loop(self.setup)
         self.noise = _Noise(sc)
         self.measurement = _Measurement(sc)
@@ -270,7 +271,7 @@ class LiveRun:
         self.segments: list[tuple[int, Scenario]] = [(0, sc)]  # the scenario in force from step k on
         self.recovery: Recovery | None = None
         self._window = _Window(max(1, int(round(window / sc.dt))), n)
-        self.last_ref = np.array(self.setup.traj.at(0.0))  # (3, dof): q_d, q̇_d, q̈_d at t_k
+        self.last_ref = np.array(self.setup.reference.at(0.0))  # (3, dof): q_d, q̇_d, q̈_d at t_k
 
     @property
     def t(self) -> float:
@@ -304,7 +305,7 @@ class LiveRun:
             self.sc = sc
             return []
         was_measured = self.setup.measured
-        self.setup = prepare(sc)
+        self.setup = prepare(sc, arm=self.setup.arm)
         self.loop = self._loop(self.setup)
         self.noise.set(sc, self.k)
         self.measurement.set(sc, self.k)
@@ -379,8 +380,8 @@ class LiveRun:
             out = self.prefilter.rows(self.k, s, self.h)
             return out[0::2], out[1::2]
         t0 = np.arange(self.k, self.k + s + 1) * self.h  # as simulate() computes them
-        ref = np.stack(self.setup.traj(t0), axis=1)
-        mid = np.stack(self.setup.traj(t0[:-1] + 0.5 * self.h), axis=1)
+        ref = np.stack(self.setup.reference(t0), axis=1)
+        mid = np.stack(self.setup.reference(t0[:-1] + 0.5 * self.h), axis=1)
         return ref, mid
 
     def _external(self, s: int) -> np.ndarray | None:
@@ -457,7 +458,7 @@ class LiveRun:
 
     # ---- outputs ----------------------------------------------------------------------------------
     def window(self, points: int | None = None) -> Result:
-        """The last :data:`WINDOW` s as a :class:`~app.core.simulate.Result` (copies; status ``running``
+        """The last :data:`WINDOW` s as a :class:`~app.core.sim.simulate.Result` (copies; status ``running``
         or how the run stopped; ``tau`` = τ_cmd + noise + τ_ext, the torque the plant gets before
         friction); with ``points``, at most that many samples, evenly spread, first and last kept."""
         k, d = self._window.view()
@@ -476,7 +477,7 @@ class LiveRun:
 
     def metrics(self) -> list[dict]:
         """Per joint over the window: ``iae`` (rad·s), ``tv`` (N·m) and the rest of
-        :func:`app.core.metrics.joint_metrics`, plus ``e_now``, ``sigma_now`` (the last |e|, |σ|)."""
+        :func:`app.core.sim.metrics.joint_metrics`, plus ``e_now``, ``sigma_now`` (the last |e|, |σ|)."""
         res = self._result(*self._window.view())
         if len(res.t) == 0:
             return [{"iae": 0.0, "tv": 0.0, "e_now": 0.0, "sigma_now": 0.0} for _ in range(self.n)]
@@ -492,10 +493,9 @@ class LiveRun:
         return list(self.events)
 
 
-def default_kick(robot: str) -> float:
-    """A kick size for ``robot`` (N·m, two significant digits): M₁₁(q0)·KICK_SPEED/KICK_TIME, the
+def default_kick(arm: Arm) -> float:
+    """A kick size for ``arm`` (N·m, two significant digits): M₁₁(q0)·KICK_SPEED/KICK_TIME, the
     torque that changes joint 1's speed by about 1 rad/s in 50 ms (M of the nominal model)."""
-    arm = load_arm(robot)
     size = float(arm.nominal.mass_matrix(np.array(arm.spec.q0))[0, 0]) * KICK_SPEED / KICK_TIME
     return float(f"{size:.2g}")
 

@@ -20,7 +20,7 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 
 Each formula is written once as a ``*_accel`` function that works on Python floats (one joint;
 :meth:`law` evaluates it joint by joint) and on NumPy arrays (the batch engine of
-:mod:`app.core.batch`). The single-run hot loop (:mod:`app.core.kernel`) is generated code; each
+:mod:`app.core.sim.batch`). The single-run hot loop (:mod:`app.core.sim.kernel.python`) is generated code; each
 controller hands it an :class:`Inline`: per-joint statements that call its ``*_accel``, except the
 continuous TSM, whose statements spell out :func:`tsm_accel` (a function call per joint costs as
 much as a Pinocchio call); a test checks that they give exactly the same numbers.
@@ -51,7 +51,7 @@ def soft_sig(eps: float) -> Callable[[float, float], float]:
 
     It is smooth (Lipschitz with constant ~ε^(p−1) at 0) and tends to sig(x)^p as ε → 0 for every
     p ≥ 0; p = 0 gives a smooth sign, x/sqrt(x² + ε²). The accurate integrator
-    (:mod:`app.core.accurate`) evaluates the laws with it, because the exact powers with p < 1
+    (:mod:`app.core.sim.accurate`) evaluates the laws with it, because the exact powers with p < 1
     (sig(σ)^ρ, sig(ė)^(2−γ), sign) have an infinite slope at 0, where implicit solvers stall;
     its tests show the metrics converge as ε shrinks."""
     e2 = eps * eps
@@ -73,7 +73,7 @@ def sat(x: float) -> float:
 
 @dataclass(frozen=True)
 class Inline:
-    """A control law as per-joint statements for the generated loop of :mod:`app.core.kernel`.
+    """A control law as per-joint statements for the generated loop of :mod:`app.core.sim.kernel.python`.
 
     ``code`` is formatted with ``j`` = 0 … dof−1; it reads ``e_{j}`` = e, ``d_{j}`` = ė and ``A_{j}``
     = q̈_d and must set ``a_{j}`` (a_cmd, rad/s²) and ``s_{j}`` (σ). Its other names are the
@@ -103,7 +103,7 @@ class Controller(Protocol):
 
 # ---- the laws, written once -----------------------------------------------------------------
 # Each ``*_accel`` works on Python floats (one joint, the single-run hot loop) and on NumPy arrays
-# (many runs at once, app.core.batch): pass sig / sign / sat or their NumPy versions, or the
+# (many runs at once, app.core.sim.batch): pass sig / sign / sat or their NumPy versions, or the
 # regularised soft_sig of the accurate integrator.
 
 

@@ -15,8 +15,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .robots import robot_spec
-from .scenario import Scenario, paper_scenario
+from ..scenario.cases import paper_scenario
+from ..scenario.definition import Scenario
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ def notes(robot: str) -> list[Note]:
     """The notes of ``robot``'s paper preset, with the scenarios they compare."""
     paper = paper_scenario(robot)
     out = []
-    for raw in robot_spec(robot).raw.get("notes", []):
+    for raw in paper.spec.raw.get("notes", []):
         base = dataclasses.replace(paper, **raw.get("base", {}))
         out.append(Note(raw["text"], base, dataclasses.replace(paper, **raw["try"]), raw["check"]))
     return out
@@ -39,8 +39,8 @@ def notes(robot: str) -> list[Note]:
 
 def measure(sc: Scenario, metric: str) -> list[dict]:
     """The metrics of ``sc`` that a check of ``metric`` may rely on (see the module docstring)."""
-    from .accurate import simulate_accurate
-    from .simulate import simulate
+    from ..sim.accurate import simulate_accurate
+    from ..sim.simulate import simulate
 
     if metric in ("tv", "l2") and sc.control == "continuous":
         return simulate_accurate(sc).metrics

@@ -1,7 +1,7 @@
 """Robustness studies: Monte Carlo over the uncertainty and the noise, per controller.
 
 Each case draws, from one seeded generator: the uncertainty factor u ~ U(0, u_max), which bounds
-are hit (each uncertain parameter of :func:`app.core.dynamics.uncertain_parameters` at 0 or at its
+are hit (each uncertain parameter of :func:`app.core.model.dynamics.uncertain_parameters` at 0 or at its
 bound, with probability ½ each: the vertices of the box of eq. 17 / 19), and the noise seed.
 Every controller is run on *the same* cases, so their distributions compare like with like.
 
@@ -19,13 +19,11 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from ..scenario.definition import Scenario
+from ..sim.simulate import simulate
 from .compare import same_conditions
-from .dynamics import UNCERTAIN
-from .robots import robot_spec
-from .scenario import Scenario
-from .simulate import simulate
 
-SUMMARY = ("iae", "t_e")
+STUDY_SUMMARY = ("iae", "t_e")
 MAX_CASES = 5_000
 MAX_STUDY_WORK = 200_000_000  # cases × controllers × joint-steps of one study (≈ 15 min on 2 cores for the 2-link arm)
 
@@ -37,7 +35,7 @@ def draw_cases(base: Scenario, count: int, seed: int = 0, u_max: float = 2.0) ->
     if not 0.0 <= u_max <= 10.0:
         raise ValueError(f"u_max: must be in [0, 10], got {u_max}")
     rng = np.random.default_rng(seed)
-    n_par = len(UNCERTAIN[robot_spec(base.robot).uncertainty["kind"]])
+    n_par = len(base.uncertain_parameters)
     out = []
     for _ in range(count):
         mix = tuple(float(x) for x in rng.integers(0, 2, n_par))
@@ -103,7 +101,7 @@ def check_study(base: Scenario, controllers: dict[str, Scenario], count: int) ->
 
 
 def equal_effort(controllers: dict[str, Scenario], kind: str) -> dict[str, Scenario]:
-    """The controllers with their gains scaled (:func:`app.core.compare.match_effort`) so that each
+    """The controllers with their gains scaled (:func:`app.core.studies.compare.match_effort`) so that each
     uses the first one's ``kind`` effort ("peak" or "rms") on its own base case."""
     from .compare import effort, match_effort
 
@@ -159,31 +157,3 @@ def _run(jobs: list[tuple[str, int, Scenario]], client: Any, cancel) -> Iterable
             yield label, i, future.result()
     finally:
         client.cancel([f for f in futures if not f.done()])
-
-
-def local_client(workers: int = 2, local_directory: str | None = None) -> Any:
-    """A dask client on a LocalCluster of ``workers`` single-threaded processes, on loopback
-    only, with no dashboard; its workers keep their scratch files under ``local_directory``
-    (default: dask's ``/tmp/dask-scratch-space``).
-
-    ``dashboard_address=None`` alone does not do it (distributed 2026.11): the scheduler still
-    starts its HTTP server on 8787 (info pages, JSON state, /health). So that server gets an
-    ephemeral loopback port, and scheduler and workers serve no HTTP routes.
-    """
-    import dask
-    from distributed import Client, LocalCluster
-
-    with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, local_directory=local_directory,
-                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
-    return Client(cluster)
-
-
-def connect(address: str) -> Any:
-    """A dask client for the scheduler at ``address`` (e.g. ``tcp://10.0.0.5:8786``)."""
-    from distributed import Client
-
-    if not address.startswith(("tcp://", "tls://", "inproc://")):
-        raise ValueError(f"scheduler: expected an address like tcp://host:8786, got {address!r}")
-    return Client(address, timeout=10)

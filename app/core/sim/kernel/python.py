@@ -5,7 +5,7 @@ One step from (q, q̇) at t_k = k·dt is the classical RK4 on the plant's forwar
 
     q̈ = ABA_plant(q, q̇, τ + w),   τ = RNEA_nominal(q, q̇, a_cmd)   (the form of eqs. 11/13),
 
-with a_cmd from the controller (:mod:`app.core.controllers`) and w the torque noise held over the
+with a_cmd from the controller (:mod:`app.core.control.laws`) and w the torque noise held over the
 step. ``continuous`` control evaluates the controller in all four stages (references at t_k,
 t_k + dt/2, t_k + dt/2, t_k + dt); ``sampled`` control evaluates σ at t_k on every step but τ
 only every ``hold`` steps, and holds it (zero-order hold) through the stages.
@@ -14,10 +14,10 @@ Why generated code: on a 2-3 joint arm, Pinocchio's RNEA/ABA cost ≈ 1 µs each
 3.11 spends ≈ 0.4 µs to create a list comprehension and ≈ 0.15 µs per function call. The loop
 is therefore written out per joint, with scalar Python floats, as text (``_source``) compiled
 once per (dof, controller law, mode, hook) and cached. The controller supplies its law as
-per-joint statements (:class:`~app.core.controllers.Inline`); the arithmetic is the same, in
+per-joint statements (:class:`~app.core.control.laws.Inline`); the arithmetic is the same, in
 the same order, as a plain loop over the joints would do.
 
-Between the controller and the plant sit the actuators of :mod:`app.core.actuators` (optional
+Between the controller and the plant sit the actuators of :mod:`app.core.model.actuators` (optional
 saturation of τ_cmd, then τ_net = τ_act + w − friction(q̇) at each stage's velocity). In
 sampled mode the controller may also see *measured* joint angles (q + measurement noise, one row
 of ``mrows`` per sample) and a *filtered* velocity estimate v̂_k = α·v̂_{k−1} + (1 − α)(z_k −
@@ -36,8 +36,8 @@ from typing import Any, Callable
 import numpy as np
 import pinocchio as pin
 
-from .actuators import Actuation
-from .controllers import Inline
+from ...control.laws import Inline
+from ...model.actuators import Actuation
 
 # names the generated code owns; an Inline's shared constants must not use them, nor its per-joint
 # constants (bound as name_{j}) the per-joint prefixes
@@ -85,7 +85,7 @@ def _stage(code: str, n: int, pos: str, vel: str, ref: str, out: str, hooked: bo
     return lines
 
 
-NET = "ta[{j}] = t_{j} + w_{j}\n"  # τ_net without friction (see app.core.actuators)
+NET = "ta[{j}] = t_{j} + w_{j}\n"  # τ_net without friction (see app.core.model.actuators)
 
 
 def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, sampled: bool, hooked: bool,
@@ -114,7 +114,7 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
     L.append(f"{I}qm, vm, am = mid")
     L.append(f"{I}for i in range(steps):")
     I = " " * 12
-    L.append(f"{I}w = noise[int((k0 + i) / spn + 1e-9)]")  # app.core.noise.step_sample, inline
+    L.append(f"{I}w = noise[int((k0 + i) / spn + 1e-9)]")  # app.core.model.noise.step_sample, inline
     L.append(f"{I}{_tup('w', n)}= w")
     L.append(f"{I}{_tup('Pq', n)}= qd[i]; {_tup('Pv', n)}= vd[i]; {_tup('Pa', n)}= ad[i]")  # at t_k
     L.append(f"{I}Q.append(({_tup('x', n)})); V.append(({_tup('y', n)})); W.append(w)")
@@ -195,7 +195,7 @@ def _check(law: Inline) -> None:
 def make_loop(law: Inline, n: int, sampled: bool, nominal: Any, plant: Any, h: float, actuation: Actuation | None = None,
               measured: str = "", filter_gains: tuple[float, float] = (0.0, 0.0)) -> Callable:
     """The compiled loop ``run`` of one run: ``law`` with its constants, the ``nominal`` and
-    ``plant`` models (:class:`~app.core.dynamics.ArmDynamics`; the plant's ``state_hook`` is
+    ``plant`` models (:class:`~app.core.model.dynamics.ArmDynamics`; the plant's ``state_hook`` is
     called before each ABA), the step ``h`` (s), the ``actuation`` (saturation, friction) and, in
     sampled mode, what the controller measures (``measured``, see :func:`_source`) with the
     velocity filter's (α, (1 − α)/T_s) = ``filter_gains``, bound in."""

@@ -1,7 +1,7 @@
 """Numerical honesty: does a fixed-step run's metric measure the controller or the integrator?
 
 Every finished run of the app is solved again by the accurate integrator
-(:func:`app.core.accurate.simulate_accurate`, the continuous-time solution to rtol 1e-6; for
+(:func:`app.core.sim.accurate.simulate_accurate`, the continuous-time solution to rtol 1e-6; for
 sampled control the exact held-torque solution). :func:`compare` says, per joint and metric,
 whether the fixed-step value agrees with the accurate one: within ``tol`` (2 %) relatively;
 settling times also when within two steps, or both ∞ (never settled); the share of time at the
@@ -30,6 +30,6 @@ def agrees(key: str, fixed: float, accurate: float, dt: float, tol: float = TOLE
     return diff <= tol * max(abs(accurate), 1e-12)
 
 
-def compare(fixed: list[dict], accurate: list[dict], dt: float, tol: float = TOLERANCE) -> list[dict[str, bool]]:
+def agreement(fixed: list[dict], accurate: list[dict], dt: float, tol: float = TOLERANCE) -> list[dict[str, bool]]:
     """Per joint: metric name -> True when the fixed-step value agrees with the accurate one."""
     return [{k: agrees(k, f[k], a[k], dt, tol) for k in f} for f, a in zip(fixed, accurate)]

@@ -20,10 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from .scenario import Scenario
+from ..scenario.definition import CONDITIONS, Scenario
 
-CONDITIONS = ("robot", "uncertainty", "uncertainty_mix", "plant", "friction", "saturate", "noise_power", "noise_sample_time",
-              "seed", "duration", "dt", "q_noise", "q0", "v0", "band")
 EFFORTS = ("peak", "rms")
 
 
@@ -94,8 +92,8 @@ def match_effort(b: Scenario, target: float, kind: str = "peak", run: Callable[[
 
 
 def _runner(b: Scenario) -> Callable[[list[Scenario]], list]:
-    from .batch import simulate_batch
-    from .simulate import simulate
+    from ..sim.batch import simulate_batch
+    from ..sim.simulate import simulate
 
     def run(scs: list[Scenario]) -> list:
         if b.control == "continuous":

@@ -15,7 +15,7 @@ scope, and the smoothing keeps the fixed-step RK4 stable at dt = 1 ms (slope |G|
 The recorded ``tau_cmd`` of a run is τ_act (what the actuators deliver); ``tau`` is τ_act + w.
 :class:`Actuation` holds the per-joint constants; its :meth:`applied` is the formula above on
 floats, and :meth:`inline` the same formula as statements for the generated loop of
-:mod:`app.core.kernel` (a test checks that both give the same numbers).
+:mod:`app.core.sim.kernel.python` (a test checks that both give the same numbers).
 """
 from __future__ import annotations
 
@@ -95,7 +95,7 @@ class Actuation:
         return sat, net, consts
 
 
-def actuation(spec: RobotSpec, model_effort: np.ndarray, saturate: bool, friction: bool) -> Actuation:
+def actuation(spec: RobotSpec, model_effort: tuple[float, ...], saturate: bool, friction: bool) -> Actuation:
     """The :class:`Actuation` of robot ``spec`` (``model_effort``: the URDF effort limits, N·m)."""
     limit = tuple(float(x) for x in model_effort) if saturate else None
     if not friction:

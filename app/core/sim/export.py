@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .simulate import Result
+from .result import Result
 
 SIGNALS = ("q", "v", "q_ref", "v_ref", "e", "ed", "sigma", "tau_cmd", "tau")
 
@@ -34,7 +34,7 @@ def _clean(x):
 
 
 def to_json(res: Result, predictions: list[dict] | None = None) -> str:
-    """Scenario, status, metrics and the model's predictions (:func:`app.core.theory.predict`,
+    """Scenario, status, metrics and the model's predictions (:func:`app.core.studies.theory.predict`,
     if given); non-finite times are written as "inf"."""
     doc = {
         "scenario": res.scenario.to_dict(),

@@ -13,7 +13,7 @@ from fractions import Fraction
 from functools import lru_cache
 from typing import Any
 
-ROBOTS_DIR = pathlib.Path(__file__).resolve().parents[2] / "robots"
+ROBOTS_DIR = pathlib.Path(__file__).resolve().parents[3] / "robots"
 PAPER_ROBOTS: tuple[str, ...] = ("planar_rr", "puma560")
 ROBOT_NAMES: tuple[str, ...] = PAPER_ROBOTS + ("ur5", "panda", "z1", "xarm7", "so100")
 

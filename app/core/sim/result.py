@@ -1,0 +1,91 @@
+"""A run's record: :class:`Result` (arrays on the grid t_k = k·dt, status, metrics) and how one is
+built from the recorded rows (:func:`build_result`) or from streamed ones (:func:`result_from`);
+:func:`thin` for plots of long records.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.dynamics import Limits
+from ..model.trajectory import ExpTrajectory
+from ..scenario.definition import Scenario
+from .metrics import joint_metrics
+
+FIELDS = ("q", "v", "sigma", "tau", "w")  # what a run records per step (tau = τ_cmd after saturation)
+
+
+def thin(k: int, max_points: int) -> np.ndarray:
+    """Indices of at most ``max_points`` samples out of ``k``, evenly spread, first and last
+    included (what a plot draws of a long record)."""
+    if k <= max_points:
+        return np.arange(k)
+    return np.unique(np.linspace(0, k - 1, max_points).astype(int))
+
+
+@dataclass
+class Result:
+    """Recorded run, sampled at every integrator step t_k = k·dt (arrays are (K, dof)).
+
+    ``tau_cmd`` is the actuators' torque (the controller's, clipped at the effort limits when
+    the scenario saturates), ``tau`` the applied one (τ_cmd + noise).
+    ``status``: ``ok``, ``diverged``, ``cancelled``, ``error`` or ``running`` (a partial
+    snapshot). ``metrics`` holds one dict per joint (see :mod:`app.core.sim.metrics`); ``method``
+    says which integrator made the run (``rk4`` or ``accurate``); ``theory`` holds the
+    predictions of :func:`app.core.studies.theory.predict` when someone asked for them.
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    e: np.ndarray
+    ed: np.ndarray
+    sigma: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    elapsed: float = 0.0  # wall-clock seconds
+    metrics: list[dict] = field(default_factory=list)
+    theory: list[dict] | None = None
+    method: str = "rk4"
+    reference: ExpTrajectory | None = None  # q_d(t) of the run (None: recorded rows, e.g. a live window)
+
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    @property
+    def diverged_at(self) -> float | None:
+        """The time at which a diverged run stopped (None if it did not diverge)."""
+        return self.t_end if self.status == "diverged" else None
+
+
+STREAMED = ("q", "v", "sigma", "tau_cmd", "tau")  # the arrays a partial result is made of
+
+
+def result_from(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str = "",
+                elapsed: float = 0.0, method: str = "rk4") -> Result:
+    """A :class:`Result` (no metrics) from its :data:`STREAMED` arrays on the grid t_k = k·dt; the
+    reference rows and the errors are computed here from the run's ``reference``."""
+    q = arrays["q"]
+    t = np.arange(len(q)) * sc.dt
+    qd, vd, _ = reference(t)
+    return Result(sc, t, q, arrays["v"], qd, vd, q - qd, arrays["v"] - vd, arrays["sigma"], arrays["tau_cmd"],
+                  arrays["tau"], status, message, elapsed, method=method, reference=reference)
+
+
+def build_result(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str,
+                 elapsed: float, final: bool, limits: Limits | None = None, method: str = "rk4") -> Result:
+    """A :class:`Result` from the recorded ``arrays`` (:data:`FIELDS`, on the grid t_k = k·dt);
+    with ``final``, its metrics too (the predictions of :mod:`app.core.studies.theory` are separate)."""
+    tau_cmd = arrays["tau"]
+    res = result_from(sc, reference, {"q": arrays["q"], "v": arrays["v"], "sigma": arrays["sigma"], "tau_cmd": tau_cmd,
+                                      "tau": tau_cmd + arrays["w"]}, status, message, elapsed, method)
+    if final and len(res.t) > 0:
+        res.metrics = joint_metrics(res.t, res.e, res.sigma, tau_cmd, sc.band, res.v, limits, status)
+    return res
