@@ -44,6 +44,10 @@ def test_dockerfile_commands_install_and_serve(tmp_path):
     for cmd in d["run"]:
         if cmd.startswith("pip "):
             run_pip(py, cmd)
+    build = [cmd for cmd in d["run"] if cmd.startswith("python -m app.core.sim.kernel.build")]
+    assert build, "the image builds the compiled kernel"
+    built = subprocess.run([py, *build[0].split()[1:]], capture_output=True, text=True, timeout=900, cwd=ROOT)
+    assert built.returncode == 0 and built.stdout.strip().endswith(".so"), built.stderr
     port = free_port()
     cmd = [py if c == "python" else c for c in d["cmd"]]
     cmd[cmd.index("--port") + 1] = str(port)
@@ -51,7 +55,9 @@ def test_dockerfile_commands_install_and_serve(tmp_path):
     try:
         served.wait_for(READY)
         printed = f"http://127.0.0.1:{port}/?token={TOKEN}"
+        served.wait_for(printed)
         assert printed in served.stdout.splitlines()[-1], served.stdout
+        assert "kernel: compiled C++" in served.stdout, served.stdout
         assert b"<html" in urllib.request.urlopen(printed, timeout=10).read().lower()
         with pytest.raises(urllib.error.HTTPError) as refused:
             urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10)

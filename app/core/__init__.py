@@ -36,6 +36,7 @@ for _module, _names in {
     "scenario.cases": "controller_label noise_level opening_scenario paper_scenario preset_noise switch_controller "
                       "with_noise_level",
     "scenario.presets": "MAX_JSON decode encode from_preset_json to_preset_json",
+    "sim.kernel": "build_kernel_in_background kernel_info",
     "sim.metrics": "METRIC_KEYS comparable manifold_for",
     "sim.result": "Result thin",
     "sim.setup": "prepare",

@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 
-from ..core import parse_workers
+from ..core import build_kernel_in_background, kernel_info, parse_workers
 from .links import check_token
 from .server import App, is_loopback
 
@@ -81,12 +81,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         token, generated = choose_token(args, dict(os.environ))
+        kernel = kernel_info()  # which kernel runs use; ValueError for a bad TSMC_LAB_KERNEL
+        # a first start compiles the C++ kernel (about a minute) while the Python one serves
+        build_kernel_in_background(lambda line: print(line, flush=True))
         app = App(args.host, args.port, args.scheduler, workers=args.workers, public_url=args.public_url, token=token,
                   allow_origins=args.allow_origin)
     except (OSError, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    serve_until_stopped(app, banner(app, generated))
+    serve_until_stopped(app, kernel + "\n" + banner(app, generated))
     return 0
 
 

@@ -20,7 +20,8 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 
 Each formula is written once as a ``*_accel`` function that works on Python floats (one joint;
 :meth:`law` evaluates it joint by joint) and on NumPy arrays (the batch engine of
-:mod:`app.core.sim.batch`). The single-run hot loop (:mod:`app.core.sim.kernel.python`) is generated code; each
+:mod:`app.core.sim.batch`). The kernels of :mod:`app.core.sim.kernel` take them in two forms: the compiled one
+reads a law's :class:`LawParameters` (the same formulas, in C++), the Python one is generated code; each
 controller hands it an :class:`Inline`: per-joint statements that call its ``*_accel``, except the
 continuous TSM, whose statements spell out :func:`tsm_accel` (a function call per joint costs as
 much as a Pinocchio call); a test checks that they give exactly the same numbers.
@@ -59,6 +60,7 @@ def soft_sig(eps: float) -> Callable[[float, float], float]:
     def f(x: float, p: float) -> float:
         return x * (x * x + e2) ** ((p - 1.0) * 0.5)
 
+    f.eps = eps  # type: ignore[attr-defined]  (the compiled kernel reads it: LawParameters.eps)
     return f
 
 
@@ -86,6 +88,41 @@ class Inline:
     shared: dict[str, Any] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class LawParameters:
+    """A law as numbers, for the compiled kernel (closed_loop.cpp's ``Law``, the same formulas as the
+    ``*_accel`` functions below): ``kind`` ``tsm`` (12-13), ``tsm_switching`` (10-11), ``smc`` or
+    ``ctc``; ``eps`` > 0 for the regularised powers of :func:`soft_sig` (0: exact); per-joint
+    gains as tuples (zeros where a law has no such gain)."""
+
+    kind: str
+    n: int
+    switching: str = "sat"
+    boundary: float = 1.0
+    gamma: float = 1.5
+    rho: float = 0.5
+    eps: float = 0.0
+    b: tuple[float, ...] = ()
+    c: tuple[float, ...] = ()
+    k1: tuple[float, ...] = ()
+    k2: tuple[float, ...] = ()
+    lam: tuple[float, ...] = ()
+    kp: tuple[float, ...] = ()
+    kd: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("b", "c", "k1", "k2", "lam", "kp", "kd"):
+            if not getattr(self, name):
+                object.__setattr__(self, name, (0.0,) * self.n)
+
+
+def power_eps(power: Callable[[float, float], float]) -> float | None:
+    """0 for the exact :func:`sig`, ε for a :func:`soft_sig`, None for any other power."""
+    if power is sig:
+        return 0.0
+    return getattr(power, "eps", None)
+
+
 def _calls(accel, *gains: Sequence[Any]) -> Inline:
     """The generic :class:`Inline`: ``a, s = accel(e, ė, q̈d, *gains of the joint)``."""
     return Inline("a_{j}, s_{j} = accel(e_{j}, d_{j}, A_{j}, *G_{j})\n", {"G": list(zip(*gains))}, {"accel": accel})
@@ -98,6 +135,10 @@ class Controller(Protocol):
 
     def inline(self) -> Inline:
         """The same law as statements for the generated hot loop."""
+        ...
+
+    def parameters(self) -> LawParameters | None:
+        """The same law as numbers for the compiled kernel (None: it cannot run this law)."""
         ...
 
 
@@ -180,6 +221,11 @@ class ContinuousTSM:
         joint = {"b": self.b, "c": self.c, "k1": self.k1, "k2": self.k2}
         return Inline(code, joint, {"gamma": self.gamma, "g2": 2.0 - self.gamma, "rho": self.rho, "copysign": copysign})
 
+    def parameters(self) -> LawParameters | None:
+        eps = power_eps(self.power)
+        return None if eps is None else LawParameters("tsm", len(self.b), gamma=self.gamma, rho=self.rho, eps=eps, b=self.b,
+                                                      c=self.c, k1=self.k1, k2=self.k2)
+
 
 class DiscontinuousTSM:
     """Discontinuous TSM, eqs. (8), (10), (11) (corrected), switching by sign or sat(σ/Δ)."""
@@ -188,6 +234,7 @@ class DiscontinuousTSM:
                  power: Callable[[float, float], float] = sig):
         self.b, self.gamma, self.k1, self.k2 = tuple(b), gamma, tuple(k1), tuple(k2)
         self.c = tuple(1.0 / (bi * gamma) for bi in b)
+        self.switching, self.boundary = switching, boundary
         self.w = switch(switching, boundary, power)
         self.power = power
 
@@ -200,6 +247,11 @@ class DiscontinuousTSM:
         n = len(self.b)
         return _calls(tsm_switching_accel, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n, (self.power,) * n)
 
+    def parameters(self) -> LawParameters | None:
+        eps = power_eps(self.power)
+        return None if eps is None else LawParameters("tsm_switching", len(self.b), self.switching, self.boundary, self.gamma,
+                                                      eps=eps, b=self.b, c=self.c, k1=self.k1, k2=self.k2)
+
 
 class ConventionalSMC:
     """Conventional SMC: s = ė + λe, ṡ = −k1·s − k2·sw(s) (sw = sat(s/Δ) or sign)."""
@@ -207,6 +259,7 @@ class ConventionalSMC:
     def __init__(self, lam: Vec, k1: Vec, k2: Vec, switching: str, boundary: float,
                  power: Callable[[float, float], float] = sig):
         self.lam, self.k1, self.k2 = tuple(lam), tuple(k1), tuple(k2)
+        self.switching, self.boundary, self.power = switching, boundary, power
         self.w = switch(switching, boundary, power)
 
     def law(self, q, v, qd, vd, ad):
@@ -214,6 +267,11 @@ class ConventionalSMC:
 
     def inline(self) -> Inline:
         return _calls(smc_accel, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))
+
+    def parameters(self) -> LawParameters | None:
+        eps = power_eps(self.power)
+        return None if eps is None else LawParameters("smc", len(self.lam), self.switching, self.boundary, eps=eps,
+                                                      lam=self.lam, k1=self.k1, k2=self.k2)
 
 
 class ComputedTorquePD:
@@ -227,6 +285,9 @@ class ComputedTorquePD:
 
     def inline(self) -> Inline:
         return _calls(ctc_accel, self.kp, self.kd)
+
+    def parameters(self) -> LawParameters:
+        return LawParameters("ctc", len(self.kp), kp=self.kp, kd=self.kd)
 
 
 CONTROLLERS: dict[str, str] = {

@@ -131,7 +131,7 @@ def _planar_load(model: pin.Model, spec: RobotSpec, u: tuple[float, float, float
     m_true = float(base.mass)
     new_lever = lever * (length + u_l * float(unc["dl"])) / length
     model.inertias[jid] = pin.Inertia(m_true, new_lever, np.array(base.inertia) + u_i * float(unc["dI"]) * np.eye(3))
-    return VaryingMass(model.inertias[jid], m_true, u_m * float(unc["dm_amplitude"]), int(unc["sin_joint"]))
+    return VaryingMass(model.inertias[jid], jid, m_true, u_m * float(unc["dm_amplitude"]), int(unc["sin_joint"]))
 
 
 class VaryingMass:
@@ -139,13 +139,13 @@ class VaryingMass:
     body's centre of mass and rotational inertia fixed.
 
     Called with ``q`` (rad), it sets m(q) in place on ``inertia`` (a reference into the plant's
-    model) before an evaluation. :meth:`masses` gives m(q) for many states at once, for batch
+    model: that of joint ``joint``) before an evaluation. :meth:`masses` gives m(q) for many states at once, for batch
     code (:mod:`app.core.sim.batch`) that sets the mass run by run itself."""
 
-    __slots__ = ("inertia", "mass", "amplitude", "index")
+    __slots__ = ("inertia", "joint", "mass", "amplitude", "index")
 
-    def __init__(self, inertia: pin.Inertia, mass: float, amplitude: float, index: int):
-        self.inertia, self.mass, self.amplitude, self.index = inertia, mass, amplitude, index
+    def __init__(self, inertia: pin.Inertia, joint: int, mass: float, amplitude: float, index: int):
+        self.inertia, self.joint, self.mass, self.amplitude, self.index = inertia, joint, mass, amplitude, index
         self(np.zeros(index + 1))
 
     def __call__(self, q: np.ndarray) -> None:

@@ -29,8 +29,8 @@ def band_limited_noise(power: float | Sequence[float], sample_time: float, durat
 def step_sample(k, steps_per_sample: float):
     """Index of the noise sample held at integration step ``k`` when a sample lasts
     ``steps_per_sample`` = Ts/dt steps: floor(k / (Ts/dt)), robust to round-off. ``k`` an int
-    (gives an int) or an integer array (gives an int64 array). The generated kernel
-    (:mod:`app.core.sim.kernel.python`) writes the same expression inline."""
+    (gives an int) or an integer array (gives an int64 array). Both kernels of
+    :mod:`app.core.sim.kernel` write the same expression inline (closed_loop.cpp in C++)."""
     if isinstance(k, np.ndarray):
         return (k / steps_per_sample + 1e-9).astype(np.int64)
     return int(k / steps_per_sample + 1e-9)

@@ -7,8 +7,17 @@ torque's total variation and 2-norm then measure the integrator, not the control
 printed β, paper case: TV 1537 N·m with RK4 at dt = 1 ms, 1501 at 0.25 ms, ≈ 175 for the
 continuous-time solution).
 
-Method (:func:`simulate_accurate`):
+Method (:func:`simulate_accurate`), two implementations of one problem:
 
+* **compiled** (the default where the compiled kernel is built, :mod:`app.core.sim.kernel`):
+  Hairer & Wanner's RODAS4 in C++ (closed_loop.cpp), a Rosenbrock method of order 4(3),
+  L-stable and stiffly accurate, with error control (rtol = ``rtol``, atol = 10⁻³·rtol), the
+  Jacobian by forward differences, on the same right-hand side with the same regularised powers
+  (continuous control) or the held torque (sampled control); its steps end on every grid point
+  t_k = k·dt (no interpolation), several where the error asks for it. Linearly implicit: one LU
+  per step and no Newton iteration to stall, so one method serves both modes. Checked against
+  scipy's Radau and DOP853 at tight tolerances (tests/test_compiled.py); ≈ 10× faster than them.
+* **scipy** (the fallback, and the oracle): as follows.
 * **Continuous control**: scipy's Radau (implicit Runge–Kutta of order 5, L-stable,
   error-controlled, rtol = ``rtol``, atol = 10⁻³·rtol rad and rad/s) on
   ẋ = (q̇, ABA_plant(q, q̇, τ_net(q, q̇, t))), the same right-hand side as :mod:`app.core.sim.simulate`
@@ -28,8 +37,8 @@ Method (:func:`simulate_accurate`):
 
 The result is recorded on the fixed-step grid t_k = k·dt (dense output), with τ evaluated by the
 same law at the recorded state, so :mod:`app.core.sim.metrics` applies unchanged: TV is then the
-sampled total variation of the continuous-time torque. Cost (bench/bench_accurate.py): about
-2–5 s for the paper cases, against 0.15 s for RK4.
+sampled total variation of the continuous-time torque. Cost (bench/bench_accurate.py): with
+scipy about 2–5 s for the paper cases, against 0.15 s for RK4 in Python; compiled, see the README.
 """
 from __future__ import annotations
 
@@ -43,9 +52,10 @@ from scipy.integrate import solve_ivp
 from ..control.laws import soft_sig
 from ..model.noise import step_sample
 from ..scenario.definition import Scenario
+from .kernel import choice, compiled_available, loop_for
 from .result import FIELDS, Result, build_result
 from .setup import Setup, prepare
-from .simulate import checkpoint
+from .simulate import Q_LIMIT, V_LIMIT, _bad_state, checkpoint
 
 RTOL = 1e-7
 EPS = 1e-6  # rad (σ) and rad/s (ė): the regularisation of the powers p < 1
@@ -100,14 +110,75 @@ def simulate_accurate(
     progress: Callable[[float, Callable[[], Result] | None], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     stiff: str = STIFF,
+    method: str = "auto",
 ) -> Result:
     """The continuous-time solution of ``sc`` (see the module docstring), as a :class:`Result`
-    with ``method = "accurate"`` on the grid t_k = k·dt, metrics included."""
+    with ``method = "accurate"`` on the grid t_k = k·dt, metrics included. ``method``: ``auto``
+    (compiled RODAS4 where the compiled kernel is built, else scipy), ``compiled`` or ``scipy``
+    (``stiff`` is then scipy's method for continuous control)."""
     if not (0.0 < rtol < 1e-2) or not (0.0 < eps < 1e-2):
         raise ValueError(f"rtol, eps: must be in (0, 0.01), got {rtol!r}, {eps!r}")
+    if method not in ("auto", "compiled", "scipy"):
+        raise ValueError(f"method: must be auto, compiled or scipy, got {method!r}")
     start = time.perf_counter()
     sampled = sc.control != "continuous"
     setup = prepare(sc) if sampled else prepare(sc, soft_sig(eps))
+    if method == "auto":
+        method = "compiled" if choice() != "python" and compiled_available() else "scipy"
+    if method == "compiled":
+        return _accurate_compiled(setup, rtol, progress, cancel, start)
+    return _accurate_scipy(setup, rtol, progress, cancel, stiff, start)
+
+
+def _accurate_compiled(setup: Setup, rtol: float, progress: Callable | None, cancel: Callable[[], bool] | None,
+                       start: float) -> Result:
+    """RODAS4 in C++ segment by segment (noise rows and samples held), the rest as :func:`_accurate_scipy`."""
+    from .kernel.compiled import Rodas4, StepFailed
+
+    sc = setup.scenario
+    sampled = sc.control != "continuous"
+    n, h, steps = sc.dof, sc.dt, setup.steps
+    loop = loop_for(setup, kernel="compiled")
+    solver = Rodas4(loop, rtol, 1e-3 * rtol, h, Q_LIMIT, V_LIMIT)
+    grid = np.arange(steps + 1) * h
+    rec = {name: np.empty((steps + 1, n)) for name in FIELDS}
+    per_noise = int(round(sc.noise_sample_time / h))
+    hold = sc.hold_steps if sampled else None
+    x = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)
+    est = x.copy()  # velocity filter state (z, v̂), as the kernel's
+    status, message, k = "ok", "", 0
+    held: np.ndarray | None = None
+    try:
+        for stop in _breakpoints(sc, steps, hold):
+            w = setup.noise[k // per_noise]
+            if sampled and k % hold == 0:  # type: ignore[operator]
+                held = _sample(loop.law, setup, grid[k], x, est, k // hold)  # type: ignore[operator]
+            rows = {name: rec[name][k:] for name in ("q", "v", "sigma", "tau")}
+            try:
+                done = solver.segment(k, stop, h, x, w, held, stop == steps, rows)
+            except StepFailed as exc:
+                rec["w"][k:k + exc.rows] = w
+                k += exc.rows
+                diverged = exc.code == 4 or bool(_bad_state(x[:n], x[n:]))
+                status, message = ("diverged", f"diverged at t = {k * h:.3f} s: {exc}") if diverged else (
+                    "error", f"the accurate integrator failed: {exc}")
+                break
+            rec["w"][k:k + done] = w
+            k = stop
+            stopped = _between_segments(x, n, k, h, steps, cancel, progress)
+            if stopped:
+                status, message = stopped
+                break
+    except (OverflowError, ZeroDivisionError, FloatingPointError, RuntimeError, ValueError) as exc:
+        status, message = "error", f"{type(exc).__name__}: {exc}"
+    return _finish(setup, rec, status, message, k, x, est, loop.law, start)
+
+
+def _accurate_scipy(setup: Setup, rtol: float, progress: Callable | None, cancel: Callable[[], bool] | None, stiff: str,
+                    start: float) -> Result:
+    """scipy's Radau (continuous control) or DOP853 (sampled) on the Python right-hand side."""
+    sc = setup.scenario
+    sampled = sc.control != "continuous"
     loop = _Closed(setup)
     n, h, steps = sc.dof, sc.dt, setup.steps
     grid = np.arange(steps + 1) * h
@@ -117,13 +188,14 @@ def simulate_accurate(
     x = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)
     est = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)  # velocity filter state (z, v̂), as the kernel
     status, message, k = "ok", "", 0
-    held: list[float] = [0.0] * n
+    held = np.zeros(n)
     atol = np.full(2 * n, 1e-3 * rtol)
+    law = loop.law
     try:
         for stop in _breakpoints(sc, steps, hold):
             w = setup.noise[k // per_noise]
             if sampled and k % hold == 0:  # type: ignore[operator]
-                held = _sample(loop, setup, grid[k], x, est, k // hold)  # type: ignore[operator]
+                held = _sample(law, setup, grid[k], x, est, k // hold)  # type: ignore[operator]
             if sampled:
                 tau_seg = held
                 fun = lambda t, y, tau=tau_seg, w=w: np.concatenate([y[n:], loop.accel(y[:n], y[n:], tau, w)])  # noqa: E731
@@ -141,28 +213,48 @@ def simulate_accurate(
             _record(loop, setup, rec, sol.y.T, k, stop, grid, w, held if sampled else None)
             x = sol.y[:, -1]
             k = stop
-            stopped = checkpoint(x, n, k, h, steps, cancel, progress, None)
+            stopped = _between_segments(x, n, k, h, steps, cancel, progress)
             if stopped:
                 status, message = stopped
-                if status == "diverged":
-                    message = f"diverged at t = {k * h:.3f} s: {message}"
                 break
     except (OverflowError, ZeroDivisionError, FloatingPointError, RuntimeError, ValueError) as exc:
         status, message = "error", f"{type(exc).__name__}: {exc}"
-    if sampled and status == "ok" and steps % hold == 0:  # type: ignore[operator]
-        rec["tau"][steps] = _sample(loop, setup, grid[steps], x, est, steps // hold)  # type: ignore[operator]
+    return _finish(setup, rec, status, message, k, x, est, law, start)
+
+
+def _between_segments(x: np.ndarray, n: int, k: int, h: float, steps: int, cancel: Callable[[], bool] | None,
+                      progress: Callable | None) -> tuple[str, str] | None:
+    """:func:`~app.core.sim.simulate.checkpoint` at a segment's end, a divergence said with its time."""
+    stopped = checkpoint(x, n, k, h, steps, cancel, progress, None)
+    if stopped is not None and stopped[0] == "diverged":
+        return "diverged", f"diverged at t = {k * h:.3f} s: {stopped[1]}"
+    return stopped
+
+
+def _finish(setup: Setup, rec: dict[str, np.ndarray], status: str, message: str, k: int, x: np.ndarray, est: np.ndarray,
+            law: Callable, start: float) -> Result:
+    """The result from the records: a sampled run's fresh torque at T when T is a sample, the rows
+    up to the last good one."""
+    sc = setup.scenario
+    steps = setup.steps
+    if sc.control != "continuous" and status == "ok" and steps % sc.hold_steps == 0:
+        rec["tau"][steps] = _sample(law, setup, steps * sc.dt, x, est, steps // sc.hold_steps)
+    if status == "ok":  # the final row's noise: the sample held at T (as the fixed-step record)
+        rec["w"][steps] = setup.noise[step_sample(steps, round(sc.noise_sample_time / sc.dt))]
     count = steps + 1 if status == "ok" else k
     arrays = {name: rec[name][:count] for name in FIELDS}
-    return build_result(sc, setup.reference, arrays, status, message, time.perf_counter() - start, True, setup.limits, "accurate")
+    return build_result(sc, setup.reference, arrays, status, message, time.perf_counter() - start, True, setup.limits,
+                        "accurate")
 
 
-def _sample(loop: _Closed, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int) -> list[float]:
+def _sample(law: Callable, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int) -> np.ndarray:
     """The torque a sampled controller computes at ``t`` from the state ``x`` (measured, and the
-    velocity filter ``est`` updated in place, as the generated loop does)."""
+    velocity filter ``est`` updated in place, as the fixed-step kernels do); ``law(t, q, q̇)`` gives
+    (τ_act, σ) for the controller's view."""
     n = setup.scenario.dof
     q, v = x[:n], x[n:]
     if setup.measurement is None:
-        return loop.law(t, q, v)[0]
+        return np.array(law(t, q, v)[0], dtype=float)
     qm = q + setup.measurement[index]
     if setup.measured == "filtered":
         alpha, gain = setup.filter_gains
@@ -171,11 +263,11 @@ def _sample(loop: _Closed, setup: Setup, t: float, x: np.ndarray, est: np.ndarra
         vm = est[n:].copy()
     else:
         vm = v
-    return loop.law(t, q, v, qm, vm)[0]
+    return np.array(law(t, qm, vm)[0], dtype=float)
 
 
 def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.ndarray, k: int, stop: int,
-            grid: np.ndarray, w: np.ndarray, held: list[float] | None) -> None:
+            grid: np.ndarray, w: np.ndarray, held: np.ndarray | None) -> None:
     """Rows k … stop − 1 of the record from the solution's states on the grid (row ``stop`` is the
     next segment's first; the last segment writes row ``steps`` too)."""
     n = setup.scenario.dof
@@ -188,8 +280,6 @@ def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.
             qd, vd, ad = setup.reference.at(grid[kk])
             tau, sigma = held, setup.controller.law(q.tolist(), v.tolist(), qd, vd, ad)[1]
         rec["q"][kk], rec["v"][kk], rec["sigma"][kk], rec["tau"][kk], rec["w"][kk] = q, v, sigma, tau, w
-    if last == len(grid):  # the final row's noise: the sample held at T (as the fixed-step record)
-        rec["w"][last - 1] = setup.noise[step_sample(len(grid) - 1, round(setup.scenario.noise_sample_time / setup.scenario.dt))]
 
 
 def accuracy_cost(sc: Scenario) -> dict[str, Any]:

@@ -1,5 +1,10 @@
 """Many runs at once: the same situation, different gains (gain maps, :mod:`app.core.studies.sweep`).
 
+Two engines. Where the compiled kernel is built (:mod:`app.core.sim.kernel`), the runs go one
+after the other through it, the situation prepared once (arm, plant, noise, reference rows) and
+each run exactly :func:`app.core.sim.simulate.simulate`'s (``threads`` > 1 runs them on as many
+threads: ctypes releases the GIL). Else, and with ``TSMC_LAB_KERNEL=python``, the NumPy engine:
+
 State arrays have shape (runs, dof); the controller laws of :mod:`app.core.control.laws` are
 evaluated on whole arrays, Pinocchio's ``rneaInParallel`` / ``abaInParallel`` on a
 ``ModelPool`` evaluate the nominal inverse dynamics and the plant for every run in one call
@@ -17,6 +22,7 @@ A run that diverges is frozen at its last good state and reported ``diverged`` w
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from typing import Callable
 
@@ -24,11 +30,15 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.laws import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
+from ..model.dynamics import ArmDynamics
 from ..model.noise import step_sample
 from ..scenario.definition import CONDITIONS, Scenario
-from .metrics import Accumulator
-from .setup import prepare
-from .simulate import CHUNK, Q_LIMIT, V_LIMIT
+from .kernel import choice, compiled_available, loop_for
+from .kernel.build import Unavailable
+from .metrics import Accumulator, joint_metrics
+from .result import Result
+from .setup import make_controller, prepare
+from .simulate import CHUNK, Q_LIMIT, V_LIMIT, ReferenceRows, run_setup
 
 
 @dataclasses.dataclass
@@ -89,9 +99,15 @@ def simulate_batch(
     threads: int = 1,
 ) -> BatchResult:
     """Run all ``scenarios`` together; metrics per run as :func:`app.core.sim.simulate` gives them
-    (accumulated step by step: no time series is kept, memory is O(runs × dof))."""
+    (no time series is kept beyond the run in progress: memory O(runs × dof + one run))."""
     start = time.perf_counter()
     check_batch(scenarios)
+    if choice() != "python" and compiled_available():
+        try:
+            return _batch_compiled(scenarios, progress, cancel, threads, start)
+        except Unavailable:  # an arm or a law the compiled kernel does not model
+            if choice() == "compiled":
+                raise
     sc0 = scenarios[0]
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
     setup = prepare(sc0)
@@ -191,3 +207,61 @@ def simulate_batch(
         acc.add(steps, Q - qd, S, tau, V, alive)
     metrics = [acc.metrics(r, status[r]) for r in range(runs)]
     return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start)
+
+
+def _batch_compiled(scenarios: list[Scenario], progress: Callable[[float], None] | None, cancel: Callable[[], bool] | None,
+                    threads: int, start: float) -> BatchResult:
+    """The batch through the compiled kernel: run after run, each :func:`~app.core.sim.simulate.run_setup`
+    of the situation prepared once (the arm, the plant, the noise and the reference rows are
+    shared; each run gets its controller), on ``threads`` threads (ctypes releases the GIL for the
+    C++ loop, so they use as many cores), each with C++ models of its own."""
+    from .kernel.compiled import CArm, supported
+
+    sc0 = scenarios[0]
+    base = prepare(sc0)
+    why = supported(base.nominal) or supported(base.plant) or ("" if base.controller.parameters() else "this law's power")
+    if why:
+        raise Unavailable(f"the compiled kernel does not model {why}")
+    rows = ReferenceRows(base.reference, sc0.dt)
+    runs = len(scenarios)
+    results: list[Result | None] = [None] * runs
+    fractions = [0.0] * runs
+    stopped = threading.Event()
+
+    def stop() -> bool:
+        if not stopped.is_set() and cancel is not None and cancel():
+            stopped.set()
+        return stopped.is_set()
+
+    def report(i: int, fraction: float) -> None:
+        fractions[i] = fraction
+        if progress is not None:
+            progress(sum(fractions) / runs)
+
+    def work(indices: range) -> None:
+        arm = dataclasses.replace(base.arm, nominal=ArmDynamics(base.nominal.model))  # a Data of this thread's own
+        arms = (CArm(base.nominal), CArm(base.plant))
+        for i in indices:
+            if stopped.is_set():
+                break
+            sc = scenarios[i]
+            setup = dataclasses.replace(base, scenario=sc, arm=arm, controller=make_controller(sc))
+            results[i] = run_setup(setup, lambda f, _snapshot, i=i: report(i, f), stop,
+                                   loop_for(setup, kernel="compiled", arms=arms), rows)
+            report(i, 1.0)
+
+    threads = max(1, min(threads, runs))
+    if threads == 1:
+        work(range(runs))
+    else:
+        pool = [threading.Thread(target=work, args=(range(t, runs, threads),), name=f"batch-{t}") for t in range(threads)]
+        for t in pool:
+            t.start()
+        for t in pool:
+            t.join()
+    empty = np.zeros((0, sc0.dof))
+    status = [r.status if r is not None else "cancelled" for r in results]
+    metrics = [r.metrics if r is not None else joint_metrics(np.zeros(0), empty, empty, empty, sc0.band, status="cancelled")
+               for r in results]
+    t_end = np.array([r.t_end if r is not None else 0.0 for r in results])
+    return BatchResult(list(scenarios), status, t_end, metrics, time.perf_counter() - start)

@@ -2,7 +2,7 @@
 
 :class:`LiveRun` is the closed loop of :func:`app.core.sim.simulate.simulate` — the same
 :class:`~app.core.sim.simulate.Setup` from :func:`~app.core.sim.simulate.prepare` (plant, nominal model,
-controller, actuators) and the same generated RK4 loop of :mod:`app.core.sim.kernel.python` — with its state
+controller, actuators) and the same RK4 loop (:func:`app.core.sim.kernel.loop_for`: compiled, or Python) — with its state
 (q, q̇, the held τ, the velocity estimator) kept between calls of :meth:`LiveRun.advance`. The
 kernel takes the reference rows and the torque rows as inputs; this module feeds them:
 
@@ -39,7 +39,7 @@ from ..model.dynamics import Arm
 from ..model.kinematics import IKResult, ToolKinematics
 from ..model.noise import step_sample
 from ..scenario.definition import Scenario
-from .kernel.python import make_loop
+from .kernel import Loop, Records, State, loop_for
 from .metrics import DWELL, joint_metrics
 from .result import Result, thin
 from .setup import Setup, prepare
@@ -254,13 +254,11 @@ class LiveRun:
         n = sc.dof
         self.n, self.h = n, sc.dt
         self.k = 0
-        self.x: tuple = tuple(sc.q0) + tuple(sc.v0)
-        self.tau: tuple = (0.0,) * n
-        self.est = list(sc.q0) + list(sc.v0)
+        self.state = State.initial(sc.q0, sc.v0)  # (q, q̇), the held τ, the velocity filter
         self.status, self.message = "running", ""
         self.setup: Setup = prepare(sc)
         self.kinematics = ToolKinematics(self.setup.arm)
-        self.loop = self._loop(self.setup)
+        self.loop: Loop = loop_for(self.setup)
         self.noise = _Noise(sc)
         self.measurement = _Measurement(sc)
         self.prefilter: Prefilter | None = None  # None: the paper's reference
@@ -279,17 +277,22 @@ class LiveRun:
         return self.k * self.h
 
     @property
+    def x(self) -> tuple[float, ...]:
+        """The state (q, q̇), rad and rad/s."""
+        return tuple(self.state.x.tolist())
+
+    @property
     def q(self) -> np.ndarray:
-        return np.array(self.x[:self.n])
+        return self.state.x[:self.n].copy()
+
+    @property
+    def kernel(self) -> str:
+        """Which kernel steps the arm: "compiled" or "python"."""
+        return self.loop.kernel
 
     @property
     def running(self) -> bool:
         return self.status == "running"
-
-    def _loop(self, setup: Setup) -> Any:
-        sc = setup.scenario
-        return make_loop(setup.controller.inline(), sc.dof, sc.control != "continuous", setup.nominal, setup.plant, sc.dt,
-                         setup.actuation, setup.measured, setup.filter_gains)
 
     # ---- inputs ---------------------------------------------------------------------------------
     def change(self, sc: Scenario) -> list[str]:
@@ -306,11 +309,11 @@ class LiveRun:
             return []
         was_measured = self.setup.measured
         self.setup = prepare(sc, arm=self.setup.arm)
-        self.loop = self._loop(self.setup)
+        self.loop = loop_for(self.setup)
         self.noise.set(sc, self.k)
         self.measurement.set(sc, self.k)
         if self.setup.measured and not was_measured:  # the filter starts at the true state
-            self.est[:] = list(self.x)
+            self.state.est[:] = self.state.x
         self.sc = sc
         self.segments.append((self.k, sc))
         self.events.append(Event(self.t, "change", ", ".join(changed)))
@@ -408,22 +411,19 @@ class LiveRun:
             w = w + ext
         hold = sc.hold_steps
         off = k % hold  # the kernel's step numbers: off … off + s − 1 (sampling at multiples of hold)
-        rows = w.tolist()
-        rows = [rows[0]] * off + rows
-        mrows = self.measurement.rows(k, s) if self.setup.measured else None
-        rec: dict[str, list] = {name: [] for name in ("q", "v", "sigma", "tau", "w")}
-        ref_rows = tuple(ref[:, i].tolist() for i in range(3))
-        mid_rows = tuple(mid[:, i].tolist() for i in range(3))
+        noise = np.concatenate([np.repeat(w[:1], off, axis=0), w]) if off else np.ascontiguousarray(w)  # row of step off + i
+        mrows = np.array(self.measurement.rows(k, s)) if self.setup.measured else None
+        rec = Records(s, n)
         try:
-            self.x, self.tau = self.loop(off, s, self.x, ref_rows, mid_rows, rows, 1.0, hold, self.tau, rec["q"], rec["v"],
-                                         rec["sigma"], rec["tau"], rec["w"], self.est, mrows)
-            stopped = checkpoint(self.x, n, k + s, self.h, k + s, None, None, None)
+            self.loop.run(off, s, self.state, np.ascontiguousarray(ref.transpose(1, 0, 2)),
+                          np.ascontiguousarray(mid.transpose(1, 0, 2)), noise, 1.0, hold, mrows, rec)
+            stopped = checkpoint(self.state.x, n, k + s, self.h, k + s, None, None, None)
         except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
             stopped = ("diverged", f"arithmetic overflow ({exc})")
         except (RuntimeError, ValueError) as exc:  # Pinocchio raises these on bad input
             stopped = ("error", f"{type(exc).__name__}: {exc}")
-        done = min(len(r) for r in rec.values())
-        block = {name: np.array(rec[name][:done], dtype=float).reshape(done, n) for name in rec}
+        done = rec.count
+        block = dict(rec.arrays())
         block["qd"], block["vd"] = ref[:done, 0], ref[:done, 1]
         block["ext"] = ext[:done] if ext is not None else np.zeros((done, n))
         if stopped:

@@ -54,6 +54,7 @@ class Result:
     theory: list[dict] | None = None
     method: str = "rk4"
     reference: ExpTrajectory | None = None  # q_d(t) of the run (None: recorded rows, e.g. a live window)
+    kernel: str = ""  # the fixed-step kernel that made it: "compiled" or "python" ("" for the accurate integrator)
 
     @property
     def t_end(self) -> float:
@@ -69,23 +70,23 @@ STREAMED = ("q", "v", "sigma", "tau_cmd", "tau")  # the arrays a partial result 
 
 
 def result_from(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str = "",
-                elapsed: float = 0.0, method: str = "rk4") -> Result:
+                elapsed: float = 0.0, method: str = "rk4", kernel: str = "") -> Result:
     """A :class:`Result` (no metrics) from its :data:`STREAMED` arrays on the grid t_k = k·dt; the
     reference rows and the errors are computed here from the run's ``reference``."""
     q = arrays["q"]
     t = np.arange(len(q)) * sc.dt
     qd, vd, _ = reference(t)
     return Result(sc, t, q, arrays["v"], qd, vd, q - qd, arrays["v"] - vd, arrays["sigma"], arrays["tau_cmd"],
-                  arrays["tau"], status, message, elapsed, method=method, reference=reference)
+                  arrays["tau"], status, message, elapsed, method=method, reference=reference, kernel=kernel)
 
 
 def build_result(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str,
-                 elapsed: float, final: bool, limits: Limits | None = None, method: str = "rk4") -> Result:
+                 elapsed: float, final: bool, limits: Limits | None = None, method: str = "rk4", kernel: str = "") -> Result:
     """A :class:`Result` from the recorded ``arrays`` (:data:`FIELDS`, on the grid t_k = k·dt);
     with ``final``, its metrics too (the predictions of :mod:`app.core.studies.theory` are separate)."""
     tau_cmd = arrays["tau"]
     res = result_from(sc, reference, {"q": arrays["q"], "v": arrays["v"], "sigma": arrays["sigma"], "tau_cmd": tau_cmd,
-                                      "tau": tau_cmd + arrays["w"]}, status, message, elapsed, method)
+                                      "tau": tau_cmd + arrays["w"]}, status, message, elapsed, method, kernel)
     if final and len(res.t) > 0:
         res.metrics = joint_metrics(res.t, res.e, res.sigma, tau_cmd, sc.band, res.v, limits, status)
     return res

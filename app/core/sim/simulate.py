@@ -12,11 +12,11 @@ Between controller and plant sit the actuators of :mod:`app.core.model.actuators
 saturation at the effort limits, optional joint friction); in sampled mode the controller may
 measure q with noise and estimate q̇ by a filtered difference (``q_noise``, ``velocity``).
 
-The steps themselves run in the generated loop of :mod:`app.core.sim.kernel.python` (Python floats,
-unrolled per joint; see ``bench/bench_sim.py``); this module cuts the run into chunks of
-``CHUNK`` steps, checks divergence and ``cancel`` and reports progress between them. What the run
-is made of comes from :func:`~app.core.sim.setup.prepare`, its record is a
-:class:`~app.core.sim.result.Result`.
+The steps themselves run in a kernel of :mod:`app.core.sim.kernel` (compiled C++, or generated
+Python where nothing is built: the same floats); this module cuts the run into chunks of
+``CHUNK`` steps, feeds each its reference rows, checks divergence and ``cancel`` and reports
+progress between them. What the run is made of comes from :func:`~app.core.sim.setup.prepare`,
+its record is a :class:`~app.core.sim.result.Result`.
 
 A run stops early, cleanly, when the state leaves |q| ≤ 1e3 rad, |q̇| ≤ 1e4 rad/s or becomes
 non-finite ("diverged"), when ``cancel()`` returns True ("cancelled") or when Pinocchio raises
@@ -32,50 +32,34 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.noise import step_sample
+from ..model.trajectory import ExpTrajectory
 from ..scenario.definition import Scenario
-from .kernel.python import make_loop
-from .result import FIELDS, Result, build_result
-from .setup import prepare
+from .kernel import Loop, Records, State, loop_for
+from .result import Result, build_result
+from .setup import Setup, prepare
 
 Q_LIMIT = 1e3  # rad
 V_LIMIT = 1e4  # rad/s
 CHUNK = 250  # steps between checks of divergence, cancel and progress
 
 
-class _Recorder:
-    """Per-step records. The generated loop appends tuples to the lists; :meth:`flush` (after
-    every chunk) copies them into arrays allocated once for the whole run, so a record costs
-    8 bytes per value and a snapshot O(1) beyond the new rows (no list is ever rebuilt)."""
+class ReferenceRows:
+    """(q_d, q̇_d, q̈_d) at t_k and at t_k + dt/2 for the chunk that starts at step k, as the kernels
+    take them ((3, steps + 1, dof) and (3, steps, dof)), computed once per chunk: the runs of a
+    batch share one (the same floats as computing them run by run)."""
 
-    def __init__(self, sc: Scenario, capacity: int):
-        self.sc = sc
-        self.rows: dict[str, list] = {name: [] for name in FIELDS}
-        self.data = {name: np.empty((capacity, sc.dof)) for name in FIELDS}
-        self.count = 0  # rows already in ``data``
+    def __init__(self, reference: ExpTrajectory, h: float):
+        self.reference, self.h = reference, h
+        self._chunks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def __len__(self) -> int:
-        return self.count + len(self.rows["q"])
-
-    def append(self, **row: Any) -> None:
-        for name in FIELDS:
-            self.rows[name].append(row[name])
-
-    def flush(self) -> None:
-        new = min(len(rows) for rows in self.rows.values())  # a step cut short by an exception is dropped
-        for name in FIELDS:
-            if new:
-                self.data[name][self.count:self.count + new] = self.rows[name][:new]
-            self.rows[name].clear()
-        self.count += new
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Views of the rows recorded so far, (K, dof) each."""
-        self.flush()
-        return {name: self.data[name][:self.count] for name in FIELDS}
-
-    def truncate(self, k: int) -> None:
-        self.flush()
-        self.count = min(self.count, k)
+    def chunk(self, k: int, stop: int, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        got = self._chunks.get((k, stop))
+        if got is None:
+            t0 = np.arange(k, stop + 1) * self.h
+            got = np.stack(self.reference(t0)), np.stack(self.reference(t0[:-1] + 0.5 * self.h))
+            if keep:
+                self._chunks[(k, stop)] = got
+        return got
 
 
 def _bad_state(q: Any, v: Any) -> str:
@@ -115,36 +99,32 @@ def simulate(
     often; when it returns True the run stops with status ``cancelled``.
     """
     start = time.perf_counter()
-    setup = prepare(sc)
-    n, h = sc.dof, sc.dt
-    steps = setup.steps
-    traj, nominal = setup.reference, setup.nominal
-    noise = setup.noise.tolist()  # rows
-    steps_per_noise = sc.noise_sample_time / h
-    hold = sc.hold_steps
-    rec = _Recorder(sc, steps + 1)
-    sampled = sc.control != "continuous"
-    run = make_loop(setup.controller.inline(), n, sampled, nominal, setup.plant, h, setup.actuation, setup.measured,
-                    setup.filter_gains)
-    mrows = setup.measurement.tolist() if setup.measurement is not None else None
-    est = list(sc.q0) + list(sc.v0)  # the velocity filter starts at the true initial state
-    x = tuple(sc.q0) + tuple(sc.v0)
-    tau: tuple = (0.0,) * n  # the held τ_cmd (sampled mode); the first step computes it
+    return run_setup(prepare(sc), progress, cancel, start=start)
+
+
+def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[], bool] | None = None,
+              loop: Loop | None = None, rows: ReferenceRows | None = None, start: float | None = None) -> Result:
+    """:func:`simulate` of a prepared run (a batch prepares its situation once); ``loop`` and
+    ``rows`` may be given (a batch's thread reuses its C++ arms, its runs share the rows)."""
+    start = time.perf_counter() if start is None else start
+    sc = setup.scenario
+    n, h, steps = sc.dof, sc.dt, setup.steps
+    loop = loop or loop_for(setup)
+    rows = rows or ReferenceRows(setup.reference, h)
+    spn, hold = sc.noise_sample_time / h, sc.hold_steps
+    rec = Records(steps + 1, n)
+    state = State.initial(sc.q0, sc.v0)  # τ = 0: the first step computes it
     status, message = "ok", ""
-    rows = rec.rows
-    snapshot = lambda: build_result(sc, setup.reference, rec.arrays(), "running", "", time.perf_counter() - start, False)  # noqa: E731
+    snapshot = lambda: build_result(sc, setup.reference, rec.arrays(), "running", "", time.perf_counter() - start, False,  # noqa: E731
+                                    kernel=loop.kernel)
     k = 0
     try:
         while k < steps:
             stop = min(steps, k + CHUNK)
-            t0 = np.arange(k, stop + 1) * h
-            ref = tuple(r.tolist() for r in traj(t0))
-            mid = tuple(r.tolist() for r in traj(t0[:-1] + 0.5 * h))
-            x, tau = run(k, stop - k, x, ref, mid, noise, steps_per_noise, hold, tau, rows["q"], rows["v"], rows["sigma"],
-                         rows["tau"], rows["w"], est, mrows)
-            rec.flush()
+            ref, mid = rows.chunk(k, stop)
+            loop.run(k, stop - k, state, ref, mid, setup.noise, spn, hold, setup.measurement, rec)
             k = stop
-            stopped = checkpoint(x, n, k, h, steps, cancel, progress, snapshot)
+            stopped = checkpoint(state.x, n, k, h, steps, cancel, progress, snapshot)
             if stopped:
                 status, message = stopped
                 break
@@ -153,29 +133,40 @@ def simulate(
     except (RuntimeError, ValueError) as exc:  # Pinocchio raises these on bad input
         status, message = "error", f"{type(exc).__name__}: {exc}"
 
-    if status == "ok":  # the final sample t = T, with the controller's values there
-        q, v = x[:n], x[n:]
-        qd, vd, ad = (r[0].tolist() for r in traj(np.array([steps * h])))
-        _, sigma = setup.controller.law(q, v, qd, vd, ad)
-        if not sampled or steps % hold == 0:
-            qc, vc = q, v  # what the controller sees at T
-            if mrows is not None:
-                qc = [a + b for a, b in zip(q, mrows[steps // hold])]
-                if setup.measured == "filtered":
-                    al, bl = setup.filter_gains
-                    vc = [al * vh + bl * (z - zp) for z, zp, vh in zip(qc, est[:n], est[n:])]
-            a_cmd, _ = setup.controller.law(qc, vc, qd, vd, ad)
-            raw = pin.rnea(nominal.model, nominal.data, np.array(qc), np.array(vc), np.array(a_cmd)).tolist()
-            tau = tuple(setup.actuation.saturated(t, j) for j, t in enumerate(raw))
-        rec.append(q=q, v=v, sigma=sigma, tau=tau, w=noise[step_sample(steps, steps_per_noise)])
+    if status == "ok":
+        rec.append(**_final_sample(setup, state))
     else:
         _trim_bad(rec)
         if status == "diverged":
             message = f"diverged at t = {len(rec) * h:.3f} s: {message}"
-    return build_result(sc, setup.reference, rec.arrays(), status, message, time.perf_counter() - start, True, setup.limits)
+    return build_result(sc, setup.reference, rec.arrays(), status, message, time.perf_counter() - start, True, setup.limits,
+                        kernel=loop.kernel)
 
 
-def _trim_bad(rec: _Recorder) -> None:
+def _final_sample(setup: Setup, state: State) -> dict[str, Any]:
+    """The record at t = T: the state, the controller's σ there and τ_cmd, a fresh sample
+    (continuous, or sampled with T on the sampling grid) or the held one."""
+    sc, nominal = setup.scenario, setup.nominal
+    n, h, steps, hold = sc.dof, sc.dt, setup.steps, sc.hold_steps
+    q, v = state.x[:n].tolist(), state.x[n:].tolist()
+    qd, vd, ad = (r[0].tolist() for r in setup.reference(np.array([steps * h])))
+    _, sigma = setup.controller.law(q, v, qd, vd, ad)
+    tau = state.tau.tolist()
+    if sc.control == "continuous" or steps % hold == 0:
+        qc, vc = q, v  # what the controller sees at T
+        if setup.measurement is not None:
+            qc = [a + b for a, b in zip(q, setup.measurement[steps // hold].tolist())]
+            if setup.measured == "filtered":
+                al, bl = setup.filter_gains
+                est = state.est.tolist()
+                vc = [al * vh + bl * (z - zp) for z, zp, vh in zip(qc, est[:n], est[n:])]
+        a_cmd, _ = setup.controller.law(qc, vc, qd, vd, ad)
+        raw = pin.rnea(nominal.model, nominal.data, np.array(qc), np.array(vc), np.array(a_cmd)).tolist()
+        tau = [setup.actuation.saturated(t, j) for j, t in enumerate(raw)]
+    return dict(q=q, v=v, sigma=sigma, tau=tau, w=setup.noise[step_sample(steps, sc.noise_sample_time / h)])
+
+
+def _trim_bad(rec: Records) -> None:
     """Drop the records from the first diverged or non-finite sample on."""
     a = rec.arrays()
     finite = np.all(np.isfinite(a["sigma"]), axis=1) & np.all(np.isfinite(a["tau"]), axis=1)

@@ -138,11 +138,13 @@ class MapBlock:
 
 
 def map_cells(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
-              progress: Callable[[float], None] | None = None, cancel: Callable[[], bool] | None = None) -> MapBlock:
+              progress: Callable[[float], None] | None = None, cancel: Callable[[], bool] | None = None,
+              threads: int = 1) -> MapBlock:
     """The cells of rows ``y_values`` × columns ``x_values`` as one batch, summarised per cell
-    (no budget check: :func:`gain_map` and :func:`split_map` check the whole map)."""
+    (no budget check: :func:`gain_map` and :func:`split_map` check the whole map); ``threads``:
+    see :func:`~app.core.sim.batch.simulate_batch`."""
     scenarios = [with_gains(base, x_field, float(x), y_field, float(y)) for y in y_values for x in x_values]
-    res = simulate_batch(scenarios, progress=progress, cancel=cancel)
+    res = simulate_batch(scenarios, progress=progress, cancel=cancel, threads=threads)
     shape = (len(y_values), len(x_values))
     maps = {key: np.empty(shape) for key in MAP_SUMMARY}
     for cell, (metrics, status) in enumerate(zip(res.metrics, res.status)):
@@ -184,10 +186,13 @@ def gain_map(
     y_values: np.ndarray,
     progress: Callable[[float], None] | None = None,
     cancel: Callable[[], bool] | None = None,
+    threads: int = 1,
 ) -> GainMap:
     """Run the grid (rows: y values, columns: x values) as one batch (an executor with several
-    workers runs :func:`split_map`'s blocks instead: the same map)."""
+    workers runs :func:`split_map`'s blocks instead: the same map). ``threads`` > 1 runs the cells
+    on as many threads where the compiled kernel serves (a notebook's choice: the app keeps 1, so
+    that a map in the background leaves the other cores to the interactive runs)."""
     check_axes(x_field, y_field)
     check_map(base, x_values, y_values)
-    block = map_cells(base, x_field, x_values, y_field, y_values, progress, cancel)
+    block = map_cells(base, x_field, x_values, y_field, y_values, progress, cancel, threads)
     return _join_rows(base, x_field, x_values, y_field, y_values, [block], block.elapsed)

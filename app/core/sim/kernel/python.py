@@ -1,4 +1,7 @@
-"""The single-run hot loop: RK4 steps of the closed loop, generated for the arm's dof and controller.
+"""The Python kernel: RK4 steps of the closed loop as generated code, for the arm's dof and controller.
+
+The fallback where the compiled kernel is not built, and the oracle it is tested against;
+:class:`PythonLoop` gives it the kernel contract of :mod:`app.core.sim.kernel`.
 
 One step from (q, q̇) at t_k = k·dt is the classical RK4 on the plant's forward dynamics
 (eq. 7 with the true parameters),
@@ -216,3 +219,41 @@ def make_loop(law: Inline, n: int, sampled: bool, nominal: Any, plant: Any, h: f
         tanh=math.tanh, al=filter_gains[0], bl=filter_gains[1],
     )
     return make(consts)
+
+
+class PythonLoop:
+    """The kernel contract (:class:`app.core.sim.kernel.Loop`) on the generated loop of :func:`make_loop`:
+    the arrays of a chunk become Python floats and lists here (the noise and measurement rows once
+    per array), the generated code appends one tuple per step, and the rows go into the records."""
+
+    kernel = "python"
+
+    def __init__(self, controller: Any, n: int, sampled: bool, nominal: Any, plant: Any, h: float,
+                 actuation: Actuation | None = None, measured: str = "", filter_gains: tuple[float, float] = (0.0, 0.0)):
+        self._run = make_loop(controller.inline(), n, sampled, nominal, plant, h, actuation, measured, filter_gains)
+        self._lists: dict[str, tuple[Any, list | None]] = {"noise": (None, None), "mrows": (None, None)}
+
+    def _rows(self, name: str, array: np.ndarray | None) -> list | None:
+        """``array`` as a list of rows, converted once per array object."""
+        source, rows = self._lists[name]
+        if array is not source:
+            rows = None if array is None else array.tolist()
+            self._lists[name] = (array, rows)
+        return rows
+
+    def run(self, k0: int, steps: int, state: Any, ref: np.ndarray, mid: np.ndarray, noise: np.ndarray, spn: float,
+            hold: int, mrows: np.ndarray | None, out: Any) -> None:
+        """See :meth:`app.core.sim.kernel.Loop.run`."""
+        rows: dict[str, list] = {name: [] for name in out.data}
+        est = state.est.tolist()
+        try:
+            x, tau = self._run(k0, steps, tuple(state.x.tolist()), tuple(r.tolist() for r in ref),
+                               tuple(r.tolist() for r in mid), self._rows("noise", noise), spn, hold, tuple(state.tau.tolist()),
+                               rows["q"], rows["v"], rows["sigma"], rows["tau"], rows["w"], est, self._rows("mrows", mrows))
+        finally:  # the rows of whole steps, also when the arithmetic raised in the middle of one
+            done = min(len(r) for r in rows.values())
+            if done:
+                for name, r in rows.items():
+                    out.data[name][out.count:out.count + done] = r[:done]
+                out.count += done
+        state.x[:], state.tau[:], state.est[:] = x, tau, est
