@@ -170,24 +170,25 @@ class Controls:
         self.show_relevant(sc)
 
     def show_relevant(self, sc: Scenario | None = None) -> None:
-        """Show the controls that ``sc`` (default: the last shown scenario) uses."""
+        """Show the controls that ``sc`` (default: the last shown scenario) uses. Runs at every
+        change: a handle is only touched when its visibility changes (viser's property setter
+        costs ≈ 70 µs even for an unchanged value)."""
         sc = sc or self.base
         if sc is None:
             return
         used, n = USES[sc.controller], sc.dof
         linked = self.linked.value
-        for name in ("beta", "k1", "k2"):
-            getattr(self, f"{name}_all").visible = name in used and linked
-            for j, h in enumerate(getattr(self, name)):
-                h.visible = name in used and j < n and not linked
-        for name in ("gamma", "rho", "lam", "kp", "kd", "switching"):
-            getattr(self, name).visible = name in used
-        self.boundary.visible = "boundary" in used and sc.switching == "sat"
-        self.surface.visible = "beta" in used
-        self.friction.visible = robot_spec(sc.robot).friction is not None
         sampled = sc.control != "continuous"
-        self.q_noise.visible = self.filtered.visible = sampled
-        self.cutoff.visible = sampled and sc.velocity == "filtered"
+        want = [(getattr(self, f"{name}_all"), name in used and linked) for name in ("beta", "k1", "k2")]
+        want += [(h, name in used and j < n and not linked) for name in ("beta", "k1", "k2")
+                 for j, h in enumerate(getattr(self, name))]
+        want += [(getattr(self, name), name in used) for name in ("gamma", "rho", "lam", "kp", "kd", "switching")]
+        want += [(self.boundary, "boundary" in used and sc.switching == "sat"), (self.surface, "beta" in used),
+                 (self.friction, robot_spec(sc.robot).friction is not None), (self.q_noise, sampled),
+                 (self.filtered, sampled), (self.cutoff, sampled and sc.velocity == "filtered")]
+        for handle, visible in want:
+            if handle.visible != visible:
+                handle.visible = visible
 
     def show_notes(self, texts: list[str]) -> None:
         """The "what to try" notes of the arm (the 2-link arm has lessons instead)."""

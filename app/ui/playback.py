@@ -19,6 +19,7 @@ from .scene import ArmScene
 from .style import swatch
 
 FPS = 30.0
+TIME_EVERY = 0.1  # s of wall time between updates of the replay's time control (each is a message to the page)
 LEGEND = " ".join((
     swatch("#e65a1e", text="tool path"), swatch("#3c8cff", text="reference"),
     '<span><span style="display:inline-block;width:0.9em;height:0.9em;background:#4d9eff59;border:1px solid #4d9eff;'
@@ -68,7 +69,7 @@ class Playback:
         """Pose every 1/FPS s of wall time: wait for each frame's deadline, so the time a frame
         takes to send does not lower the rate (a late frame is not made up)."""
         last = time.perf_counter()
-        deadline = last
+        deadline, shown = last, -math.inf
         while True:
             deadline = max(deadline + 1.0 / FPS, time.perf_counter())
             if self._closed.wait(max(0.0, deadline - time.perf_counter())):
@@ -83,8 +84,10 @@ class Playback:
             self.t = t
             try:
                 self.pose(res, t)
-                with self._quietly():
-                    self.time.value = round(t, 2)
+                if now - shown >= TIME_EVERY:
+                    shown = now
+                    with self._quietly():
+                        self.time.value = round(t, 2)
             except Exception:  # a disconnecting client must not kill the loop
                 pass
 

@@ -29,6 +29,11 @@ TRAIL_REF = (60, 140, 255)
 TRAIL_POINTS = 400
 GHOST_SCALE = 0.985
 GHOST_MIN_ERROR = 0.02  # rad: below this on every joint the ghost is hidden (it would sit inside the arm)
+# rad: a pose that moves no joint by more than this (0.2 mm at 1 m) is not sent. A settled arm
+# replays still frames for most of a run, and each sent pose costs the server ≈ 1 ms per arm
+# (the URDF's forward kinematics and a message per link): 30 tabs × 30 frames/s were most of a
+# classroom server's CPU (bench/bench_load.py)
+POSE_STEP = 2e-4
 PACKAGE = "package://example-robot-data/robots/"
 
 
@@ -92,6 +97,7 @@ class ArmScene:
         self._b_frame: Any = None
         self._b_label: Any = None
         self._ghost_on = True
+        self._sent: dict[str, np.ndarray] = {}  # the configuration last sent, per arm ("arm", "ghost", "b")
 
     def load(self, robot: str) -> None:
         if robot == self.robot:
@@ -133,6 +139,7 @@ class ArmScene:
                 self._grid = None
         self._arm = self._ghost = self._b = self._b_frame = self._b_label = None
         self._trails = []
+        self._sent = {}
         self.robot = None
 
     def show_b(self, on: bool) -> None:
@@ -142,6 +149,7 @@ class ArmScene:
             self._b_frame = self.target.scene.add_frame("/compare_b", position=offset, show_axes=False)
             with self._urdf_lock:
                 self._b = ViserUrdf(self.target, self._urdf, root_node_name="/compare_b", mesh_color_override=COMPARE_COLOR)
+            self._sent.pop("b", None)
             self._b_label = self.target.scene.add_label("/compare_b_label", "B", position=tuple(
                 o + d for o, d in zip(offset, (0.0, 0.0, robot_spec(self.robot).floor_z + 0.15))))
         elif not on and self._b is not None:
@@ -158,14 +166,23 @@ class ArmScene:
         if self._arm is None:
             return
         with self._urdf_lock:  # the URDF object is shared (see shared_urdf)
-            self._arm.update_cfg(self._display(q))
-            self._ghost.update_cfg(self._display(q_ref))
+            self._send("arm", self._arm, q)
+            self._send("ghost", self._ghost, q_ref)
             if self._b is not None and q_b is not None:
-                self._b.update_cfg(self._display(q_b))
+                self._send("b", self._b, q_b)
         off = bool(np.max(np.abs(np.asarray(q, dtype=float) - np.asarray(q_ref, dtype=float))) > GHOST_MIN_ERROR)
         if off != self._ghost_on:  # the ghost shows only while the arm is visibly off its reference
             self._ghost_on = off
             self._ghost.show_visual = off
+
+    def _send(self, name: str, urdf: Any, q: np.ndarray) -> None:
+        """Pose one arm at q, unless no joint moved by more than :data:`POSE_STEP` since the last pose sent."""
+        q = np.asarray(q, dtype=float)
+        last = self._sent.get(name)
+        if last is not None and last.shape == q.shape and np.max(np.abs(q - last)) <= POSE_STEP:
+            return
+        urdf.update_cfg(self._display(q))
+        self._sent[name] = q.copy()
 
     def _display(self, q: np.ndarray) -> np.ndarray:
         """Model configuration → the display URDF's actuated joints (locked ones at 0)."""
