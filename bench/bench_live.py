@@ -88,7 +88,7 @@ def main() -> None:
     parser.add_argument("--tabs", default="1,2,4,6,8")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    live_view.SLOTS.limit = 10 ** 6  # measure beyond the app's limit
+    live_view.BUDGET.limit = 10 ** 6  # measure beyond the app's limit
     print("| robot | live thread CPU: stepping | drawing | server process CPU | achieved rate |")
     print("|---|---|---|---|---|")
     for robot in ("planar_rr", "puma560", "panda"):
