@@ -5,13 +5,15 @@ import operator
 import pathlib
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 import urllib.error
 import urllib.request
 
 import pytest
-from serving import open_tabs, start_app, wait_for
+from serving import ROOT, open_tabs, start_app, wait_for
 
 from app.ui import cli, links, server
 from app.ui.cli import main
@@ -345,3 +347,13 @@ def test_an_open_server_without_a_token_says_so():
         assert "?token=" not in served.stdout
     finally:
         served.stop()
+
+
+def test_the_command_line_answers_before_the_heavy_imports():
+    """Issue "newcomer": `--help` and a bad option are answered before viser, Pinocchio and dask are
+    imported (seconds idle, tens of seconds on a busy machine): parsing them imports none."""
+    code = ("import sys\nfrom app.ui import cli\ntry:\n    cli.parser().parse_args(['--port', '99999'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('viser', 'pinocchio', 'distributed', 'trimesh', 'app.core.sim') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
+    assert "expected a port number 0 to 65535, got 99999" in out.stderr

@@ -10,10 +10,15 @@ import signal
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
-from ..core import build_kernel_in_background, kernel_info, parse_workers
-from .links import check_token
-from .server import App, is_loopback
+from .links import check_token, is_loopback
+
+# The server (viser, trimesh, dask) and the core (Pinocchio) are imported in main(), once the
+# options are read: `--help` and a bad option are answered at once (a first import of them takes
+# seconds, and tens of seconds on a busy machine).
+if TYPE_CHECKING:
+    from .server import App
 
 
 def port_number(text: str) -> int:
@@ -29,6 +34,8 @@ def port_number(text: str) -> int:
 
 def workers_spec(text: str) -> str:
     """argparse type of ``--workers``: ``N`` or ``local:N`` (:func:`app.core.run.executors.parse_workers`)."""
+    from ..core import parse_workers
+
     try:
         parse_workers(text)
     except ValueError as exc:
@@ -79,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://")):
         print(f"error: --scheduler: expected tcp://host:port or tls://host:port, got {args.scheduler!r}", file=sys.stderr)
         return 2
+    from ..core import build_kernel_in_background, kernel_info
+    from .server import App
+
     try:
         token, generated = choose_token(args, dict(os.environ))
         kernel = kernel_info()  # which kernel runs use; ValueError for a bad TSMC_LAB_KERNEL
@@ -93,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def banner(app: App, generated: bool) -> str:
+def banner(app: "App", generated: bool) -> str:
     """What ``python -m app`` prints once it serves: the addresses to open (each with the
     token), and a word on the token when it was made for this run or when there is none
     although other machines can reach the server."""
@@ -119,7 +129,7 @@ STOP_GRACE = 8.0  # s: a stop that takes longer prints every thread's stack (to 
 WAKE = 0.2  # s: the longest a Ctrl+C or SIGTERM waits for its handler
 
 
-def serve_until_stopped(app: App, announce: str = "") -> None:
+def serve_until_stopped(app: "App", announce: str = "") -> None:
     """Print ``announce`` (the banner), block until Ctrl+C or SIGTERM, then stop ``app``
     (sessions, workers, dask, server).
 

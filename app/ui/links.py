@@ -176,3 +176,12 @@ def local_addresses(bind: str, port: int, token: str | None = None) -> list[str]
     if bind == "::":  # asyncio binds :: as IPv6 only (IPV6_V6ONLY)
         return [url(ip) for ip in lan_addresses(socket.AF_INET6)] + [url("::1")]
     return [url(bind.strip("[]").lower())]
+
+
+def is_loopback(host: str) -> bool:
+    """True if every address ``host`` resolves to is a loopback address (127.0.0.0/8, ::1)."""
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(info[4][0].split("%")[0]).is_loopback for info in infos)

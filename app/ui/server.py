@@ -3,7 +3,6 @@ to bind. The command line is :mod:`app.ui.cli`."""
 from __future__ import annotations
 
 import errno
-import ipaddress
 import os
 import shutil
 import socket
@@ -18,7 +17,7 @@ import viser
 
 from ..core import ROBOT_NAMES, local_client, make_executor, robot_spec
 from .guard import Policy, decide, install
-from .links import check_token, code_from_path, local_addresses, page_url, parse_origin, request_of
+from .links import check_token, code_from_path, is_loopback, local_addresses, page_url, parse_origin, request_of
 from .scene import shared_urdf
 from .scheduler import Scheduler
 from .session import Session
@@ -133,15 +132,6 @@ class Tabs:
                 self.building[tab] = True
             sessions, self.sessions = list(self.sessions.values()), {}
             return sessions
-
-
-def is_loopback(host: str) -> bool:
-    """True if every address ``host`` resolves to is a loopback address (127.0.0.0/8, ::1)."""
-    try:
-        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
-    except OSError:
-        return False
-    return bool(infos) and all(ipaddress.ip_address(info[4][0].split("%")[0]).is_loopback for info in infos)
 
 
 class App:
