@@ -1,6 +1,5 @@
 """End-to-end in Debian's chromium (Playwright, no browser download). Screenshots go to
 ``test-output/`` at the top of the repository, for a person to look at."""
-import os
 import pathlib
 import shutil
 import threading
@@ -8,14 +7,12 @@ import time
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE
 
 pytestmark = pytest.mark.browser
 
 OUT = pathlib.Path(__file__).resolve().parents[1] / "test-output"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-# the one generous deadline of a wait on an event (a result, a stop) that must come: a busy machine
-# is slow, not wrong; TSMC_LAB_TEST_DEADLINE (s) raises it further
-DEADLINE = float(os.environ.get("TSMC_LAB_TEST_DEADLINE", "300"))
 ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
     "--disable-component-update", "--disable-sync", "--no-first-run", "--use-angle=swiftshader",
@@ -23,7 +20,7 @@ ARGS = [
 ]
 
 
-def wait_for(cond, timeout=30.0, what="condition"):
+def wait_for(cond, timeout=DEADLINE, what="condition"):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -54,7 +51,7 @@ def app_page(browser, request):
     wait_for(lambda: "Connecting" not in page.inner_text("body"), what="the page to connect")
     wait_for(lambda: len(app.sessions) == 1, what="a session")
     session = next(iter(app.sessions.values()))
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     yield app, page, session
     page.close()
     app.stop()
@@ -101,7 +98,7 @@ def inside(b, width, height):
     return b["x"] >= 0 and b["y"] >= 0 and b["x"] + b["width"] <= width + 1 and b["y"] + b["height"] <= height + 1
 
 
-def settled(cond, timeout=15.0):
+def settled(cond, timeout=DEADLINE):
     """Wait up to ``timeout`` s for ``cond`` (the caller asserts it next, with its message)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end and not cond():
@@ -151,8 +148,8 @@ def test_lab_bench_at_1280x720_shows_slider_plots_and_metrics_at_once(app_page):
 @pytest.mark.parametrize("app_page", [(1920, 1080)], indirect=True)
 def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
     app, page, session = app_page
-    wait_for(lambda: "More: phase portraits" in page.inner_text("body"), timeout=30, what="the second column")
-    assert session.wait_checked(120)
+    wait_for(lambda: "More: phase portraits" in page.inner_text("body"), timeout=DEADLINE, what="the second column")
+    assert session.wait_checked(DEADLINE)
     time.sleep(1.5)
     titles = ("Tracking error", "Sliding variable", "Torque τ", "Joint angle q", "Phase portrait, joint 1", "Phase portrait, joint 2")
     for title in titles:
@@ -176,8 +173,8 @@ def test_a_wrong_two_column_layout_on_a_projector_mends_itself(app_page):
         session.results.set_wide(True)
     session._rebuild()
     wait_for(lambda: session.results.more is not None, what="the second column")
-    wait_for(lambda: not session.results.wide, timeout=20, what="one column again")
-    wait_for(lambda: inside(box_of(page, page.locator(".tsmc-metrics table")), 1280, 720), timeout=10,
+    wait_for(lambda: not session.results.wide, timeout=DEADLINE, what="one column again")
+    wait_for(lambda: inside(box_of(page, page.locator(".tsmc-metrics table")), 1280, 720), timeout=DEADLINE,
              what="the metric row back in the viewport")
     assert canvas_visible(page, 1280, 720)
 
@@ -196,7 +193,7 @@ def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(a
 
 def test_the_plots_carry_markers_bands_and_axis_labels(app_page):
     app, page, session = app_page
-    assert session.wait_checked(60)
+    assert session.wait_checked(DEADLINE)
     legend = page.locator(".tsmc-legend").first.inner_text()
     for entry in ("joint 1", "t measured", "predicted", "±band", "±bound"):
         assert entry in legend
@@ -214,7 +211,7 @@ def test_the_plots_carry_markers_bands_and_axis_labels(app_page):
 def test_same_gains_on_every_joint_for_a_seven_joint_arm(app_page):
     app, page, session = app_page
     choose(page, "Robot", "Franka Panda, fingers locked (example-robot-data)")
-    wait_for(lambda: session.result is not None and session.result.scenario.robot == "panda", timeout=60, what="the Panda")
+    wait_for(lambda: session.result is not None and session.result.scenario.robot == "panda", timeout=DEADLINE, what="the Panda")
     wait_for(lambda: "β (every joint)" in page.inner_text("body"), what="one set of gains")
     assert "β7" not in page.inner_text("body")
     type_number(page, "k2 (every joint)", "120")
@@ -246,13 +243,13 @@ def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
     box.press("Control+a")
     page.keyboard.type("0.7", delay=150)
     box.press("Enter")
-    wait_for(lambda: session.result is not None and session.result.scenario.rho == 0.7, timeout=30, what="ρ = 0.7 run")
+    wait_for(lambda: session.result is not None and session.result.scenario.rho == 0.7, timeout=DEADLINE, what="ρ = 0.7 run")
     assert box.input_value() == "0.7"
     assert "not run" not in session.results.status.content
     box.click()
     box.press("Control+a")
     page.keyboard.type("0", delay=150)  # and stops there
-    wait_for(lambda: "not run: ρ" in page.inner_text("body"), timeout=10, what="the refusal of ρ = 0")
+    wait_for(lambda: "not run: ρ" in page.inner_text("body"), timeout=DEADLINE, what="the refusal of ρ = 0")
     wait_for(lambda: box.input_value() == "0.7", what="the box back at the value on show")
 
 
@@ -260,7 +257,7 @@ def test_a_lesson_is_one_click(app_page):
     app, page, session = app_page
     page.get_by_text("next ▶", exact=True).click()
     wait_for(lambda: "Lesson 1 of 6" in page.inner_text("body"), what="the lesson's callout")
-    wait_for(lambda: session.result_b is not None, timeout=120, what="the lesson's case B")
+    wait_for(lambda: session.result_b is not None, timeout=DEADLINE, what="the lesson's case B")
     assert "log scale" in plot(page, "Tracking error").inner_text()
     shot(page, "app_lesson1.png", settle=2.0)
 
@@ -278,12 +275,12 @@ def test_closing_the_tab_releases_its_session(browser):
         page.close()
         wait_for(lambda: not app.sessions, what="the session to be released")
         assert session._closed.is_set()
-        wait_for(lambda: not session.playback.thread.is_alive(), timeout=10, what="the animation thread to end")
+        wait_for(lambda: not session.playback.thread.is_alive(), timeout=DEADLINE, what="the animation thread to end")
         assert not app.scheduler.busy(session)
         other = browser.new_page()  # the server keeps serving
         other.goto(app.url)
         wait_for(lambda: len(app.sessions) == 1, what="a new session")
-        assert next(iter(app.sessions.values())).wait_idle(30)
+        assert next(iter(app.sessions.values())).wait_idle(DEADLINE)
         other.close()
     finally:
         app.stop()
@@ -333,7 +330,7 @@ def test_a_share_link_opens_the_prepared_case(browser):
         page.goto(share_link(f"127.0.0.1:{app.port}", encode(case)))
         wait_for(lambda: len(app.sessions) == 1, what="a session")
         session = next(iter(app.sessions.values()))
-        assert session.wait_idle(30) and session.result.scenario == case
+        assert session.wait_idle(DEADLINE) and session.result.scenario == case
         wait_for(lambda: "β3" in page.inner_text("body"), what="the PUMA's sliders")
         assert number_box(page, "k2 joint 3").input_value() == "9"
         page.close()
@@ -366,7 +363,7 @@ def run_background_tab(page, session, tab, field, handle, value, button, done, t
     """On 1 s runs: open ``tab``, type ``value`` into ``field`` (until ``handle`` has it), click
     ``button`` and wait for the text ``done``."""
     session.controls.duration.value = 1.0
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     page.get_by_text(tab, exact=True).click()
     type_number(page, field, str(value))
     wait_for(lambda: handle.value == value, what=f"{field} = {value}")

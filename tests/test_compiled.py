@@ -19,6 +19,7 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
+from deadlines import DEADLINE
 
 from app.core import ROBOT_NAMES, load_arm, opening_scenario, paper_scenario, simulate, simulate_accurate, simulate_batch
 from app.core.sim.kernel import ENV, kernel_info, loop_for
@@ -26,7 +27,6 @@ from app.core.sim.kernel.build import library_path
 from app.core.sim.kernel.compiled import CArm
 from app.core.sim.setup import prepare
 
-DEADLINE = float(os.environ.get("TSMC_LAB_TEST_DEADLINE", "300"))
 FIELDS = ("q", "v", "sigma", "tau_cmd", "tau")
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import psutil
 import pytest
 import yaml
+from deadlines import DEADLINE
 from serving import READY, ROOT, Served, free_port
 
 from app.core.run.isolated import IsolatedSimulator
@@ -96,7 +97,7 @@ def same_map(a, b) -> bool:
     return all(np.array_equal(a.maps[k], b.maps[k]) for k in a.maps) and np.array_equal(a.status, b.status)
 
 
-def until(cond, timeout=90.0, what=""):
+def until(cond, timeout=DEADLINE, what=""):
     end = time.monotonic() + timeout
     while not cond():
         assert time.monotonic() < end, f"timed out waiting for {what}"
@@ -122,11 +123,11 @@ def test_runs_maps_and_studies_on_the_cluster_equal_the_embedded_ones(cluster):
         x = app.executor
         assert app.scheduler.workers == 2 and app.study_client() is x.client  # threads follow the cluster's
         s = Session(app.server, scheduler=app.scheduler, study_client=app.study_client)
-        assert s.wait_idle(60)
+        assert s.wait_idle(DEADLINE)
 
         # a change: the run, its check and its predictions come from the cluster
         s.controls.k2[0].value = 30.0
-        assert s.wait_checked(90)
+        assert s.wait_checked(DEADLINE)
         sc = s.result.scenario
         ref = embedded.run(sc)
         assert sc.k2[0] == 30.0 and s.result.metrics == ref.metrics
@@ -141,7 +142,7 @@ def test_runs_maps_and_studies_on_the_cluster_equal_the_embedded_ones(cluster):
               and s.runs.checking(), what="the check of k2 = 40 to start")
         s.controls.k2[0].value = 50.0
         until(lambda: x.counts["stopped"] > before["stopped"], what="the check to stop")
-        assert s.wait_checked(90) and s.result.scenario.k2[0] == 50.0 and app.scheduler.cancelled >= 1
+        assert s.wait_checked(DEADLINE) and s.result.scenario.k2[0] == 50.0 and app.scheduler.cancelled >= 1
 
         # a gain map split over both workers; one worker is killed mid-map
         gm = s.longjobs.gainmap

@@ -9,6 +9,7 @@ import urllib.error
 import urllib.request
 
 import pytest
+from deadlines import DEADLINE
 from serving import handshake_status, open_tabs
 from test_browser import ARGS, CHROMIUM, wait_for
 from websockets.datastructures import Headers
@@ -253,7 +254,7 @@ def test_chromium_loads_the_page_under_the_csp_with_the_token():
                 wait_for(lambda: "Connecting" not in page.inner_text("body"), what="the page to connect")
                 wait_for(lambda: len(app.sessions) == 1, what="a session")
                 session = next(iter(app.sessions.values()))
-                assert session.wait_idle(30)
+                assert session.wait_idle(DEADLINE)
                 assert page.locator("canvas").count() >= 1
                 time.sleep(1.0)
                 # the only script-src violation allowed is eval: viser's Gaussian-splat sorter
@@ -267,7 +268,7 @@ def test_chromium_loads_the_page_under_the_csp_with_the_token():
                 fresh.goto(link)
                 wait_for(lambda: len(app.sessions) == 2, what="the share link's session")
                 other = next(s for s in app.sessions.values() if s is not session)
-                assert other.wait_idle(30) and other.result.scenario == case
+                assert other.wait_idle(DEADLINE) and other.result.scenario == case
 
                 stranger = browser.new_context().new_page()  # no token at all
                 response = stranger.goto(f"http://127.0.0.1:{app.port}/")

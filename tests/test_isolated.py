@@ -35,10 +35,10 @@ def test_a_child_run_equals_the_same_run_in_process(child):
 
 
 def test_cancel_reaches_the_child(child):
-    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=60.0)
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=500.0)  # the budget's longest: seconds even compiled
     polls = []
     res = child.run(sc, cancel=lambda: polls.append(1) or len(polls) > 3)
-    assert res.status == "cancelled" and res.t_end < 60.0
+    assert res.status == "cancelled" and res.t_end < sc.duration
     assert child.run(dataclasses.replace(sc, duration=0.5)).status == "ok"  # ready for the next
 
 
@@ -88,12 +88,26 @@ def test_reporter_and_stream_carry_a_run_as_deltas():
     """The two ends of a stream, as the pipe and dask use them: the running end sends a delta with
     the first report and then at most every SNAPSHOT_PERIOD (fractions in between); joined, the
     deltas are prefixes of the run. With ``every`` (dask: a round trip per message), reports
-    without a delta are thinned out."""
-    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=20.0)  # ≈ 0.3 s
+    without a delta are thinned out. The reporters read a clock of the test's own, which moves on by
+    a fixed step per report, so the counts are the code's rules, not the machine's speed."""
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=20.0)  # 80 reports (chunks of 250 steps)
+
+    def ticking(step):  # a clock that moves on by ``step`` s at every reading
+        now = [0.0]
+
+        def clock():
+            now[0] += step
+            return now[0]
+        return clock
+
+    step = SNAPSHOT_PERIOD / 3.5  # a delta every fourth report (4 steps: 1.14 periods; 3: 0.86)
     sent = []
-    res = simulate(sc, progress=Reporter(lambda f, d: sent.append((f, d))))
+    res = simulate(sc, progress=Reporter(lambda f, d: sent.append((f, d)), clock=ticking(step)))
     deltas = [d for _, d in sent if d is not None]
-    assert sent[0][1] is not None and len(deltas) >= 2 and len(sent) > 3 * len(deltas)
+    reports = len(sent)
+    assert reports == 79  # every chunk boundary but the end: the pipe sends every fraction
+    assert sent[0][1] is not None  # the first report carries a delta
+    assert [i for i, (_, d) in enumerate(sent) if d is not None] == list(range(0, reports, 4))  # then one per period
     stream, seen = Stream(), []
     for f, d in sent:
         stream.relay(lambda f, snap: seen.append(snap()), f, d)
@@ -102,5 +116,5 @@ def test_reporter_and_stream_carry_a_run_as_deltas():
     with pytest.raises(RuntimeError, match="stream: expected rows from"):
         stream.add(deltas[0])  # a repeat
     thinned = []
-    simulate(sc, progress=Reporter(lambda f, d: thinned.append(d), every=SNAPSHOT_PERIOD))
-    assert thinned[0] is not None and len(thinned) <= len(deltas) + 2
+    simulate(sc, progress=Reporter(lambda f, d: thinned.append(d), every=SNAPSHOT_PERIOD, clock=ticking(step)))
+    assert thinned[0] is not None and len(thinned) == len(deltas)  # with ``every``: no report between the deltas

@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE
 from test_browser import app_page, box_of, browser, row, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
 from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a server of its own)
 
@@ -54,7 +55,7 @@ def test_live_mode_streams_the_arm_plots_and_metrics_and_turns_off(session):
     assert s.scheduler.by_kind[("main", "started")] == started  # no batch run while live
     s.live.controls.switch.value = False
     assert not s.live.on and live_threads() == []
-    assert s.wait_idle(60) and s.result.scenario == s.runs.wanted
+    assert s.wait_idle(DEADLINE) and s.result.scenario == s.runs.wanted
     assert s.results.metrics.visible and all(h.visible for h in s.results.plots.handles.values())
     assert not s.results.table_note.visible
 
@@ -181,7 +182,7 @@ def test_closing_the_tab_ends_its_loop_and_frees_its_slot():
     try:
         before = {t.ident for t in threading.enumerate()}
         s = Session(app.server, scheduler=app.scheduler)
-        assert s.wait_idle(60)
+        assert s.wait_idle(DEADLINE)
         used = live_view.BUDGET.used
         turn_on(s)
         assert len(live_threads()) == 1 and live_view.BUDGET.used == pytest.approx(used + live_view.live_cost(2))
@@ -198,7 +199,7 @@ def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
     sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(fits + 1)]
     try:
         for s in sessions:
-            assert s.wait_idle(60)
+            assert s.wait_idle(DEADLINE)
         for s in sessions[:-1]:
             turn_on(s)
         last = sessions[-1]
@@ -209,7 +210,7 @@ def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
         # the last one switches to the Panda (7 joints): no room, so live mode ends and the Panda runs as a batch run
         last.controls.robot.value = ROBOT_TITLES["panda"]
         assert wait(lambda: not last.live.on)
-        assert last.wait_idle(120) and last.result.scenario.robot == "panda"
+        assert last.wait_idle(DEADLINE) and last.result.scenario.robot == "panda"
         assert live_view.BUDGET.used == pytest.approx((fits - 1) * live_view.live_cost(2))
     finally:
         for s in sessions:
@@ -248,6 +249,6 @@ def test_live_mode_in_the_page(app_page):
     assert session.live.plots.handles["e"].data[0][-1] > kick.t  # the plot has scrolled past the kick
     page.get_by_text("Live: the arm runs in real time", exact=True).click()
     wait_for(lambda: not session.live.on, what="live mode off")
-    assert session.wait_idle(60)
+    assert session.wait_idle(DEADLINE)
     wait_for(lambda: page.locator(".tsmc-metrics table").count() >= 1, what="the batch metric row")
     shot(page, "live_off.png", settle=1.0)

@@ -3,6 +3,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE
 
 from app.core import paper_scenario
 from app.core.run.cluster import connect, local_client
@@ -67,7 +68,7 @@ def test_the_app_sends_a_study_to_its_dask_cluster():
     try:
         s = Session(app.server, scheduler=app.scheduler, study_client=app.study_client)
         s.controls.duration.value = 1.0
-        assert s.wait_idle(30)
+        assert s.wait_idle(DEADLINE)
         robust = s.longjobs.robust
         robust.count.value = 10
         robust.run.value = True

@@ -5,6 +5,7 @@ import json
 import zlib
 
 import pytest
+from deadlines import DEADLINE
 
 from app.core import paper_scenario
 from app.core.scenario.presets import decode, encode, from_preset_json, to_preset_json
@@ -54,7 +55,7 @@ def test_a_session_opened_with_a_code_runs_that_case():
     app = App(port=0)
     try:
         s = Session(app.server, scheduler=app.scheduler, preset_code=encode(CASE))
-        assert s.wait_idle(30) and s.result.scenario == CASE
+        assert s.wait_idle(DEADLINE) and s.result.scenario == CASE
         assert s.controls.control.value == "200 Hz" and s.controls.surface.value.startswith("1/β")
         assert "Opened from a link" in s.controls.case_line.content
         s._share()
@@ -62,7 +63,7 @@ def test_a_session_opened_with_a_code_runs_that_case():
         s._load(decode, "garbage")
         assert "preset not loaded" in s.results.status.content
         s._load(from_preset_json, to_preset_json(paper_scenario("planar_rr")).encode())
-        assert s.wait_idle(30) and s.result.scenario == paper_scenario("planar_rr")
+        assert s.wait_idle(DEADLINE) and s.result.scenario == paper_scenario("planar_rr")
         s.close()
     finally:
         app.stop()
@@ -73,12 +74,12 @@ def test_note_buttons_apply_the_note(tmp_path):
     app = App(port=0)
     try:
         s = Session(app.server, scheduler=app.scheduler)
-        assert s.wait_idle(30) and not s.controls.notes_folder.visible
+        assert s.wait_idle(DEADLINE) and not s.controls.notes_folder.visible
         s.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
-        assert s.wait_idle(30)
+        assert s.wait_idle(DEADLINE)
         assert s.controls.notes_folder.visible and s.controls.note_buttons[0].visible and "inverse" in s.controls.notes.content
         s.controls.note_buttons[0].value = True  # a click
-        assert s.wait_idle(30) and s.result.scenario == notes("puma560")[0].tried
+        assert s.wait_idle(DEADLINE) and s.result.scenario == notes("puma560")[0].tried
         s.close()
     finally:
         app.stop()

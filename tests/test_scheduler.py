@@ -7,6 +7,7 @@ import threading
 import time
 
 import pytest
+from deadlines import DEADLINE
 
 import app.ui.scheduler as scheduler_mod
 from app.core import paper_scenario
@@ -46,7 +47,7 @@ class Client:
 @pytest.fixture()
 def sched():
     s = Scheduler(workers=2)
-    assert s.wait_ready(60)
+    assert s.wait_ready(DEADLINE)
     yield s
     s.close()
 
@@ -65,7 +66,7 @@ def test_twenty_sessions_share_two_workers_fairly(sched):
         for c in clients:
             c.ask(dataclasses.replace(SHORT, seed=100 * c.name + round_))
     for c in clients:
-        assert c.event.wait(60), f"session {c.name} starved"
+        assert c.event.wait(DEADLINE), f"session {c.name} starved"
         assert c.done[-1].scenario == c.last  # its final parameters
     assert sched.peak_running <= 2
     assert sched.failed == 0
@@ -75,7 +76,7 @@ def test_twenty_sessions_share_two_workers_fairly(sched):
 def test_queue_positions():
     sched = Scheduler(workers=1)
     try:
-        long = dataclasses.replace(SHORT, duration=30.0)
+        long = dataclasses.replace(SHORT, duration=300.0)  # running for seconds (compiled), cancelled
         a, b, c = (Client(sched, n) for n in "abc")
         a.ask(long)
         wait_running(sched)  # a is running
@@ -86,7 +87,7 @@ def test_queue_positions():
         b.ask(dataclasses.replace(SHORT, seed=3))  # newest wins, and b keeps its turn
         assert sched.position(b) == 0 and sched.position(c) == 1
         sched.cancel(a)
-        assert c.event.wait(30) and b.event.wait(30)
+        assert c.event.wait(DEADLINE) and b.event.wait(DEADLINE)
         assert len(b.done) == 1 and b.done[0].scenario.seed == 3
     finally:
         sched.close()
@@ -97,14 +98,14 @@ def test_a_newer_main_request_lets_the_running_one_finish_and_waits_its_turn():
     newest finished one while the newer waits), and the newer never runs beside it."""
     sched = Scheduler(workers=2)
     try:
-        assert sched.wait_ready(60)
+        assert sched.wait_ready(DEADLINE)
         a = Client(sched, "a")
-        a.ask(dataclasses.replace(SHORT, duration=100.0))  # ≈ 1.5 s of work
+        a.ask(dataclasses.replace(SHORT, duration=400.0))  # ≈ 3 s of work compiled, ≈ 15 s in Python
         wait_running(sched)
         a.ask(dataclasses.replace(SHORT, seed=5))
         time.sleep(0.2)
         assert sched.running() == 1  # the second worker is free, but a already has a run
-        assert a.event.wait(60)
+        assert a.event.wait(DEADLINE)
         assert [r.scenario.seed for r in a.done] == [0, 5] and a.done[0].status == "ok"
     finally:
         sched.close()
@@ -112,7 +113,7 @@ def test_a_newer_main_request_lets_the_running_one_finish_and_waits_its_turn():
 
 def test_cancel_mid_run_frees_the_worker(sched):
     a = Client(sched, "a")
-    a.ask(dataclasses.replace(SHORT, duration=60.0))
+    a.ask(dataclasses.replace(SHORT, duration=300.0))
     wait_running(sched)
     assert sched.busy(a)
     sched.cancel(a)
@@ -136,10 +137,10 @@ def test_a_simulation_that_raises_does_not_hurt_others(monkeypatch):
     bad, good = Client(sched, "bad"), Client(sched, "good")
     bad.ask(dataclasses.replace(SHORT, seed=666))
     good.ask(SHORT)
-    assert bad.event.wait(30) and good.event.wait(30)
+    assert bad.event.wait(DEADLINE) and good.event.wait(DEADLINE)
     assert "boom inside the simulation" in bad.errors[0] and good.done
     bad.ask(SHORT)  # the affected session can start a new run
-    assert bad.event.wait(30) and bad.done[-1].scenario == SHORT
+    assert bad.event.wait(DEADLINE) and bad.done[-1].scenario == SHORT
     assert all(t.is_alive() for t in sched._threads)
     sched.close()
 
@@ -147,20 +148,20 @@ def test_a_simulation_that_raises_does_not_hurt_others(monkeypatch):
 def test_runs_go_to_child_processes_and_a_killed_one_costs_one_run(sched):
     """Isolation: a simulation's process dies mid-run (SIGKILL); its session gets an error, the
     other session its result, and the next run works (the child was restarted)."""
-    long = dataclasses.replace(paper_scenario("puma560"), duration=60.0)
+    long = dataclasses.replace(paper_scenario("puma560"), duration=300.0)  # seconds of work even compiled
     victim, other = Client(sched, "victim"), Client(sched, "other")
     started = threading.Event()
     sched.submit(Job(victim, "main", long, victim.on_done, on_progress=lambda *a: started.set(), on_error=victim.on_error))
-    assert started.wait(30)
+    assert started.wait(DEADLINE)
     children = {c.pid for c in multiprocessing.active_children() if c.name == "tsmc-sim"}
     assert len(children) == 2 and os.getpid() not in children  # one per worker, not this process
     killed = _busy_child(children)
     os.kill(killed, signal.SIGKILL)
     other.ask(SHORT)
-    assert victim.event.wait(30) and other.event.wait(30)
+    assert victim.event.wait(DEADLINE) and other.event.wait(DEADLINE)
     assert "simulation process ended mid-run (exit code -9)" in victim.errors[0] and other.done
     victim.ask(SHORT)
-    assert victim.event.wait(30) and victim.done[-1].scenario == SHORT and victim.done[-1].status == "ok"
+    assert victim.event.wait(DEADLINE) and victim.done[-1].scenario == SHORT and victim.done[-1].status == "ok"
     assert killed not in {c.pid for c in multiprocessing.active_children()}
 
 
@@ -173,7 +174,7 @@ def test_a_worker_whose_child_cannot_start_warns_and_simulates_in_thread(monkeyp
         sched = Scheduler(workers=1)
         c = Client(sched, "c")
         c.ask(SHORT)
-        assert c.event.wait(30)
+        assert c.event.wait(DEADLINE)
     assert sched.degraded and c.done[-1].status == "ok" and not c.errors
     sched.close()
 
@@ -189,7 +190,7 @@ def test_remote_jobs_run_in_a_child_with_their_arguments(sched):
     done = threading.Event()
     job = Job("gm", "sweep", SHORT, lambda j, r: (got.append(r), done.set()), on_progress=lambda j, f, s: fractions.append(f), remote=(whose_process, ("grid",)))
     sched.submit(job)
-    assert done.wait(30)
+    assert done.wait(DEADLINE)
     tag, pid = got[0]
     assert tag == "grid" and pid != os.getpid() and pid in {c.pid for c in multiprocessing.active_children()}
     assert fractions == [0.5]
@@ -215,7 +216,7 @@ def test_a_callback_that_raises_is_reported_and_the_worker_survives(sched):
     sched.submit(Job("gone", "main", SHORT, broken, on_error=lambda j, t: errors.append(t)))
     ok = Client(sched, "ok")
     ok.ask(SHORT)
-    assert ok.event.wait(30)
+    assert ok.event.wait(DEADLINE)
     deadline = time.monotonic() + 5
     while not errors and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -315,13 +316,13 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
         wait_running(sched, 3)  # three at once now
         sched.resize(1)
         for c in clients:  # the running jobs finish
-            assert c.event.wait(60) and c.done[-1].status == "ok"
+            assert c.event.wait(DEADLINE) and c.done[-1].status == "ok"
         deadline = time.monotonic() + 10
         while len(live_workers(sched)) > 1 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert live_workers(sched) == ["sim-0"] and sched.peak_running == 3
         clients[0].ask(SHORT)
-        assert clients[0].event.wait(30)
+        assert clients[0].event.wait(DEADLINE)
         sched.resize(2)  # a retired slot is filled again
         assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1"]
     finally:
@@ -365,8 +366,8 @@ def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
     sched = Scheduler(workers=1)
     release = threading.Event()
     try:
-        assert sched.wait_ready(60)
-        blocker = Job("other tab", "main", SHORT, lambda job, res: None, run=lambda progress, cancel: release.wait(30))
+        assert sched.wait_ready(DEADLINE)
+        blocker = Job("other tab", "main", SHORT, lambda job, res: None, run=lambda progress, cancel: release.wait(DEADLINE))
         sched.submit(blocker)
         wait_running(sched)
         display = Recorder()
@@ -375,7 +376,7 @@ def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
         with display.lock:
             assert display.events[-1] == ("status", "queued (next)"), display.events
         release.set()
-        assert display.done.wait(60)
+        assert display.done.wait(DEADLINE)
         with display.lock:
             events = list(display.events)
         last_queued = max(i for i, e in enumerate(events) if e[1] == "queued (next)")
@@ -392,7 +393,7 @@ def test_tabs_submitting_at_once_never_deadlock_and_each_gets_its_last_change():
 
     sched = Scheduler(workers=1)
     try:
-        assert sched.wait_ready(60)
+        assert sched.wait_ready(DEADLINE)
         tabs = [(Runs(sched, f"tab {i}", Recorder(cost=0.001)), i) for i in range(6)]
 
         def drag(runs, i):

@@ -13,6 +13,7 @@ import urllib.error
 import urllib.request
 
 import pytest
+from deadlines import DEADLINE
 from serving import ROOT, open_tabs, start_app, wait_for
 
 from app.ui import cli, links, server
@@ -83,11 +84,11 @@ def test_port_is_validated_by_argparse(text, capsys):
 
 
 def test_sigterm_stops_the_app_gracefully():
+    """Exit code 0 (a process killed after the deadline would have -9), no traceback. How fast it
+    stops is a machine's speed: the deadline only bounds a hang (an idle machine takes ≈ 1 s)."""
     served = start_app()
-    t0 = time.monotonic()
-    code = served.stop(signal.SIGTERM, timeout=15)
+    code = served.stop(signal.SIGTERM, timeout=DEADLINE)
     assert code == 0, served.stderr
-    assert time.monotonic() - t0 < 10
     assert "Traceback" not in served.stderr, served.stderr
 
 
@@ -169,7 +170,7 @@ def test_tabs_that_close_at_once_leave_no_session_behind(monkeypatch):
         def settle(tabs: int) -> None:
             try:
                 wait_for(lambda: done["connect"] == done["disconnect"] == tabs and Counted.built == Counted.closed
-                         and not app.sessions and animate_threads() == baseline, timeout=60)
+                         and not app.sessions and animate_threads() == baseline, timeout=DEADLINE)
             except AssertionError:
                 raise AssertionError(f"after {tabs} tabs: callbacks done {done}, sessions built {Counted.built}, "
                                      f"closed {Counted.closed}, open {len(app.sessions)}, "

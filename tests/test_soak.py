@@ -3,6 +3,7 @@ import gc
 import threading
 
 import pytest
+from deadlines import DEADLINE
 
 from app.ui.server import App
 from app.ui.session import Session
@@ -26,7 +27,7 @@ def test_soak_five_sessions_two_hundred_changes_each():
     try:
         sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(5)]
         for s in sessions:
-            assert s.wait_idle(60)
+            assert s.wait_idle(DEADLINE)
         app.warmup.join(60)  # the one-time parse of every robot's display URDF is not growth
         assert not app.warmup.is_alive()
         gc.collect()
@@ -35,7 +36,7 @@ def test_soak_five_sessions_two_hundred_changes_each():
             for j, s in enumerate(sessions):
                 s.controls.k1[0].value = round(1.0 + 0.1 * ((i * 7 + j) % 97), 3)
         for j, s in enumerate(sessions):
-            assert s.wait_idle(120), (j, s.results.status.content, app.scheduler.busy(s), s.result and s.result.scenario.k1,
+            assert s.wait_idle(DEADLINE), (j, s.results.status.content, app.scheduler.busy(s), s.result and s.result.scenario.k1,
                                       s.runs.wanted.k1, app.scheduler.running(), app.scheduler.failed)
             assert s.result.scenario.k1[0] == round(1.0 + 0.1 * ((199 * 7 + j) % 97), 3)
             assert s.result.status == "ok"

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE
 
 from app.core import paper_scenario
 from app.core.scenario.cases import opening_scenario
@@ -19,13 +20,13 @@ from app.ui.session import REFUSE_AFTER, Session
 def session():
     app = App(port=0)
     s = Session(app.server)
-    assert s.wait_idle(60)
+    assert s.wait_idle(DEADLINE)
     yield s
     s.close()
     app.stop()
 
 
-def wait(cond, timeout=60.0):
+def wait(cond, timeout=DEADLINE):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
@@ -41,14 +42,14 @@ def test_first_run_is_the_opening_case_with_a_line_on_why(session):
     assert "joint 1" in session.results.metrics.content and "0.316" in session.results.metrics.content
     assert session.results.status.content.startswith("**Status:** ok")
     c.paper_gains.value = True  # a click: the paper's own gains, and the sentence on why they do not converge
-    assert session.wait_idle(30) and session.result.scenario == paper_scenario("planar_rr")
+    assert session.wait_idle(DEADLINE) and session.result.scenario == paper_scenario("planar_rr")
     assert "do not converge within 10 s" in c.case_line.content
 
 
 def test_changing_beta_runs_and_the_metric_row_follows_with_its_change(session):
     before = session.results.metrics.content
     session.controls.beta[0].value = 3.0
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     assert session.result.scenario.beta == (3.0, 15.0)
     row = session.results.metrics.content
     assert row != before and ("▲" in row or "▼" in row)  # the change since the previous run
@@ -57,7 +58,7 @@ def test_changing_beta_runs_and_the_metric_row_follows_with_its_change(session):
 def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
     for i in range(40):
         session.controls.k1[0].value = 1.0 + 0.25 * i
-    assert session.wait_idle(60)
+    assert session.wait_idle(DEADLINE)
     assert session.result.scenario.k1[0] == 1.0 + 0.25 * 39
     w = session.scheduler
     assert w.started < 41 and w.failed == 0  # pending changes are replaced, not queued one by one
@@ -66,13 +67,13 @@ def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
 def test_robot_switch_opens_the_pumas_converging_case(session):
     c = session.controls
     c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     assert session.result.scenario == opening_scenario("puma560")
     assert c.beta[2].visible and c.beta[2].value == 20.0 and not c.linked.value
     assert session.scene.robot == "puma560" and session.results.plots.dof == 3
     assert all(m["t_e"] < 2.0 for m in session.result.metrics)
     c.robot.value = "Franka Panda, fingers locked (example-robot-data)"
-    assert session.wait_idle(60) and session.result.scenario.robot != "puma560"
+    assert session.wait_idle(DEADLINE) and session.result.scenario.robot != "puma560"
     assert c.linked.value and c.beta_all.visible and not c.beta[0].visible  # > 3 joints: one set of gains
 
 
@@ -81,7 +82,7 @@ def test_same_gains_on_every_joint_drives_all_joints(session):
     c.linked.value = True
     assert c.k2_all.visible and not c.k2[0].visible
     c.k2_all.value = 42.0
-    assert session.wait_idle(30) and session.result.scenario.k2 == (42.0, 42.0)
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k2 == (42.0, 42.0)
     c.linked.value = False
     assert c.k2[1].visible
 
@@ -98,7 +99,7 @@ def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(se
     assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in status
     assert session.controls.k1[1].value == shown.k1[1] == session.result.scenario.k1[1]
     assert session.scheduler.by_kind[("main", "started")] == started  # (the accuracy check may start meanwhile)
-    session.wait_checked(60)  # a later background update does not hide the refusal
+    session.wait_checked(DEADLINE)  # a later background update does not hide the refusal
     assert "not run" in session.results.status.content
 
 
@@ -117,7 +118,7 @@ def test_a_value_typed_on_within_the_grace_is_not_refused(session):
     session.controls.rho.value = 0.0
     time.sleep(0.3)
     session.controls.rho.value = 0.7
-    assert session.wait_idle(30) and session.result.scenario.rho == 0.7
+    assert session.wait_idle(DEADLINE) and session.result.scenario.rho == 0.7
     time.sleep(REFUSE_AFTER + 0.3)
     assert "not run" not in session.results.status.content and session.controls.rho.value == 0.7
 
@@ -138,23 +139,23 @@ def test_a_value_the_page_clamped_is_said(session):
     time.sleep(0.2)
     assert "outside the slider's range" in session.results.status.content
     c.beta[0].value = 50.0  # the page then clamps the box to its maximum: run, and say so
-    assert session.wait_idle(30) and session.result.scenario.beta[0] == 50.0
+    assert session.wait_idle(DEADLINE) and session.result.scenario.beta[0] == 50.0
     assert wait(lambda: "β1 is 50, the slider's maximum (you typed 999)" in session.results.status.content, 10)
 
 
 def test_preset_fields_the_panel_does_not_show_survive_a_change(session):
     case = dataclasses.replace(opening_scenario("planar_rr"), dt=5e-4, band=0.02, q0=(0.3, 1.7), lam=(4.0, 6.0))
     session.apply(case)
-    assert session.wait_idle(30) and session.result.scenario == case
+    assert session.wait_idle(DEADLINE) and session.result.scenario == case
     session.controls.k2[0].value = 25.0
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     sc = session.result.scenario
     assert (sc.dt, sc.band, sc.q0, sc.lam, sc.k2) == (5e-4, 0.02, (0.3, 1.7), (4.0, 6.0), (25.0, 30.0))
 
 
 def test_partial_results_stream_and_the_arm_is_replayed(session):
     session.controls.duration.value = 20.0
-    assert session.wait_idle(60)
+    assert session.wait_idle(DEADLINE)
     assert session.runs.streamed >= 1
     frames = session.playback.frames
     time.sleep(0.5)
@@ -171,7 +172,7 @@ def test_downloads_are_the_run_on_show(session):
     class Event:
         client = Client()
 
-    session.wait_checked(60)
+    session.wait_checked(DEADLINE)
     session.download(Event(), "csv")
     session.download(Event(), "json")
     csv = sent["tsmc_planar_rr_tsm.csv"].decode().splitlines()
@@ -185,7 +186,7 @@ def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(
     """The PUMA's printed paper case: continuous-mode TV is an artefact; the metric row shows the
     continuous-time value (≈), the table names the flagged metrics; predictions arrive too."""
     session.apply(paper_scenario("puma560"))
-    assert session.wait_checked(120)
+    assert session.wait_checked(DEADLINE)
     flags = session.runs.flags
     assert not flags[0]["tv"] and all(row["iae"] for row in flags)
     acc = session.runs.accurate.metrics[0]["tv"]
@@ -202,7 +203,7 @@ def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(
 
 
 def test_markers_at_the_measured_and_predicted_times(session):
-    assert session.wait_checked(60)
+    assert session.wait_checked(DEADLINE)
     plots = session.results.plots
     data, labels = plots.handles["e"].data, plots.extra["e"]
     x = data[0]
@@ -227,14 +228,14 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
     c = session.controls
     assert c.beta[0].visible and c.rho.visible and not c.kp.visible and not c.beta[2].visible
     c.controller.value = "computed torque PD"
-    assert session.wait_idle(30) and session.result.scenario.controller == "ctc"
+    assert session.wait_idle(DEADLINE) and session.result.scenario.controller == "ctc"
     assert c.kp.visible and c.kd.visible and not c.beta[0].visible and not c.k1[0].visible
     c.controller.value = "discontinuous TSM (eq. 10-11)"
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     sc = session.result.scenario
     assert (sc.switching, sc.k1) == ("sign", (0.0, 0.0)) and c.switching.visible and not c.boundary.visible
     c.switching.value = "boundary layer sat(σ/Δ)"
-    assert session.wait_idle(30) and session.result.scenario.switching == "sat" and c.boundary.visible
+    assert session.wait_idle(DEADLINE) and session.result.scenario.switching == "sat" and c.boundary.visible
 
 
 def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
@@ -295,7 +296,7 @@ def test_a_lesson_sets_up_its_case_its_b_and_its_highlight(session):
 
 def test_a_diverged_run_shows_where_it_stopped_and_no_metrics(session):
     session.apply(dataclasses.replace(paper_scenario("planar_rr"), controller="ctc", kp=1e6, kd=1e3, duration=5.0, dt=1e-2))
-    assert session.wait_idle(30) and session.result.status == "diverged"
+    assert session.wait_idle(DEADLINE) and session.result.status == "diverged"
     row = session.results.metrics.content
     assert "diverged at t = " in row and "no metrics to compare" in row and "0." not in row.split("no metrics")[1][:5]
 
@@ -304,7 +305,7 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     gm_view = session.longjobs.gainmap
     gm_view.size.value = 3
     session.controls.duration.value = 1.0
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     gm_view.run.value = True  # a click
     assert wait(lambda: gm_view.map is not None, 120)
     gm = gm_view.map
@@ -317,11 +318,11 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     assert gm_view.front_box.visible and len(gm_view.front_pick.options) == 1 + len(gm.pareto())
     assert len(gm_view._tiles) == 9 + 3  # clickable tiles and three labels
     gm_view.best.value = True  # load the best cell
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     i, j = gm.best("iae")
     assert session.result.scenario == gm.scenario(i, j)
     gm_view.front_pick.value = gm_view.front_pick.options[1]  # a Pareto cell
-    assert session.wait_idle(30) and session.result.scenario == gm.scenario(*gm_view.front[0])
+    assert session.wait_idle(DEADLINE) and session.result.scenario == gm.scenario(*gm_view.front[0])
 
 
 def test_gain_map_can_be_cancelled(session):
@@ -338,7 +339,7 @@ def test_robustness_study_shows_distributions_per_controller(session):
     view = session.longjobs.robust
     view.count.value = 10
     session.controls.duration.value = 1.0
-    assert session.wait_idle(30)
+    assert session.wait_idle(DEADLINE)
     view.run.value = True  # a click; this session runs the study in-process (no dask client)
     assert wait(lambda: view.study is not None, 120)
     st = view.study
@@ -368,7 +369,7 @@ def test_parallel_callbacks_never_lose_a_tabs_last_change():
     sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(8)]
     try:
         for s in sessions:
-            assert s.wait_idle(60)
+            assert s.wait_idle(DEADLINE)
         for rep in range(3):
             def hammer(s, seed):
                 rng = np.random.default_rng(seed)
@@ -380,7 +381,7 @@ def test_parallel_callbacks_never_lose_a_tabs_last_change():
             for t in threads:
                 t.join()
             for s in sessions:
-                assert s.wait_idle(120), "a tab never got the result of its last change"
+                assert s.wait_idle(DEADLINE), "a tab never got the result of its last change"
                 assert s.result.scenario == s.runs.wanted
                 assert s.result.scenario.k2[0] == s.controls.k2[0].value  # the panel and the result agree
                 sent = {}
@@ -410,12 +411,12 @@ def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(sessi
     time.sleep(0.05)
     for k2 in (1.0, 12.0, 120.0):
         session.controls.k2[0].value = k2
-        assert session.wait_idle(30) and session.result.scenario.k2[0] == k2
+        assert session.wait_idle(DEADLINE) and session.result.scenario.k2[0] == k2
     assert session.results._previous is base
     monkeypatch.setattr(results, "SETTLED", 0.0)  # now every run counts as read
     shown = session.result
     session.controls.k2[0].value = 60.0
-    assert session.wait_idle(30) and session.result.scenario.k2[0] == 60.0
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k2[0] == 60.0
     assert session.results._previous is shown
 
 

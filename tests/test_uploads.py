@@ -2,6 +2,7 @@
 import json
 import uuid
 
+from deadlines import DEADLINE
 from viser import _messages
 
 from app.core import paper_scenario
@@ -14,7 +15,7 @@ def test_an_oversized_upload_is_refused_before_buffering_and_a_preset_still_load
     app = App(port=0)
     s = Session(app.server, scheduler=app.scheduler)
     try:
-        assert s.wait_idle(60)
+        assert s.wait_idle(DEADLINE)
         gui = s.gui
         handlers = gui._websock_interface._incoming_handlers
         start = handlers[_messages.FileTransferStartUpload]
@@ -45,7 +46,7 @@ def test_an_oversized_upload_is_refused_before_buffering_and_a_preset_still_load
         assert ok not in gui._current_file_upload_states  # assembled (no browser here to call back)
         assert s.controls.load_preset.value.content == content
         s._load(from_preset_json, s.controls.load_preset.value.content)  # what the button's callback does
-        assert s.wait_idle(60) and s.result.scenario == case and json.loads(content)["tsmc_lab_preset"] == 1
+        assert s.wait_idle(DEADLINE) and s.result.scenario == case and json.loads(content)["tsmc_lab_preset"] == 1
     finally:
         s.close()
         app.stop()

@@ -118,16 +118,18 @@ class Reporter:
     that has a snapshot and then at most every :data:`SNAPSHOT_PERIOD` s (the samples since the
     last delta). With ``every`` > 0 a report without a delta is sent at most every ``every`` s
     and dropped otherwise: on a pipe a message is cheap (``every`` = 0, every fraction is sent),
-    on dask each one is a round trip to the scheduler.
+    on dask each one is a round trip to the scheduler. ``clock`` (s) is the wall clock (a test gives
+    its own).
     """
 
-    def __init__(self, send: Callable[[float, Delta | None], None], every: float = 0.0):
-        self.send, self.every = send, every
+    def __init__(self, send: Callable[[float, Delta | None], None], every: float = 0.0,
+                 clock: Callable[[], float] = time.perf_counter):
+        self.send, self.every, self.clock = send, every, clock
         self._last_delta = self._last_sent = -math.inf
         self._rows = 0  # rows of the partial result already sent
 
     def __call__(self, fraction: float, snapshot: Callable[[], Any] | None = None) -> None:
-        now = time.perf_counter()
+        now = self.clock()
         part = None
         if snapshot is not None and now - self._last_delta >= SNAPSHOT_PERIOD:
             self._last_delta = now
