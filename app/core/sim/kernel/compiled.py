@@ -166,11 +166,16 @@ class CArm:
         self.lib = library()
         self.dof = dyn.dof
         a = export_model(dyn)
-        self.handle = self.lib.tsmc_arm_new(a["nj"], a["parents"].ctypes.data_as(_I), a["kinds"].ctypes.data_as(_I),
-                                            _p(a["axes"]), _p(a["placements"]), _p(a["inertias"]), _p(a["armature"]),
-                                            _p(a["gravity"]), *a["load"])
-        if not self.handle:
+        handle = self.lib.tsmc_arm_new(a["nj"], a["parents"].ctypes.data_as(_I), a["kinds"].ctypes.data_as(_I),
+                                       _p(a["axes"]), _p(a["placements"]), _p(a["inertias"]), _p(a["armature"]),
+                                       _p(a["gravity"]), *a["load"])
+        if not handle:
             raise _error(self.lib, "tsmc_arm_new")
+        self._arm = _ArmHandle(self.lib, handle)
+
+    @property
+    def handle(self) -> int:
+        return self._arm.handle
 
     def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         out = np.empty(self.dof)
@@ -181,11 +186,6 @@ class CArm:
         out = np.empty(self.dof)
         self.lib.tsmc_arm_aba(self.handle, *(_p(np.ascontiguousarray(x, dtype=float)) for x in (q, v, tau)), _p(out))
         return out
-
-    def __del__(self) -> None:
-        if getattr(self, "handle", None):
-            self.lib.tsmc_arm_free(self.handle)
-            self.handle = None
 
 
 def make_spec(n: int, h: float, sampled: bool, measured: str, filter_gains: tuple[float, float], law: LawParameters,
@@ -231,6 +231,10 @@ class _Handle:
         if getattr(self, "handle", None):
             getattr(self.lib, self.free)(self.handle)
             self.handle = None
+
+
+class _ArmHandle(_Handle):
+    free = "tsmc_arm_free"
 
 
 class _LoopHandle(_Handle):
