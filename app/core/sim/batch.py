@@ -222,7 +222,7 @@ def _batch_compiled(scenarios: list[Scenario], progress: Callable[[float], None]
     why = supported(base.nominal) or supported(base.plant) or ("" if base.controller.parameters() else "this law's power")
     if why:
         raise Unavailable(f"the compiled kernel does not model {why}")
-    rows = ReferenceRows(base.reference, sc0.dt)
+    rows = ReferenceRows(base.reference, sc0.dt, keep=True)
     runs = len(scenarios)
     results: list[Result | None] = [None] * runs
     fractions = [0.0] * runs

@@ -48,16 +48,16 @@ class ReferenceRows:
     take them ((3, steps + 1, dof) and (3, steps, dof)), computed once per chunk: the runs of a
     batch share one (the same floats as computing them run by run)."""
 
-    def __init__(self, reference: ExpTrajectory, h: float):
-        self.reference, self.h = reference, h
+    def __init__(self, reference: ExpTrajectory, h: float, keep: bool = False):
+        self.reference, self.h, self.keep = reference, h, keep  # keep: for the next run of a batch
         self._chunks: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def chunk(self, k: int, stop: int, keep: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def chunk(self, k: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
         got = self._chunks.get((k, stop))
         if got is None:
             t0 = np.arange(k, stop + 1) * self.h
             got = np.stack(self.reference(t0)), np.stack(self.reference(t0[:-1] + 0.5 * self.h))
-            if keep:
+            if self.keep:
                 self._chunks[(k, stop)] = got
         return got
 
