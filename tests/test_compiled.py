@@ -167,6 +167,18 @@ def test_rodas4_error_follows_its_tolerance():
         assert errors[1] < errors[0] / 100 and errors[1] < 1e-7 * 10, (controller, errors)
 
 
+def test_rodas4_default_tolerance_gives_the_converged_torque_variation():
+    """The PUMA's clean printed-β paper case, where at rtol 1e-7 joint 1's TV came out 2.7 % high
+    (38.17 against 37.15: the states right to 2e-9 rad, the torque evaluated on them spiking where
+    σ ≈ 0 and the regularised power's slope is ~1e7): at the compiled default (RTOL_COMPILED) every
+    joint's TV is within 0.1 % of a 100× tighter solve."""
+    sc = dataclasses.replace(paper_scenario("puma560"), surface="printed", uncertainty=0.0, noise_power=0.0)
+    default = simulate_accurate(sc, method="compiled")
+    tight = simulate_accurate(sc, rtol=1e-10, method="compiled")
+    for a, b in zip(default.metrics, tight.metrics):
+        assert a["tv"] == pytest.approx(b["tv"], rel=1e-3)
+
+
 def test_without_a_compiler_the_python_kernel_serves(tmp_path):
     """A machine with no C++ compiler and an empty cache: the run is made, by the Python kernel,
     and the app's banner line says so (a fresh process: nothing loaded before)."""

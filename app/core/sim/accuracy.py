@@ -1,7 +1,8 @@
 """Numerical honesty: does a fixed-step run's metric measure the controller or the integrator?
 
 Every finished run of the app is solved again by the accurate integrator
-(:func:`app.core.sim.accurate.simulate_accurate`, the continuous-time solution to rtol 1e-6; for
+(:func:`app.core.sim.accurate.simulate_accurate`, the continuous-time solution to its
+default tolerance; for
 sampled control the exact held-torque solution). :func:`compare` says, per joint and metric,
 whether the fixed-step value agrees with the accurate one: within ``tol`` (2 %) relatively;
 settling times also when within two steps, or both ∞ (never settled); the share of time at the

@@ -11,15 +11,20 @@ Method (:func:`simulate_accurate`), two implementations of one problem:
 
 * **compiled** (the default where the compiled kernel is built, :mod:`app.core.sim.kernel`):
   Hairer & Wanner's RODAS4 in C++ (closed_loop.cpp), a Rosenbrock method of order 4(3),
-  L-stable and stiffly accurate, with error control (rtol = ``rtol``, atol = 10⁻³·rtol), the
-  Jacobian by forward differences, on the same right-hand side with the same regularised powers
+  L-stable and stiffly accurate, with error control (rtol = ``rtol``, default ``RTOL_COMPILED`` =
+  1e-8, atol = 10⁻³·rtol), the law's part of the Jacobian exact and the plant's by forward
+  differences, on the same right-hand side with the same regularised powers
   (continuous control) or the held torque (sampled control); its steps end on every grid point
   t_k = k·dt (no interpolation), several where the error asks for it. Linearly implicit: one LU
   per step and no Newton iteration to stall, so one method serves both modes. Checked against
   scipy's Radau and DOP853 at tight tolerances (tests/test_compiled.py); ≈ 10× faster than them.
+  Why a tighter default than scipy's: at rtol = 1e-7 one paper case (PUMA, printed β, no
+  uncertainty nor noise) came out with joint 1's TV 2.7 % above its converged value (an accepted
+  step across a switching of sig(ė)^(2−γ)); at 1e-8 all eight paper cases agree with rtol = 1e-9
+  to < 0.01 % in TV, for about 1.3× the cost of 1e-7.
 * **scipy** (the fallback, and the oracle): as follows.
 * **Continuous control**: scipy's Radau (implicit Runge–Kutta of order 5, L-stable,
-  error-controlled, rtol = ``rtol``, atol = 10⁻³·rtol rad and rad/s) on
+  error-controlled, rtol = ``rtol``, default ``RTOL`` = 1e-7, atol = 10⁻³·rtol rad and rad/s) on
   ẋ = (q̇, ABA_plant(q, q̇, τ_net(q, q̇, t))), the same right-hand side as :mod:`app.core.sim.simulate`
   (nominal RNEA of the law, actuators, noise). The law's powers with p < 1 are *regularised*,
   sig(x)^p → x·(x² + ε²)^((p−1)/2) with ε = ``eps`` (:func:`~app.core.control.laws.soft_sig`; sign →
@@ -57,7 +62,8 @@ from .result import FIELDS, Result, build_result
 from .setup import Setup, prepare
 from .simulate import Q_LIMIT, V_LIMIT, _bad_state, checkpoint
 
-RTOL = 1e-7
+RTOL = 1e-7  # scipy's default relative tolerance (Radau, DOP853)
+RTOL_COMPILED = 1e-8  # RODAS4's default: converged TV on every paper case (module docstring)
 EPS = 1e-6  # rad (σ) and rad/s (ė): the regularisation of the powers p < 1
 STIFF = "Radau"  # scipy's implicit Runge-Kutta (order 5, L-stable) for continuous control
 SEGMENT = 0.25  # s, the longest piece integrated between checks of cancel and progress
@@ -103,9 +109,19 @@ def _breakpoints(sc: Scenario, steps: int, sample_steps: int | None) -> list[int
     return sorted(marks)
 
 
+def resolved(method: str = "auto") -> tuple[str, float]:
+    """(implementation, its default rtol) for ``method`` = auto | compiled | scipy: auto is the
+    compiled RODAS4 where the compiled kernel is built (and not forced off), else scipy."""
+    if method not in ("auto", "compiled", "scipy"):
+        raise ValueError(f"method: must be auto, compiled or scipy, got {method!r}")
+    if method == "auto":
+        method = "compiled" if choice() != "python" and compiled_available() else "scipy"
+    return method, RTOL_COMPILED if method == "compiled" else RTOL
+
+
 def simulate_accurate(
     sc: Scenario,
-    rtol: float = RTOL,
+    rtol: float | None = None,
     eps: float = EPS,
     progress: Callable[[float, Callable[[], Result] | None], None] | None = None,
     cancel: Callable[[], bool] | None = None,
@@ -115,16 +131,15 @@ def simulate_accurate(
     """The continuous-time solution of ``sc`` (see the module docstring), as a :class:`Result`
     with ``method = "accurate"`` on the grid t_k = k·dt, metrics included. ``method``: ``auto``
     (compiled RODAS4 where the compiled kernel is built, else scipy), ``compiled`` or ``scipy``
-    (``stiff`` is then scipy's method for continuous control)."""
+    (``stiff`` is then scipy's method for continuous control). ``rtol``: the relative tolerance,
+    by default ``RTOL_COMPILED`` for RODAS4 and ``RTOL`` for scipy."""
+    method, default = resolved(method)
+    rtol = default if rtol is None else rtol
     if not (0.0 < rtol < 1e-2) or not (0.0 < eps < 1e-2):
         raise ValueError(f"rtol, eps: must be in (0, 0.01), got {rtol!r}, {eps!r}")
-    if method not in ("auto", "compiled", "scipy"):
-        raise ValueError(f"method: must be auto, compiled or scipy, got {method!r}")
     start = time.perf_counter()
     sampled = sc.control != "continuous"
     setup = prepare(sc) if sampled else prepare(sc, soft_sig(eps))
-    if method == "auto":
-        method = "compiled" if choice() != "python" and compiled_available() else "scipy"
     if method == "compiled":
         return _accurate_compiled(setup, rtol, progress, cancel, start)
     return _accurate_scipy(setup, rtol, progress, cancel, stiff, start)
