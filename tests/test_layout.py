@@ -1,9 +1,15 @@
 """The one- or two-column choice of the results (app.ui.results.wants_wide), from the 3D canvas's
 width as the page reports it. Window widths below: 360 px control column, 470 px per results
 column (normal size), 560 px (projector)."""
-import pytest
+import time
+import types
 
+import pytest
+from deadlines import DEADLINE
+
+from app.ui import session as module
 from app.ui.results import wants_wide
+from app.ui.server import App
 
 
 def canvas(window: int, columns: int, size: str = "normal") -> int:
@@ -34,3 +40,34 @@ def test_the_projector_size_needs_a_wider_window():
         for window in range(1200, 2600, 10):
             if wants_wide(canvas(window, 1, size), wide=False, size=size):
                 assert wants_wide(canvas(window, 2, size), wide=True, size=size)
+
+
+def test_a_page_that_reports_late_still_gets_its_layout_from_the_docked_canvas(monkeypatch):
+    """A busy machine: the page first reports its canvas 10 s after the tab opened, first the
+    undocked canvas (the whole 1280 px window), 1 s later the docked one (450 px). The layout is
+    decided at the end of the early window counted from that first report, on the narrowest
+    report: one column (counted from the tab's opening, the window was over and the undocked
+    width alone chose two columns, with the 3D view hidden, until the next report)."""
+    app = App(port=0)
+    s = module.Session(app.server)
+    try:
+        assert s.wait_idle(DEADLINE)
+        now = [time.monotonic() + 10.0]
+        monkeypatch.setattr(module, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
+        s._viewport(1280)
+        assert s._layout_timer.interval >= module.EARLY - 1e-9  # not decided on the undocked width
+        now[0] += 1.0
+        s._viewport(1280 - 360 - 470)
+        s._layout_timer.cancel()
+        s._relayout()  # what the timer does when it fires
+        assert s.results.wide is False
+        now[0] += module.EARLY + 5.0  # later, the last report counts: a window made wider goes wide
+        s._viewport(2560 - 360 - 470)
+        assert s._layout_timer.interval == 0.5
+        s._layout_timer.cancel()
+        s._relayout()
+        assert s.results.wide is True
+    finally:
+        s.close()
+        app.stop()
+

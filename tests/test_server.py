@@ -90,6 +90,42 @@ def test_sigterm_stops_the_app_gracefully():
     code = served.stop(signal.SIGTERM, timeout=DEADLINE)
     assert code == 0, served.stderr
     assert "Traceback" not in served.stderr, served.stderr
+    assert "Timeout (" not in served.stderr and "Thread 0x" not in served.stderr  # no stack dump: it did not hang
+
+
+def _stop_with(stop, monkeypatch, note=0.1) -> list[str]:
+    """Run serve_until_stopped on a fake app whose stop is ``stop``, stopped by a SIGTERM from a
+    helper thread; the lines it says."""
+    monkeypatch.setattr(cli, "STOP_NOTE", note)
+    lines: list[str] = []
+
+    class Fake:
+        def stop(self):
+            stop(lines)
+
+    threading.Thread(target=lambda: (time.sleep(0.2), signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)),
+                     daemon=True).start()
+    cli.serve_until_stopped(Fake(), say=lines.append)
+    return lines
+
+
+def test_a_slow_stop_says_in_one_line_what_it_waits_for(monkeypatch):
+    """Stopping a busy server: one line naming the threads still alive, no stack dump (the old
+    stop printed ~60 lines of every thread's stack after 8 s, which read as a crash)."""
+    def slow(lines):
+        end = time.monotonic() + DEADLINE
+        while not lines and time.monotonic() < end:  # waits for the line, as a busy stop would
+            time.sleep(0.02)
+
+    lines = _stop_with(slow, monkeypatch)
+    assert len(lines) == 1 and lines[0].startswith("still stopping after 0.1 s:") and "threads alive" in lines[0]
+    assert "stack dump follows" in lines[0]
+
+
+def test_a_quick_stop_says_nothing(monkeypatch):
+    lines = _stop_with(lambda lines: None, monkeypatch, note=2.0)
+    time.sleep(2.5)  # past the note's time: a timer not cancelled would have spoken
+    assert lines == []
 
 
 def test_a_sigterm_that_another_thread_takes_still_stops_the_app():

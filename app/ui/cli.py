@@ -10,7 +10,7 @@ import signal
 import sys
 import threading
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 from .links import check_token, is_loopback
 
@@ -87,8 +87,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --scheduler: expected tcp://host:port or tls://host:port, got {args.scheduler!r}", file=sys.stderr)
         return 2
     from ..core import build_kernel_in_background, kernel_info
+    from .logs import one_line_handshakes
     from .server import App
 
+    one_line_handshakes()  # a tab closing while it connects: one line, not three tracebacks
     try:
         token, generated = choose_token(args, dict(os.environ))
         kernel = kernel_info()  # which kernel runs use; ValueError for a bad TSMC_LAB_KERNEL
@@ -125,13 +127,27 @@ def _on_sigterm(signum: int, _frame: object) -> None:
     raise Stopped(signum)
 
 
-STOP_GRACE = 8.0  # s: a stop that takes longer prints every thread's stack (to see what holds it)
+STOP_NOTE = 5.0  # s: a stop that takes longer says in one line what it still waits for
+STOP_GRACE = 30.0  # s: a stop that takes longer prints every thread's stack (it hangs: to see what holds it)
 WAKE = 0.2  # s: the longest a Ctrl+C or SIGTERM waits for its handler
 
 
-def serve_until_stopped(app: "App", announce: str = "") -> None:
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def still_running() -> str:
+    """One line on what a slow stop still waits for: the threads alive besides this one."""
+    names = sorted({t.name for t in threading.enumerate() if t is not threading.current_thread() and t.is_alive()
+                    and t is not threading.main_thread()})
+    return (f"still stopping after {STOP_NOTE:g} s: {len(names)} threads alive ({', '.join(names[:8])}"
+            f"{', …' if len(names) > 8 else ''}); a stack dump follows if the stop takes {STOP_GRACE:g} s")
+
+
+def serve_until_stopped(app: "App", announce: str = "", say: Callable[[str], None] = _to_stderr) -> None:
     """Print ``announce`` (the banner), block until Ctrl+C or SIGTERM, then stop ``app``
-    (sessions, workers, dask, server).
+    (sessions, workers, dask, server). A stop that takes STOP_NOTE s says so in one line
+    (``say``); only one that takes STOP_GRACE s, a hang, dumps every thread's stack.
 
     The SIGTERM handler is in place before the banner, so a SIGTERM sent as soon as the banner
     appears stops the app gracefully too. Without it ``docker stop`` kills the process after its
@@ -149,10 +165,14 @@ def serve_until_stopped(app: "App", announce: str = "") -> None:
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
+        note = threading.Timer(STOP_NOTE, lambda: say(still_running()))
+        note.daemon = True
+        note.start()
         faulthandler.dump_traceback_later(STOP_GRACE, exit=False)
         try:
             app.stop()
         finally:
+            note.cancel()
             faulthandler.cancel_dump_traceback_later()
             if in_main:
                 signal.signal(signal.SIGTERM, previous)

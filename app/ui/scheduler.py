@@ -121,9 +121,10 @@ class Scheduler:
 
     def wait_ready(self, timeout: float | None = None) -> bool:
         """Wait until every worker has started its child process (≈ 0.5 s after construction:
-        the child imports NumPy and Pinocchio); True if they all have."""
+        the child imports NumPy and Pinocchio), or the scheduler is closed; True if they all have."""
         with self._cond:
-            return self._cond.wait_for(lambda: self._ready >= self.workers, timeout)
+            self._cond.wait_for(lambda: self._ready >= self.workers or self._closed, timeout)
+            return self._ready >= self.workers
 
     def resize(self, workers: int) -> None:
         """Serve with ``workers`` threads from now on: new ones start at once, surplus ones end
@@ -251,6 +252,8 @@ class Scheduler:
         try:
             runner.start()  # a child process imports its modules now, not at the first change
         except ChildStartError as exc:  # degrade, loudly: simulate in this thread
+            if self._closed:  # the app stops while its children start (their -15): nothing to degrade
+                return
             warnings.warn(f"{exc}; {threading.current_thread().name} simulates in-thread", RuntimeWarning, stacklevel=1)
             runner = InThread()
             self.degraded = True

@@ -52,7 +52,7 @@ from .table import describe, status_line
 from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
-EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
+EARLY = 4.0  # s after a page's first canvas report during which its reports are taken at their narrowest
 REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
 
 
@@ -78,7 +78,7 @@ class Session:
         self.lesson: int | None = None
         self.drawn = -1  # the Runs.version the results column shows
         self._canvas = 0  # the 3D canvas's last reported width (px)
-        self._born = time.monotonic()
+        self._first_report: float | None = None  # when the page first reported its canvas (monotonic s)
         self._layout_timer: threading.Timer | None = None
         self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
         self._edit_lock = threading.Lock()
@@ -342,20 +342,32 @@ class Session:
             self.on_extra()
 
     def _viewport(self, canvas: int) -> None:
-        """A wide window gets the second results column (see :mod:`app.ui.results`). The page
-        reports its canvas's width while the columns dock, so: during the first EARLY s the narrowest
-        report counts (the canvas with its columns docked), later the last one, 0.5 s after it
-        came (debounced); :func:`app.ui.results.wants_wide` decides."""
+        """A wide window gets the second results column (see :mod:`app.ui.results`): the report
+        is taken (:meth:`_report`) and the layout decided when it says so (debounced)."""
         if canvas <= 0 or self._closed.is_set():
             return
-        early = time.monotonic() < self._born + EARLY
-        self._canvas = min(self._canvas, canvas) if early and self._canvas else canvas
+        settle = self._report(canvas, time.monotonic())
         if self._layout_timer is not None:
             self._layout_timer.cancel()
-        settle = max(0.5, self._born + EARLY - time.monotonic())
         self._layout_timer = threading.Timer(settle, self._relayout)
         self._layout_timer.daemon = True
         self._layout_timer.start()
+
+    def _report(self, canvas: int, now: float) -> float:
+        """Take the page's report that its 3D canvas is ``canvas`` px wide at time ``now`` (s);
+        return in how many seconds the layout is to be decided. The page reports its canvas's width
+        while the columns dock (the first report may be of the canvas before any panel docked, the
+        whole window), so: during the first EARLY s after the page's *first report* the narrowest
+        report counts (the canvas with its columns docked) and the layout is decided at the end of
+        that window; later the last report counts, 0.5 s after it came. Counted from the first
+        report, not from the tab's opening: on a busy machine the page may first report seconds
+        after its websocket opened, and a window counted from the opening would be over by then,
+        so the undocked width alone would choose two columns for a 1280 px window."""
+        if self._first_report is None:
+            self._first_report = now
+        early = now < self._first_report + EARLY
+        self._canvas = min(self._canvas, canvas) if early and self._canvas else canvas
+        return max(0.5, self._first_report + EARLY - now)
 
     def _relayout(self) -> None:
         if self._closed.is_set():
