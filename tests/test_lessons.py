@@ -41,3 +41,31 @@ def test_the_opening_case_converges_in_finite_time_under_the_papers_uncertainty_
 def test_why_the_papers_own_gains_do_not_converge():
     failed = [text for text, ok in paper_claims() if not ok]
     assert not failed, failed
+
+
+def test_lesson_1_is_on_the_exact_model_and_its_claim_would_catch_the_true_arm():
+    """"Exact model" was u = 0 on the true arm (masses 0.5/1.5 kg against the model's 0.4/1.2), whose
+    joint 2 levels off at 1.3e-5 rad; its claim was checked on joint 1 only. Now the plant is the
+    model, and the claim on every joint fails on the old case."""
+    lesson = LESSONS[0]
+    assert lesson.a.plant == "nominal" and lesson.a.uncertainty == 0.0 and lesson.a.noise_power == (0.0, 0.0)
+    old = dataclasses.replace(lesson, a=dataclasses.replace(lesson.a, plant="true"),
+                              b=dataclasses.replace(lesson.b, plant="true"))
+    plunge = next(c for c in lesson.claims if "1e-8 on every joint" in c.text)
+    assert not plunge.holds(old.run())
+
+
+def test_lesson_3_says_what_joint_2_does():
+    """"σ enters the band within 0.02 s" held at the instant, but joint 2 leaves it at once."""
+    lesson = next(x for x in LESSONS if x.key == "beta")
+    assert "joint 2" in lesson.text and "t_σ = ∞" in lesson.text
+    assert any("joint 2 σ is out of the band" in c.text for c in lesson.claims)
+
+
+def test_lesson_5_does_not_teach_that_a_larger_gamma_always_shortens_sliding():
+    """Not general: with b = 0.01 from |e| = 0.2, γ = 1.6 slides in 0.0820 s, γ = 1.9 in 0.0873 s."""
+    from app.core.sim.metrics import sliding_time
+
+    assert sliding_time(0.2, 0.01, 1.9) > sliding_time(0.2, 0.01, 1.6)  # the counter-example
+    lesson = next(x for x in LESSONS if x.key == "rho")
+    assert "not in general" in lesson.text

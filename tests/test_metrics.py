@@ -83,3 +83,13 @@ def test_match_effort_scales_b_to_the_torque_of_a():
     assert matched.kp[0] == pytest.approx(b.kp[0] * c * c)  # same damping ratio
     with pytest.raises(ValueError, match="effort: must be one of peak, rms"):
         effort(simulate(a).metrics, a.duration, "max")
+
+
+def test_a_nan_sample_is_outside_the_band():
+    """A record whose last samples are NaN (a diverged run) has not settled: NaN > band is False,
+    so the old test counted NaN as inside."""
+    t = np.linspace(0.0, 2.0, 201)
+    x = np.where(t < 1.0, 1.0, 0.0)
+    assert settle_time(t, x, 0.01) == pytest.approx(1.0)
+    x[-20:] = np.nan
+    assert math.isinf(settle_time(t, x, 0.01))

@@ -16,6 +16,13 @@ def test_every_other_arm_has_notes():
 @pytest.mark.parametrize("robot, index", CASES)
 def test_note_is_backed_by_a_run(robot, index):
     note = notes(robot)[index]
-    key = note.check["metric"]
-    base, tried = measure(note.base, key), measure(note.tried, key)
-    assert holds(note, base, tried), note.text
+    for check in note.check:
+        base, tried = measure(note.base, check["metric"]), measure(note.tried, check["metric"])
+        assert holds(note, base, tried, check), (note.text, check)
+
+
+def test_the_friction_note_says_where_the_arm_stalls():
+    """It said "near e = 0" where joint 1 stalls at e = −0.29 rad: the quoted numbers are checked."""
+    (note,) = [n for n in notes("puma560") if "Friction" in n.text]
+    assert "near e = 0" not in note.text and "0.3 rad" in note.text
+    assert {c["metric"] for c in note.check} >= {"t_e", "e_end", "tau_end"}

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.core import Scenario, paper_scenario, simulate
-from app.core.scenario.cases import switch_controller
+from app.core.scenario.cases import opening_scenario, switch_controller
 from app.core.sim.metrics import sliding_time
 from app.core.studies.theory import predict, steady_offset
 
@@ -96,3 +96,32 @@ def test_a_mismatch_free_plant_has_no_offset_and_sign_switching_rejects_a_small_
     assert np.all(np.isinf(steady_offset(sign, np.array([50.0, -50.0]))))
     smc = Scenario(controller="ctc", kp=100.0)
     np.testing.assert_allclose(steady_offset(smc, np.array([1.0, -2.0])), [-0.01, 0.02], rtol=1e-9)
+
+
+def test_the_sliding_phase_lasts_even_when_e_settles_while_reaching():
+    """β = 15 read as 1/15 with k1 = k2 = 5: |e| is already inside the band when σ reaches 0, but
+    the manifold phase still lasts until e = 0 (it was reported as t_slide = 0). Measured on the
+    nominal plant at dt = 0.1 ms: from |σ1| ≤ 1e-6 (the prediction's handoff) to |e1| ≤ 1e-7,
+    plus the closed-form rest from 1e-7 to 0."""
+    sc = dataclasses.replace(opening_scenario("planar_rr"), uncertainty=0.0, noise_power=0.0, plant="nominal",
+                             beta=(15.0, 15.0), k1=(5.0, 5.0), k2=(5.0, 5.0), dt=1e-4, duration=4.0)
+    pred = predict(sc)[0]
+    assert pred["t_e"] < pred["t_sigma"] + 0.1  # e settles as σ arrives: the case the old code got wrong
+    res = simulate(sc)
+    handoff = np.flatnonzero(np.abs(res.sigma[:, 0]) <= 1e-6)[0]
+    zero = np.flatnonzero(np.abs(res.e[:, 0]) <= 1e-7)[0]
+    measured = res.t[zero] - res.t[handoff] + sliding_time(1e-7, 1.0 / 15.0, sc.gamma)
+    assert pred["t_slide"] == pytest.approx(measured, rel=0.05)
+
+
+def test_no_bound_is_predicted_for_sampled_control():
+    """The hold adds an error the continuous-time bound does not cover (the discontinuous TSM at
+    200 Hz: 1e-23 predicted, |e| ~ 1e-3 measured): NaN, and the table says why."""
+    from app.ui.table import full_table
+
+    sc = switch_controller(dataclasses.replace(opening_scenario("planar_rr"), control=200.0), "tsm_discontinuous")
+    pred = predict(sc)
+    assert all(math.isnan(p["bound"]) and math.isfinite(p["offset"]) for p in pred)
+    res = simulate(dataclasses.replace(sc, duration=1.0))
+    assert "no bound for sampled control" in full_table(res, predictions=pred)
+    assert all(math.isfinite(p["bound"]) for p in predict(opening_scenario("planar_rr")))

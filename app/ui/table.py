@@ -121,7 +121,7 @@ def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict
     sc = res.scenario
     lines = [f"**{robot_spec(sc.robot).title}**, {controller_label(sc)}, β read as {'printed' if sc.surface == 'printed' else '1/β'}, "
              f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
-             f"noise × {noise_level(sc):g}", ""]
+             f"noise × {noise_level(sc):g}" + (", plant = the controller's own model (exact)" if sc.plant == "nominal" else ""), ""]
     if not comparable(res.status):
         lines.append(f"**{status_line(res)}** — the metrics below cover the run up to there and compare with nothing.")
         lines.append("")
@@ -147,8 +147,9 @@ def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict
     if paper is not None:
         lines += ["", f"Paper columns: {paper['name']} (its metrics are undefined; see docs/paper-notes.md)."]
     if predictions:
+        sampled = "" if sc.control == "continuous" else "; no bound for sampled control: the hold adds an error it does not cover"
         lines += ["", "**Predicted** (t_σ, t_e: exact nominal error dynamics; offset, bound: where the law balances "
-                  "the model error, with the worst noise):", "",
+                  f"the model error, with the worst noise{sampled}):", "",
                   "| predicted | " + " | ".join(f"joint {j + 1}" for j in range(len(predictions))) + " |",
                   "|---" * (len(predictions) + 1) + "|"]
         for key, name, digits in (("t_sigma", "t_σ (s)", 4), ("t_e", "t_e (s)", 4), ("t_slide", "sliding (s)", 4),

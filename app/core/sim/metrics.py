@@ -38,10 +38,10 @@ def dwell(duration: float) -> float:
 def settle_time(t: np.ndarray, x: np.ndarray, band: float, min_dwell: float | None = None) -> float:
     """First time after which |x| ≤ band for the rest of the record, s; ``inf`` if the record
     ends outside the band or stays inside for less than ``min_dwell`` (default
-    :func:`dwell` of the record's length) before its end."""
+    :func:`dwell` of the record's length) before its end. A NaN sample is outside the band."""
     if len(t) == 0:
         return math.inf
-    outside = np.flatnonzero(np.abs(x) > band)
+    outside = np.flatnonzero(~(np.abs(x) <= band))
     if outside.size == 0:
         return float(t[0])
     last = outside[-1]
@@ -127,8 +127,8 @@ class Accumulator:
         self.vpeak = np.where(a, np.maximum(self.vpeak, np.abs(v)), self.vpeak)
         if self.limits is not None:
             self.at += a & (np.abs(tau) >= np.array(self.limits.effort) * (1.0 - 1e-12))
-        self.out_s = np.where(a & (np.abs(sigma) > self.band), k, self.out_s)
-        self.out_e = np.where(a & (np.abs(e) > self.band), k, self.out_e)
+        self.out_s = np.where(a & ~(np.abs(sigma) <= self.band), k, self.out_s)  # NaN: outside, as settle_time
+        self.out_e = np.where(a & ~(np.abs(e) <= self.band), k, self.out_e)
         self.count += alive
 
     def metrics(self, r: int, status: str = "ok") -> list[dict]:

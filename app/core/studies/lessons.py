@@ -104,7 +104,8 @@ def _metric(res: Result | None, j: int, key: str) -> float:
 def lessons() -> list[Lesson]:
     """The lessons, in order."""
     open_ = opening_scenario(ROBOT)
-    ideal = dataclasses.replace(open_, uncertainty=0.0, noise_power=0.0)
+    # no uncertainty, no noise, and the arm is the controller's own model (the true arm's masses differ)
+    exact = dataclasses.replace(open_, uncertainty=0.0, noise_power=0.0, plant="nominal")
     model_error = dataclasses.replace(open_, noise_power=0.0)
     at200 = dataclasses.replace(open_, control=200.0)
     paper = paper_scenario(ROBOT)
@@ -112,15 +113,20 @@ def lessons() -> list[Lesson]:
         Lesson(
             "finite-time",
             "Finite time, not exponential",
-            "Exact model, no noise: the TSM (A) against a conventional SMC (B, dashed) scaled to the same peak torque. "
-            "On the log scale the TSM's |e| **plunges** below 10⁻⁵ within about 0.5 s (finite time) while the SMC's "
-            "decays like an exponential, and settles later (t_e).",
-            ideal, dataclasses.replace(ideal, controller="smc"), equal_effort="peak", highlight=("e", "metric:t_e"), log=True,
+            "Exact model (the plant is the controller's own model), no noise: the TSM (A) against a conventional SMC "
+            "(B, dashed) scaled to the same peak torque. On the log scale the TSM's |e| **plunges** below 10⁻⁸ on "
+            "every joint within about 0.6 s (finite time) while the SMC's decays like an exponential (still above "
+            "10⁻⁴ after 1 s), and settles later (t_e).",
+            exact, dataclasses.replace(exact, controller="smc"), equal_effort="peak", highlight=("e", "metric:t_e"), log=True,
             claims=(
                 Claim("B's peak torque equals A's (within 2 %)",
                       lambda r: abs(effort(r.b.metrics, 10.0) - effort(r.a.metrics, 10.0)) <= 0.02 * effort(r.a.metrics, 10.0)),
                 Claim("the TSM settles first on every joint", lambda r: all(_te(r.a, j) < _te(r.b, j) for j in range(2))),
-                Claim("the TSM's |e1| is below 1e-5 within 2 × its t_e", lambda r: _first_below(r.a, 0, 1e-5) <= 2 * _te(r.a, 0)),
+                Claim("the TSM's |e| is below 1e-8 on every joint within 0.7 s and stays there",
+                      lambda r: all(_first_below(r.a, j, 1e-8) <= 0.7 and np.max(np.abs(r.a.e[r.a.t >= 0.7, j])) < 1e-7
+                                    for j in range(2))),
+                Claim("the SMC's |e| is above 1e-4 after 1 s on every joint",
+                      lambda r: all(np.abs(r.b.e[np.searchsorted(r.b.t, 1.0), j]) > 1e-4 for j in range(2))),
             ),
         ),
         Lesson(
@@ -139,11 +145,15 @@ def lessons() -> list[Lesson]:
             "beta",
             "β: how fast e slides once σ = 0",
             "The paper's own gains, β = 15 **as printed** (A: σ = e + 15·sig(ė)^γ) and **read as 1/15** (B). As printed, "
-            "σ enters the band within 0.02 s but e then slides for about 16 s (the predicted t_e), so t_e = ∞ within "
-            "the run: a large β slows the sliding phase.",
+            "σ enters the band within 0.02 s (joint 2's leaves it at once and stays near 0.03, where the law balances "
+            "the load: t_σ = ∞) but e then slides for about 16 s (the predicted t_e), so t_e = ∞ within the run: a "
+            "large β slows the sliding phase.",
             paper, dataclasses.replace(paper, surface="inverse"), highlight=("e", "sigma", "metric:t_e"),
             claims=(
                 Claim("A's σ enters the band within 0.02 s", lambda r: all(first_entry(r.a.t, r.a.sigma[:, j], 0.01) < 0.02 for j in range(2))),
+                Claim("A's joint 2 σ is out of the band after 0.05 s, near its predicted load offset (within 20 %), t_σ = ∞",
+                      lambda r: np.min(np.abs(r.a.sigma[r.a.t > 0.05, 1])) > 0.01 and math.isinf(r.a.metrics[1]["t_sigma"])
+                      and abs(np.mean(r.a.sigma[r.a.t > 1.0, 1]) - r.pred_a[1]["offset"]) <= 0.2 * abs(r.pred_a[1]["offset"])),
                 Claim("A never settles within 10 s and its predicted t_e is over 10 s",
                       lambda r: all(math.isinf(_te(r.a, j)) and r.pred_a[j]["t_e"] > 10.0 for j in range(2))),
                 Claim("B's joint 1 settles within 3 s", lambda r: _te(r.b, 0) < 3.0),
@@ -169,16 +179,16 @@ def lessons() -> list[Lesson]:
             "rho",
             "ρ: the finite-time exponent",
             "The same load, ρ = 0.2 (A) against ρ = 0.7 (B): the smaller ρ, the stronger k2·sig(σ)^ρ near σ = 0 and "
-            "the smaller the error the model mismatch leaves (bound lines on e). Then move γ: a larger γ shortens "
-            "the sliding phase (predicted t_slide in the table).",
+            "the smaller the error the model mismatch leaves (bound lines on e). Then move γ and read the predicted "
+            "sliding time in the table: here a larger γ shortens it (not in general: it depends on β and on |e| there).",
             dataclasses.replace(model_error, rho=0.2), dataclasses.replace(model_error, rho=0.7), highlight=("e", "metric:t_e"),
             claims=(
                 Claim("A's joint 2 offset is under a tenth of B's",
                       lambda r: abs(r.pred_a[1]["offset"]) < 0.1 * abs(r.pred_b[1]["offset"])
                       and abs(float(r.a.e[-1, 1])) < 0.1 * abs(float(r.b.e[-1, 1]))),
                 Claim("B's joint 2 never settles, A's does", lambda r: math.isinf(_te(r.b, 1)) and _te(r.a, 1) < 1.0),
-                Claim("the predicted sliding time falls as γ rises (1.05, 11/9, 1.6, 1.9)",
-                      lambda r: _sliding_falls_with_gamma(ideal)),
+                Claim("A's predicted sliding time falls as γ rises (1.05, 11/9, 1.6, 1.9)",
+                      lambda r: _sliding_falls_with_gamma(r.a.scenario)),
             ),
         ),
         Lesson(

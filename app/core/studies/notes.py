@@ -2,11 +2,14 @@
 
 Each note has a ``text``, the scenario changes to ``try`` (applied to the paper preset), an
 optional ``base`` (changes that give the comparison case; default: the paper preset) and a
-``check`` that states what the app shows, so ``tests/test_notes.py`` can hold every note to it:
-``finite``/``base_finite`` (is the metric of joint ``joint`` finite in the tried/base run) or
-``ratio_at_least`` (tried / base ≥ x). :func:`measure` gives the metrics a check reads: a
-continuous-control run's torque metrics (TV, 2-norm) come from the accurate integrator, since
-the fixed-step values are integrator artefacts (docs/paper-notes.md, "Numerics").
+``check`` (one, or a list that must all hold) that states what the app shows, so
+``tests/test_notes.py`` can hold every note to it: ``finite``/``base_finite`` (is the metric of
+joint ``joint`` finite in the tried/base run), ``ratio_at_least`` (tried / base ≥ x) or
+``between`` ([lo, hi]: the tried run's value, for a number the text quotes). :func:`measure`
+gives the metrics a check reads, and per joint ``e_end`` (rad) and ``tau_end`` (N·m), the error
+and the actuators' torque at the end of the run: a continuous-control run's torque metrics (TV,
+2-norm) come from the accurate integrator, since the fixed-step values are integrator artefacts
+(docs/paper-notes.md, "Numerics").
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ class Note:
     text: str
     base: Scenario
     tried: Scenario
-    check: dict[str, Any]
+    check: list[dict[str, Any]]
 
 
 def notes(robot: str) -> list[Note]:
@@ -33,7 +36,8 @@ def notes(robot: str) -> list[Note]:
     out = []
     for raw in paper.spec.raw.get("notes", []):
         base = dataclasses.replace(paper, **raw.get("base", {}))
-        out.append(Note(raw["text"], base, dataclasses.replace(paper, **raw["try"]), raw["check"]))
+        checks = raw["check"] if isinstance(raw["check"], list) else [raw["check"]]
+        out.append(Note(raw["text"], base, dataclasses.replace(paper, **raw["try"]), checks))
     return out
 
 
@@ -42,14 +46,16 @@ def measure(sc: Scenario, metric: str) -> list[dict]:
     from ..sim.accurate import simulate_accurate
     from ..sim.simulate import simulate
 
-    if metric in ("tv", "l2") and sc.control == "continuous":
-        return simulate_accurate(sc).metrics
-    return simulate(sc).metrics
+    res = simulate_accurate(sc) if metric in ("tv", "l2") and sc.control == "continuous" else simulate(sc)
+    return [dict(m, e_end=float(res.e[-1, j]), tau_end=float(res.tau_cmd[-1, j])) for j, m in enumerate(res.metrics)]
 
 
-def holds(note: Note, base_metrics: list[dict], tried_metrics: list[dict]) -> bool:
-    """Whether the two runs show what the note says."""
-    c = note.check
+def holds(note: Note, base_metrics: list[dict], tried_metrics: list[dict], check: dict[str, Any] | None = None) -> bool:
+    """Whether the two runs show what the note says (``check``: one of its checks; default all
+    of them, each measured on these runs)."""
+    if check is None:
+        return all(holds(note, base_metrics, tried_metrics, c) for c in note.check)
+    c = check
     j, key = c["joint"] - 1, c["metric"]
     b, t = base_metrics[j][key], tried_metrics[j][key]
     ok = True
@@ -59,4 +65,6 @@ def holds(note: Note, base_metrics: list[dict], tried_metrics: list[dict]) -> bo
         ok &= math.isfinite(b) == c["base_finite"]
     if "ratio_at_least" in c:
         ok &= math.isfinite(b) and b > 0 and t / b >= c["ratio_at_least"]
+    if "between" in c:
+        ok &= c["between"][0] <= t <= c["between"][1]
     return bool(ok)

@@ -40,6 +40,11 @@ arm wherever the law's torque is below it: a dead band; the smoothed tanh model 
 slowly instead, so a run sits inside this bound). A law whose
 v(·, 0) is bounded below |v_eq| (sat or sign with k1 = 0) cannot hold the arm: bound ∞; sign
 switching with k2 > |v_eq| holds e* = 0 exactly (in continuous time).
+
+Both are continuous-time results. With sampled control (a torque held over each sample) the
+hold adds an error of its own (the discontinuous TSM at 200 Hz: |e| up to 2·10⁻³ rad after 5 s
+where the continuous-time bound is 10⁻²³), which the bound does not cover: :func:`predict` gives no bound
+(NaN) for sampled control, only the offset.
 """
 from __future__ import annotations
 
@@ -100,15 +105,17 @@ def _settling(sc: Scenario, j: int, horizon: float, reference: ExpTrajectory) ->
     e_h = float(sol.y_events[1][0][0])
     inside = grid[grid <= t_h]
     e_path = sol.sol(inside)[0] if len(inside) else np.zeros(0)
+    # the sliding phase, from the handoff to e = 0: finite for the TSM (even when e is already in
+    # the band at the handoff: the manifold phase still lasts), never ending for the SMC
+    t_slide = math.inf if sc.controller == "smc" else sliding_time(e_h, sc.b[j], sc.gamma)  # type: ignore[index]
     if abs(e_h) <= band:  # settled during the reaching phase (e only shrinks while sliding)
         out = np.flatnonzero(np.abs(e_path) > band)
         t_e = float(inside[out[-1] + 1]) if out.size and out[-1] + 1 < len(inside) else (t_h if out.size else 0.0)
-        return {"t_sigma": t_sigma, "t_e": t_e, "t_slide": 0.0}
+        return {"t_sigma": t_sigma, "t_e": t_e, "t_slide": t_slide}
     if sc.controller == "smc":  # s = 0: ė = −λe, exponential
         lam = sc.lam[j]  # type: ignore[index]
         return {"t_sigma": t_sigma, "t_e": t_h + math.log(abs(e_h) / band) / lam if lam > 0 else math.inf, "t_slide": math.inf}
     b, g = sc.b[j], sc.gamma  # type: ignore[index]
-    t_slide = sliding_time(e_h, b, g)
     return {"t_sigma": t_sigma, "t_e": t_h + t_slide - sliding_time(band, b, g), "t_slide": t_slide}
 
 
@@ -149,7 +156,8 @@ def predict(sc: Scenario) -> list[dict[str, float]]:
     """Per joint: ``t_sigma``, ``t_e`` (s, on the nominal plant; may lie beyond the run),
     ``t_slide`` (s, the sliding phase alone; NaN for computed torque), ``offset`` (rad, the steady
     error e* at the end of the run under the scenario's uncertainty, without noise) and ``bound``
-    (rad, |e*| with the worst noise added). See the module docstring for the derivations."""
+    (rad, |e*| with the worst noise added; NaN for sampled control, which it does not cover). See
+    the module docstring for the derivations."""
     horizon = max(4.0 * sc.duration, 10.0)
     setup = prepare(sc)
     noise = 3.0 * np.sqrt(np.array(sc.noise_power) / sc.noise_sample_time)  # 3 standard deviations per joint, N·m
@@ -161,6 +169,6 @@ def predict(sc: Scenario) -> list[dict[str, float]]:
     out = []
     for j in range(sc.dof):
         row = _settling(sc, j, horizon, setup.reference)
-        row.update(offset=float(offset[j]), bound=float(worst[j]))
+        row.update(offset=float(offset[j]), bound=float(worst[j]) if sc.control == "continuous" else math.nan)
         out.append(row)
     return out
