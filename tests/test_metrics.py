@@ -85,6 +85,36 @@ def test_match_effort_scales_b_to_the_torque_of_a():
         effort(simulate(a).metrics, a.duration, "max")
 
 
+def test_equal_effort_is_matched_on_the_continuous_time_torque():
+    """The clean PUMA with the printed β: RK4's RMS torque is 12.85 N·m where the continuous-time
+    solution's is 8.28 (an integrator artefact near σ = 0); B was scaled to the artefact. Now the
+    target is A's continuous-time effort and B's continuous-time effort reaches it, checked by an
+    independent accurate solve of the B that was returned."""
+    from app.core import simulate_accurate
+    from app.core.studies.compare import matched
+
+    a = dataclasses.replace(paper_scenario("puma560"), uncertainty=0.0, noise_power=0.0)
+    rk4 = effort(simulate(a).metrics, a.duration, "rms")
+    true = effort(simulate_accurate(a).metrics, a.duration, "rms")
+    assert rk4 > 1.3 * true  # the artefact the old match used
+    b = same_conditions(dataclasses.replace(a, controller="smc"), a)
+    m = matched(b, a, "rms")
+    assert m.measure == "continuous-time" and m.target == pytest.approx(true, rel=1e-9) and m.met
+    assert effort(simulate_accurate(m.scenario).metrics, a.duration, "rms") == pytest.approx(true, rel=0.02)
+    assert "A 8.28" in m.line() and "not matched" not in m.line()
+
+
+def test_a_missed_effort_match_is_said():
+    """Computed torque with kp = kd = 1e-6 only feeds forward: scaling its gains cannot change its
+    effort, so A's cannot be reached; the match says so instead of passing off the closest."""
+    from app.core.studies.compare import matched
+
+    a = dataclasses.replace(paper_scenario("planar_rr"), surface="inverse", duration=2.0, noise_power=0.0)
+    b = same_conditions(dataclasses.replace(a, controller="ctc", kp=1e-6, kd=1e-6), a)
+    m = matched(b, a, "peak")
+    assert not m.met and "not matched" in m.line() and abs(m.reached - m.target) > 0.02 * m.target
+
+
 def test_a_nan_sample_is_outside_the_band():
     """A record whose last samples are NaN (a diverged run) has not settled: NaN > band is False,
     so the old test counted NaN as inside."""

@@ -277,6 +277,9 @@ def test_compare_at_equal_peak_torque(session):
     peak = lambda r: max(m["max_tau"] for m in r.metrics)  # noqa: E731
     assert peak(session.result_b) == pytest.approx(peak(session.result), rel=0.02)
     assert session.result_b.scenario.k2 != session.runs.wanted.k2  # B's gains were scaled
+    match = session.runs.match_b  # the target and the effort reached, said in the compare table
+    assert match is not None and match.met and match.measure == "continuous-time"
+    assert wait(lambda: "**Effort**: equal peak |τ| (continuous-time)" in session.results.table.content)
 
 
 def test_a_lesson_sets_up_its_case_its_b_and_its_highlight(session):

@@ -50,7 +50,7 @@ for _module, _names in {
     "run.executors": "DaskExecutor EmbeddedExecutor Executor InThread Runner make_executor parse_workers",
     "run.cluster": "local_client",
     "studies.theory": "predict",
-    "studies.compare": "better effort match_effort same_conditions",
+    "studies.compare": "EffortMatch better effort match_effort matched same_conditions",
     "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map",
     "studies.montecarlo": "Study check_study equal_effort study",
     "studies.lessons": "Lesson lessons",

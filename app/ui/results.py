@@ -18,7 +18,7 @@ import threading
 import time
 from typing import Any
 
-from ..core import Result, joint_limits
+from ..core import EffortMatch, Result, joint_limits
 from .plots import KINDS, Overlay, Plots, legend_html
 from .style import SIZES
 from .table import compare_table, full_table, metric_row_html
@@ -177,13 +177,14 @@ class Results:
 
     def show(self, res: Result, b: Result | None = None, accurate: list[dict] | None = None,
              flags: list[dict] | None = None, predictions: list[dict] | None = None, checking: bool = False,
-             compare: bool = False) -> None:
-        """A finished run (and B in compare mode): metric row, plots with their overlays, table."""
+             compare: bool = False, match: EffortMatch | None = None) -> None:
+        """A finished run (and B in compare mode, ``match``: how B's effort was matched to A's):
+        metric row, plots with their overlays, table."""
         with self.lock:
-            self._show(res, b, accurate, flags, predictions, checking, compare)
+            self._show(res, b, accurate, flags, predictions, checking, compare, match)
 
     def _show(self, res: Result, b: Result | None, accurate: list[dict] | None, flags: list[dict] | None,
-              predictions: list[dict] | None, checking: bool, compare: bool) -> None:
+              predictions: list[dict] | None, checking: bool, compare: bool, match: EffortMatch | None = None) -> None:
         if res is not self._shown:  # a new run (a check or case B re-shows the same one)
             now = time.monotonic()
             if self._shown is not None and (self._previous is None or now - self._shown_at >= SETTLED):
@@ -193,7 +194,7 @@ class Results:
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
                                                b if compare else None, b_pending=compare and b is None)
         self.plots.update(res, b, overlays(res, predictions))
-        self.table.content = compare_table(res, b) if compare else full_table(res, accurate, flags, predictions, checking)
+        self.table.content = compare_table(res, b, match) if compare else full_table(res, accurate, flags, predictions, checking)
         self.progress.value = 100.0
 
 

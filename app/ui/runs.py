@@ -23,7 +23,7 @@ import threading
 import time
 from typing import Any, Callable, Protocol
 
-from ..core import Result, Scenario, agreement, effort, match_effort, predict, same_conditions, simulate, simulate_accurate
+from ..core import EffortMatch, Result, Scenario, agreement, matched, predict, same_conditions, simulate, simulate_accurate
 from .scheduler import Job, Scheduler
 
 STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
@@ -38,10 +38,11 @@ class Display(Protocol):
     def on_error(self, title: str, text: str) -> None: ...
 
 
-def matched_run(b: Scenario, target: float, kind: str, progress: Any = None, cancel: Any = None) -> Result:
-    """Case B with its gains scaled to ``target`` N·m of ``kind`` effort, then run (a remote job)."""
-    scaled, _ = match_effort(b, target, kind)
-    return simulate(scaled, progress=progress, cancel=cancel)
+def matched_run(b: Scenario, a: Scenario, kind: str, progress: Any = None, cancel: Any = None) -> tuple[Result, EffortMatch]:
+    """Case B with its gains scaled to A's ``kind`` effort (:func:`app.core.matched`), then run (a
+    remote job): B's result and the match (its target and the effort reached)."""
+    match = matched(b, a, kind)
+    return simulate(match.scenario, progress=progress, cancel=cancel), match
 
 
 def predictions(sc: Scenario, progress: Any = None, cancel: Any = None) -> list[dict]:
@@ -67,6 +68,7 @@ class Runs:
         self.predicted: list[dict] | None = None
         self.b_side: Scenario | None = None  # compare mode: B's controller side
         self.b_effort: str | None = None  # "peak" / "rms": B scaled to A's effort
+        self.match_b: EffortMatch | None = None  # how B's effort was matched (with result_b)
         self.result_b: Result | None = None
         self._jobs: dict[str, Job | None] = {"check": None, "predict": None, "compare": None}
         self._last_stream = 0.0
@@ -98,7 +100,7 @@ class Runs:
     def set_compare(self, b_side: Scenario | None, effort_kind: str | None = None) -> None:
         """Compare the shown scenario (A) with ``b_side``'s controller side (None: stop)."""
         with self.lock:
-            self.b_side, self.b_effort, self.result_b = b_side, effort_kind, None
+            self.b_side, self.b_effort, self.result_b, self.match_b = b_side, effort_kind, None, None
             self.version += 1
             if b_side is None:
                 self.scheduler.cancel(self.key, "compare")
@@ -117,7 +119,7 @@ class Runs:
             self.display.on_error("Compare stopped", str(exc))
             return
         if self.b_effort and a.status == "ok":
-            remote: tuple = (matched_run, (b, effort(a.metrics, a.scenario.duration, self.b_effort), self.b_effort))
+            remote: tuple = (matched_run, (b, a.scenario, self.b_effort))
         else:
             remote = (simulate, (b,))
         job = Job(self.key, "compare", b, self._done_b, on_error=self._error, remote=remote)
@@ -163,14 +165,14 @@ class Runs:
             self.result, self._shown_seq, self.interim = res, seq, not newest
             self.version += 1
             if not newest:  # an interim result: shown, nothing more is computed for it
-                self.result_b = None
+                self.result_b = self.match_b = None
             elif res.status == "ok":
                 for kind, fn in (("predict", predictions), ("check", simulate_accurate)):
                     self._jobs[kind] = Job(self.key, kind, res.scenario, self._background, on_error=self._error,
                                            remote=(fn, (res.scenario,)))
                     self.scheduler.submit(self._jobs[kind])  # type: ignore[arg-type]
             if newest and self.b_side is not None:
-                self.result_b = None
+                self.result_b = self.match_b = None
                 self._submit_b(res)
         self.display.on_result()
         if newest and res.status != "ok":
@@ -192,11 +194,12 @@ class Runs:
             self.version += 1
         self.display.on_extra()
 
-    def _done_b(self, job: Job, res: Result) -> None:
+    def _done_b(self, job: Job, res: Result | tuple[Result, EffortMatch]) -> None:
+        res, match = res if isinstance(res, tuple) else (res, None)
         with self.lock:
             if job is not self._jobs.get("compare") or self.closed:
                 return
-            self.result_b = res
+            self.result_b, self.match_b = res, match
             self.version += 1
         self.display.on_extra()
 

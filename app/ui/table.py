@@ -14,7 +14,7 @@ import html
 import math
 from typing import Any
 
-from ..core import Result, better, comparable, controller_label, noise_level, paper_scenario, robot_spec
+from ..core import EffortMatch, Result, better, comparable, controller_label, noise_level, paper_scenario, robot_spec
 
 ROW = (("iae", "IAE", "rad·s"), ("t_e", "t_e", "s"), ("tv", "TV", "N·m"), ("max_tau", "peak |τ|", "N·m"))
 FULL = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm (N·m·s^½)"), ("t_sigma", "t_σ (s)"),
@@ -173,14 +173,16 @@ def accuracy_line(res: Result, flags: list[dict] | None, checking: bool) -> str:
             + ", ".join(bad))
 
 
-def compare_table(a: Result, b: Result | None) -> str:
-    """Metrics of A and B side by side (Markdown): each cell "A / B", the better one in bold."""
+def compare_table(a: Result, b: Result | None, match: EffortMatch | None = None) -> str:
+    """Metrics of A and B side by side (Markdown): each cell "A / B", the better one in bold;
+    with ``match`` (B scaled to A's effort) the effort targeted and the effort B reached."""
     sa = a.scenario
     lines = [f"**Compare** on {robot_spec(sa.robot).title}, u = {sa.uncertainty:g}, noise × {noise_level(sa):g}",
              f"- **A**: {describe(sa)}"]
     if b is None:
         return "\n".join(lines + ["- **B**: running…"])
-    lines += [f"- **B**: {describe(b.scenario)}", "", "Each cell: A / B, the better (lower) in **bold**; a run that did "
+    lines += [f"- **B**: {describe(b.scenario)}"] + ([f"- **Effort**: {match.line()}"] if match is not None else [])
+    lines += ["", "Each cell: A / B, the better (lower) in **bold**; a run that did "
               "not finish is never the better.", ""]
     lines.append("| joint | " + " | ".join(h for _, h in FULL[:6]) + " |")
     lines.append("|---" * 7 + "|")

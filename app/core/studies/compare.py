@@ -11,11 +11,22 @@ harder. :func:`match_effort` scales B's gains by one factor c until B uses the s
 (peak max|τ| over the joints, or RMS sqrt(Σ_j ∫τ_j² dt / T)), so that the comparison is at
 equal effort: k1, k2 × c for the sliding-mode laws (their reaching speed), kp × c², kd × c for
 computed torque (its natural frequency × c, the same damping ratio).
+
+The effort is measured where it is true (:func:`matched`): for continuous control the
+fixed-step RK4 misstates the torque near σ = 0 (its TV and 2-norm measure the integrator: with
+the printed β the clean PUMA's RK4 RMS is 12.85 N·m against 8.28 continuous-time; the peak of a
+ρ = 0.2 run is 18 % high), so A's effort is that of the continuous-time solution
+(:func:`app.core.sim.accurate.simulate_accurate`), B's gains are searched with the fast fixed step
+toward that target, and B's continuous-time effort at the gains found is checked, and corrected
+by a secant iteration on log c where it misses. Sampled control's fixed-step torque is the held
+one, exact: no correction. :class:`EffortMatch` keeps the target and the effort reached, so a
+missed match is said, not hidden.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -89,6 +100,92 @@ def match_effort(b: Scenario, target: float, kind: str = "peak", run: Callable[[
         lo, hi = min(brackets, key=lambda p: abs(math.log(p[0] * p[1])))
         grid = np.geomspace(lo, hi, 9)
     return best[1], best[2]
+
+
+@dataclass(frozen=True)
+class EffortMatch:
+    """B scaled to A's effort (:func:`matched`): ``target`` and ``reached`` in N·m, measured by
+    ``measure`` ("continuous-time" or "fixed step"), ``c`` the factor applied to B's gains."""
+
+    scenario: Scenario
+    kind: str
+    target: float
+    reached: float
+    measure: str
+    c: float
+    tol: float = 0.02
+
+    @property
+    def met(self) -> bool:
+        """Whether B's effort is within ``tol`` of the target."""
+        return math.isfinite(self.reached) and abs(self.reached - self.target) <= self.tol * self.target
+
+    def line(self) -> str:
+        """One line for the compare row: the target, the effort reached, and a missed match said."""
+        name = {"peak": "peak |τ|", "rms": "RMS τ"}[self.kind]
+        text = f"equal {name} ({self.measure}): A {self.target:.4g} N·m, B {self.reached:.4g} N·m at gains × {self.c:.3g}"
+        return text if self.met else f"{text} — **not matched**: B's gains cannot reach A's effort within {self.tol:.0%}"
+
+
+def run_effort(sc: Scenario, kind: str) -> tuple[float, str]:
+    """(the ``kind`` effort of ``sc``'s run, N·m; how it was measured): the continuous-time
+    solution's for continuous control, the fixed step's (exact for held torques) otherwise."""
+    from ..sim.accurate import simulate_accurate
+    from ..sim.simulate import simulate
+
+    if sc.control == "continuous":
+        return effort(simulate_accurate(sc).metrics, sc.duration, kind), "continuous-time"
+    return effort(simulate(sc).metrics, sc.duration, kind), "fixed step"
+
+
+def matched(b: Scenario, a: Scenario, kind: str = "peak", tol: float = 0.02, steps: int = 4) -> EffortMatch:
+    """B (already in A's situation) with its gains scaled to A's ``kind`` effort, each effort
+    measured where it is true (see the module docstring): at most ``steps`` continuous-time runs
+    of B after the fixed-step search."""
+    target, measure = run_effort(a, kind)
+    if not target > 0.0:
+        raise ValueError(f"A uses no torque ({kind} effort {target!r}): nothing to match")
+    first, _ = match_effort(b, target, kind, tol=tol)
+    c0 = _factor(b, first)
+    tried: list[tuple[float, float]] = []  # (c, B's effort at b scaled by c)
+    c = c0
+    for _ in range(max(1, steps)):
+        value = run_effort(scaled(b, c), kind)[0] if measure == "continuous-time" else effort_of(scaled(b, c), kind)
+        tried.append((c, value))
+        if not math.isfinite(value) or abs(value - target) <= tol * target or measure != "continuous-time":
+            break
+        c = _next_factor(tried, target)
+        if c is None:
+            break
+    c_best, reached = min(tried, key=lambda p: abs(p[1] - target) if math.isfinite(p[1]) else math.inf)
+    return EffortMatch(scaled(b, c_best), kind, target, reached, measure, c_best, tol)
+
+
+def effort_of(sc: Scenario, kind: str) -> float:
+    """The fixed-step ``kind`` effort of ``sc``'s run (NaN if it did not finish)."""
+    m = _runner(sc)([sc])[0]
+    return effort(m, sc.duration, kind) if m is not None else math.nan
+
+
+def _factor(b: Scenario, s: Scenario) -> float:
+    """The factor c with ``scaled(b, c) == s`` (from the first gain that is not 0)."""
+    pairs = [(x, y) for x, y in zip(b.kd, s.kd)] if b.controller == "ctc" else [(x, y) for x, y in zip(b.k1 + b.k2, s.k1 + s.k2)]
+    return next((y / x for x, y in pairs if x != 0.0), 1.0)
+
+
+def _next_factor(tried: list[tuple[float, float]], target: float) -> float | None:
+    """The next c: a secant step on (log c, log effort) through the last two points, or, from one
+    point, effort taken as proportional to c; None when the points give no direction."""
+    c1, f1 = tried[-1]
+    if len(tried) == 1 or f1 <= 0.0:
+        return c1 * target / f1 if f1 > 0.0 else None
+    c0, f0 = tried[-2]
+    if f0 <= 0.0 or f0 == f1 or c0 == c1:
+        return None
+    slope = (math.log(f1) - math.log(f0)) / (math.log(c1) - math.log(c0))
+    if not math.isfinite(slope) or abs(slope) < 1e-3:
+        return None
+    return float(c1 * math.exp((math.log(target) - math.log(f1)) / slope))
 
 
 def _runner(b: Scenario) -> Callable[[list[Scenario]], list]:

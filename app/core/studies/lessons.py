@@ -24,7 +24,7 @@ from ..scenario.cases import opening_scenario, paper_scenario, switch_controller
 from ..scenario.definition import Scenario
 from ..sim.result import Result
 from ..sim.simulate import simulate
-from .compare import effort, match_effort, same_conditions
+from .compare import effort, matched, same_conditions
 from .theory import predict
 
 ROBOT = "planar_rr"
@@ -59,18 +59,17 @@ class Lesson:
     log: bool = False  # |e| and |σ| on a log scale
     claims: tuple[Claim, ...] = field(default=())
 
-    def b_scenario(self, a: Result) -> Scenario | None:
-        """B in A's situation, scaled to A's effort if the lesson asks for it."""
+    def b_scenario(self) -> Scenario | None:
+        """B in A's situation, scaled to A's effort if the lesson asks for it (each effort measured
+        where it is true: :func:`~app.core.studies.compare.matched`)."""
         if self.b is None:
             return None
         b = same_conditions(self.b, self.a)
-        if self.equal_effort:
-            b, _ = match_effort(b, effort(a.metrics, self.a.duration, self.equal_effort), self.equal_effort)
-        return b
+        return matched(b, self.a, self.equal_effort).scenario if self.equal_effort else b
 
     def run(self) -> Runs:
         a = simulate(self.a)
-        b_sc = self.b_scenario(a)
+        b_sc = self.b_scenario()
         b = simulate(b_sc) if b_sc is not None else None
         return Runs(a, b, predict(self.a), predict(b_sc) if b_sc is not None else None)
 

@@ -101,16 +101,16 @@ def check_study(base: Scenario, controllers: dict[str, Scenario], count: int) ->
 
 
 def equal_effort(controllers: dict[str, Scenario], kind: str) -> dict[str, Scenario]:
-    """The controllers with their gains scaled (:func:`app.core.studies.compare.match_effort`) so that each
-    uses the first one's ``kind`` effort ("peak" or "rms") on its own base case."""
-    from .compare import effort, match_effort
+    """The controllers with their gains scaled (:func:`app.core.studies.compare.matched`, each
+    effort measured where it is true) so that each uses the first one's ``kind`` effort ("peak"
+    or "rms") on the first one's case."""
+    from .compare import matched
 
     labels = list(controllers)
     first = controllers[labels[0]]
-    target = effort(simulate(first).metrics, first.duration, kind)
     out = {labels[0]: first}
     for label in labels[1:]:
-        out[label] = match_effort(controllers[label], target, kind)[0]
+        out[label] = matched(same_conditions(controllers[label], first), first, kind).scenario
     return out
 
 
