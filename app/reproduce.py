@@ -86,7 +86,7 @@ def markdown(rows: list[dict]) -> str:
             out.append(f"| {r['surface']} | {r['case']} | {r['joint']} | " + " | ".join(cells) + " |")
         out.append("")
     out.append(
-        "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| on the 1 ms grid (N·m) and 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the "
+        "IAE = ∫|e|dt (rad·s); TV = Σ|Δτ| on the run's grid, dt = 1 ms (N·m) and 2-norm = sqrt(∫τ²dt) (N·m·s^½) of the "
         "actuators' torque; t_σ, t_e: first time after which |σ|, |e| ≤ 0.01 until 10 s, staying at least 0.5 s "
         f"(∞: never). Continuous-time solution (accurate integrator: {INTEGRATOR[method]}, rtol {rtol:g}, ε = {EPS:g}), "
         "continuous control."

@@ -8,7 +8,7 @@ import pytest
 from app.core import paper_scenario, simulate
 from app.core.scenario.cases import switch_controller
 from app.core.sim.accuracy import agreement, agrees
-from app.core.sim.accurate import simulate_accurate
+from app.core.sim.accurate import resolved, simulate_accurate
 
 
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560"])
@@ -32,6 +32,18 @@ def test_sampled_control_agrees_with_fixed_step_rk4():
     np.testing.assert_allclose(acc.tau_cmd, fixed.tau_cmd, atol=1e-6)
 
 
+def test_sign_switching_tv_converges_like_the_regularisation():
+    """The discontinuous TSM (sign, regularised at ε): ε/10 lowers its TV by about 0.5 % (what the
+    module docstring says; the audit measured +2 % where it claimed < 0.5 %), the tolerance /10 by
+    < 0.05 %."""
+    sc = switch_controller(dataclasses.replace(paper_scenario("planar_rr"), surface="inverse"), "tsm_discontinuous")
+    base, finer = simulate_accurate(sc), simulate_accurate(sc, eps=1e-7)
+    tight = simulate_accurate(sc, rtol=resolved()[1] / 10)
+    for b, f, t in zip(base.metrics, finer.metrics, tight.metrics):
+        assert 0.002 < (b["tv"] - f["tv"]) / f["tv"] < 0.007
+        assert abs(t["tv"] - b["tv"]) < 5e-4 * t["tv"]
+
+
 @pytest.mark.slow
 def test_puma_printed_paper_case_tv_is_converged_in_tolerance_and_regularisation():
     """The paper's PUMA case (printed β, u = 1, P = 0.1): TV from the accurate integrator moves
@@ -39,7 +51,7 @@ def test_puma_printed_paper_case_tv_is_converged_in_tolerance_and_regularisation
     fixed-step RK4's TV is several times larger (its torque oscillates from step to step)."""
     sc = paper_scenario("puma560")
     base = simulate_accurate(sc)
-    tight = simulate_accurate(sc, rtol=1e-8)
+    tight = simulate_accurate(sc, rtol=resolved()[1] / 10)
     finer = simulate_accurate(sc, eps=1e-7)
     rk4 = simulate(sc)
     for b, t, f, r in zip(base.metrics, tight.metrics, finer.metrics, rk4.metrics):

@@ -31,7 +31,10 @@ Method (:func:`simulate_accurate`), two implementations of one problem:
   its p = 0 case): at the exact powers the Newton iterations of an implicit method stall where
   the slope is infinite. Measured (tests/test_accurate.py, bench/bench_accurate.py): with
   ε = 1e-6 and rtol = 1e-7 every paper case's TV moves by < 0.5 % when rtol or ε is divided by
-  10, including sign switching, so what is reported is the ε → 0 solution to that accuracy.
+  10, so what is reported is the ε → 0 solution to that accuracy. Sign switching (the
+  discontinuous TSM, the sign regularised at ε) converges like ε itself: ε/10 lowers its TV by
+  0.5 % (inverse-β paper case, both implementations; rtol/10 changes it by < 0.01 %), so its TV
+  is the ε → 0 value to about 0.5 %.
   (Tried and rejected: BDF, fast but its TV depends on ε by 2–5 % in the inverse convention unless
   ε is so small that rtol must be 1e-8 or less; LSODA, 4 % off on the noise-free PUMA; DOP853
   on the exact law, stiff: it did not finish the noisy PUMA case in 15 min.)
