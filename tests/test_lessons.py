@@ -69,3 +69,25 @@ def test_lesson_5_does_not_teach_that_a_larger_gamma_always_shortens_sliding():
     assert sliding_time(0.2, 0.01, 1.9) > sliding_time(0.2, 0.01, 1.6)  # the counter-example
     lesson = next(x for x in LESSONS if x.key == "rho")
     assert "not in general" in lesson.text
+
+
+@pytest.mark.parametrize("index", range(len(LESSONS)), ids=[lesson.key for lesson in LESSONS])
+def test_no_lesson_quotes_an_integrator_artefact(index):
+    """The metrics a lesson's sentences and claims rest on (t_e, IAE, the highlighted metric, TV
+    where a claim quotes it, the peak torque where the lesson matches it) agree between the
+    fixed-step run the page shows and the continuous-time solution, on A and B."""
+    from app.core import simulate_accurate
+    from app.core.sim.accuracy import agreement
+
+    lesson = LESSONS[index]
+    runs = lesson.run()
+    keys = {"t_e", "iae"} | {h.split(":", 1)[1] for h in lesson.highlight if h.startswith("metric:")}
+    keys |= {"tv"} if any("TV" in c.text for c in lesson.claims) else set()
+    keys |= {"max_tau"} if lesson.equal_effort == "peak" else set()
+    for res in (runs.a, runs.b):
+        if res is None:
+            continue
+        acc = simulate_accurate(res.scenario)
+        flags = agreement(res.metrics, acc.metrics, res.scenario.dt)
+        bad = [(j + 1, k, res.metrics[j][k], acc.metrics[j][k]) for j in range(len(flags)) for k in keys if not flags[j][k]]
+        assert not bad, (lesson.key, bad)
