@@ -179,6 +179,26 @@ def test_a_wrong_two_column_layout_on_a_projector_mends_itself(app_page):
     assert canvas_visible(page, 1280, 720)
 
 
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_a_projector_at_1280x720_keeps_a_third_for_the_3d_view_and_whole_labels(app_page):
+    """The projector size at 1280×720: the 3D view was 352 px (27 %) with the 3D panel over half of
+    it and the arm's base, and dropdown texts were cut ("2-link planar (paper…"). Now the view
+    keeps a third of the width, the 3D panel is minimized to its title bar (one click opens it)
+    and the robot's name fits its box."""
+    app, page, session = app_page
+    wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
+    page.get_by_role("button", name="projector").click()
+    width = lambda: page.evaluate("() => document.querySelector('canvas').getBoundingClientRect().width")  # noqa: E731
+    wait_for(lambda: width() >= 1280 / 3, what=f"a 3D view of a third of the window (it is {width():.0f} px)")
+    wait_for(lambda: not page.get_by_text("Replay", exact=True).is_visible(), what="the 3D panel minimized")
+    assert page.get_by_text("3D view", exact=True).first.is_visible()  # its title bar stays
+    robot = row(page, "Robot").get_by_role("combobox")
+    fits = lambda: robot.evaluate("e => e.scrollWidth <= e.clientWidth + 1")  # noqa: E731
+    wait_for(fits, what="the robot's name whole in its box")
+    assert canvas_visible(page, 1280, 720)
+    shot(page, "lab_1280x720_projector.png", settle=1.5)
+
+
 def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(app_page):
     app, page, session = app_page
     body = page.inner_text("body")

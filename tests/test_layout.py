@@ -1,6 +1,6 @@
 """The one- or two-column choice of the results (app.ui.results.wants_wide), from the 3D canvas's
 width as the page reports it. Window widths below: 360 px control column, 470 px per results
-column (normal size), 560 px (projector)."""
+column (normal size), 480 px (projector): app.ui.style.SIZES."""
 import time
 import types
 
@@ -9,11 +9,13 @@ from deadlines import DEADLINE
 
 from app.ui import session as module
 from app.ui.results import wants_wide
+from app.ui.style import SIZES
 from app.ui.server import App
 
 
 def canvas(window: int, columns: int, size: str = "normal") -> int:
-    return window - 360 - columns * {"normal": 470, "projector": 560}[size]
+    assert SIZES["normal"][1:] == (470, 360) and SIZES["projector"][1:] == (480, 360)  # what the windows below assume
+    return window - SIZES[size][2] - columns * SIZES[size][1]
 
 
 @pytest.mark.parametrize("window, wide", [(1280, False), (1700, False), (1799, False), (1800, True), (1920, True), (2560, True)])
@@ -33,8 +35,8 @@ def test_a_squeezed_canvas_ends_a_wrong_two_column_layout():
 
 
 def test_the_projector_size_needs_a_wider_window():
-    assert wants_wide(canvas(1920, 1, "projector"), wide=False, size="projector") is False
-    assert wants_wide(canvas(2100, 1, "projector"), wide=False, size="projector") is True
+    assert wants_wide(canvas(1800, 1, "projector"), wide=False, size="projector") is False
+    assert wants_wide(canvas(1840, 1, "projector"), wide=False, size="projector") is True
     # no flapping: a window that went wide stays wide in the layout it then has
     for size in ("normal", "projector"):
         for window in range(1200, 2600, 10):

@@ -29,6 +29,9 @@ LEGEND = " ".join((
 ))
 
 
+NARROW = 600  # px: a 3D view narrower than this gets the panel minimized (:meth:`Playback.fit`)
+
+
 class Playback:
     """The legend and playback panel of one tab, and its animation thread."""
 
@@ -43,6 +46,7 @@ class Playback:
                                                 hint="pause, play, from the start; ¼× or 1× speed (the replay loops)")
             self.time = gui.add_slider("Time (s)", 0.0, 10.0, 0.01, 0.0)
         self.panel.float(x=10, y=-10, width=330)
+        self._narrow: bool | None = None  # the last fit: minimized for a narrow 3D view
         self.playing = True  # loops at the end
         self.suspended = False  # live mode poses the arm itself
         self.speed = 1.0
@@ -55,6 +59,15 @@ class Playback:
         self.time.on_update(lambda _e: self._scrub())
         self.thread = threading.Thread(target=self._run, name="animate", daemon=True)
         self.thread.start()
+
+    def fit(self, canvas: int) -> None:
+        """Minimize the panel when the 3D view is narrower than NARROW px (at 1280×720 the expanded
+        panel covered half the view and the arm's base), expand it when the view is wide again;
+        only when the view crosses that width, so a user's own expand or minimize is kept."""
+        narrow = 0 < canvas < NARROW
+        if narrow != self._narrow:
+            self._narrow = narrow
+            (self.panel.minimize if narrow else self.panel.expand)()
 
     def show(self, res: Result | None, b: Result | None = None, restart: bool = True) -> None:
         """Play ``res`` (and arm B's ``b``) from the start (or keep the time, ``restart=False``)."""

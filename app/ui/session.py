@@ -47,7 +47,7 @@ from .results import Results, wants_wide
 from .runs import Runs
 from .scene import ArmScene
 from .scheduler import Scheduler
-from .style import stylesheet
+from .style import SIZES, stylesheet
 from .table import describe, status_line
 from .uploads import limit_uploads
 
@@ -90,7 +90,7 @@ class Session:
         limit_uploads(self.gui, MAX_JSON, lambda name, size: self.on_error(
             "Preset not loaded", f"{name}: {size} bytes, more than the {MAX_JSON} bytes a preset may have"))
         self.gui.main_panel.dock_left()
-        self.gui.main_panel.set_width(360)
+        self.gui.main_panel.set_width(SIZES["normal"][2])
         with self.controls.lesson_slot:
             self.lessons = LessonsView(self.gui, self.start_lesson)
         self.scene = ArmScene(target)
@@ -376,6 +376,7 @@ class Session:
             changed = self.results.set_wide(wants_wide(self._canvas, self.results.wide, self.results.size))
             if not changed:
                 self.results.confirm_width()
+        self.playback.fit(self._canvas)
         if changed:
             self._rebuild()
 
@@ -384,6 +385,7 @@ class Session:
         size = "projector" if size.startswith("projector") else "normal"
         self.results.size = size
         self.controls.style.content = stylesheet(size)
+        self.gui.main_panel.set_width(SIZES[size][2])
         self.results.set_size(size)
         self.live.set_size(size)
         self._rebuild()

@@ -14,15 +14,22 @@ PREDICTED = "#b07aa1"  # predicted times and bounds
 BAND = "#999"  # the ±band of t_σ, t_e
 HIGHLIGHT = "#f0a202"  # what a lesson points at
 
-# root font size (px) and the width (px) of the results column, per size
-SIZES = {"normal": (17, 470), "projector": (22, 560)}
+# per size: the root font size (px), the width (px) of a results column and of the controls
+# column. Projector: 360 + 480 px leave a 1280 px window's 3D view 440 px, a third of it.
+SIZES = {"normal": (17, 470, 360), "projector": (22, 480, 360)}
+# viser gives every control's label a column 6.6125em wide; on a projector that leaves a dropdown
+# too little room for its text ("2-link planar (paper…"): the labels get 4.8em and wrap instead
+LABEL_COLUMN = '[style*="width: 6.6125em"]'
+
 
 
 def stylesheet(size: str = "normal") -> str:
     """A ``<style>`` element for ``size`` ("normal" or "projector")."""
-    root, _ = SIZES[size]
+    root = SIZES[size][0]
+    labels = f"{LABEL_COLUMN} {{ width: 4.8em !important; }}" if size == "projector" else ""
     return f"""<style>
 html {{ font-size: {root}px; }}
+{labels}
 .tsmc-metrics, .tsmc-live {{ padding-right: 0.7em; }}
 .tsmc-metrics table, .tsmc-live table {{ border-collapse: collapse; width: 100%; font-variant-numeric: tabular-nums; font-size: 0.92em; }}
 .tsmc-metrics th, .tsmc-metrics td, .tsmc-live th, .tsmc-live td {{ padding: 0.12em 0.3em; text-align: right; white-space: nowrap; }}
