@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from deadlines import DEADLINE
 
-from app.core import paper_scenario
+from app.core import from_preset_json, paper_scenario
 from app.core.scenario.cases import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
@@ -180,6 +180,11 @@ def test_downloads_are_the_run_on_show(session):
     doc = json.loads(sent["tsmc_planar_rr_tsm.json"])
     assert doc["scenario"] == json.loads(json.dumps(session.result.scenario.to_dict()))
     assert doc["metrics"][0]["iae"] == pytest.approx(session.result.metrics[0]["iae"]) and len(doc["predictions"]) == 2
+    session.download(Event(), "py")  # the case as code: its preset is the scenario on show
+    script = sent["tsmc_planar_rr_tsm.py"].decode()
+    assert "continuous TSM" in script.splitlines()[0] and "from app.core import" in script
+    preset = script.split('PRESET = r"""', 1)[1].split('"""', 1)[0]
+    assert from_preset_json(preset) == session.result.scenario
 
 
 def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(session):

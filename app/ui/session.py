@@ -24,6 +24,7 @@ from ..core import (
     MAX_JSON,
     Result,
     Scenario,
+    controller_label,
     decode,
     encode,
     from_preset_json,
@@ -36,6 +37,7 @@ from ..core import (
     to_csv,
     to_json,
     to_preset_json,
+    to_script,
 )
 from .controls import CONTROLLER_TITLES, Controls
 from .lessons import LessonsView, callout
@@ -122,6 +124,7 @@ class Session:
         c.paper_gains.on_click(lambda _e: self.apply(paper_scenario(c.robot_name()), "paper"))
         c.download_csv.on_click(lambda event: self.download(event, "csv"))
         c.download_json.on_click(lambda event: self.download(event, "json"))
+        c.download_py.on_click(lambda event: self.download(event, "py"))
         c.save_preset.on_click(lambda event: self._save_preset(event))
         c.load_preset.on_upload(lambda event: self._load(from_preset_json, event.target.value.content))
         c.share.on_click(lambda _e: self._share())
@@ -404,7 +407,8 @@ class Session:
         return getattr(self._quiet, "depth", 0) > 0
 
     def download(self, event: Any, kind: str) -> None:
-        """The run on show as CSV or JSON (what the panel shows: the same Result object)."""
+        """The run on show as CSV or JSON (what the panel shows: the same Result object), or its
+        case as a Python script (``py``)."""
         res = self.runs.result
         client = getattr(event, "client", None) or self.target
         if res is None or not hasattr(client, "send_file_download"):
@@ -412,6 +416,9 @@ class Session:
         name = f"tsmc_{res.scenario.robot}_{res.scenario.controller}"
         if kind == "csv":
             client.send_file_download(name + ".csv", to_csv(res).encode())
+        elif kind == "py":
+            title = f"tsmc-lab case: {robot_spec(res.scenario.robot).title}, {controller_label(res.scenario)}"
+            client.send_file_download(name + ".py", to_script(res.scenario, name + ".py", title).encode())
         else:
             client.send_file_download(name + ".json", to_json(res, self.runs.predicted).encode())
 

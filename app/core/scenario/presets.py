@@ -76,3 +76,58 @@ def decode(code: str) -> Scenario:
     if not raw:
         raise ValueError("preset code: not a tsmc-lab preset code")
     return from_preset_json(raw)
+
+
+SCRIPT = '''"""{title}
+
+The case as it was set in tsmc-lab, as code: run it in the project's environment
+(`python {name}`), or open it in Jupyter or VS Code, where each `# %%` is a cell. Every name
+comes from `app.core` (README, "Python API").
+"""
+# %% The case: every field of the scenario (app.core.Scenario; units in its docstring)
+from app.core import from_preset_json, predict, simulate, simulate_accurate
+
+PRESET = r"""
+{preset}
+"""
+scenario = from_preset_json(PRESET)
+
+# %% The fixed-step run the app shows (RK4, dt = scenario.dt), its metrics per joint
+result = simulate(scenario)
+print(result.status, result.message)
+for j, m in enumerate(result.metrics, 1):
+    print(f"joint {{j}}: " + ", ".join(f"{{k}} = {{v:.4g}}" for k, v in m.items()))
+
+# %% The continuous-time solution (the app's accuracy check): TV and the 2-norm where RK4 misstates them
+accurate = simulate_accurate(scenario)
+for j, (m, a) in enumerate(zip(result.metrics, accurate.metrics), 1):
+    print(f"joint {{j}}: TV {{m['tv']:.4g}} (RK4) / {{a['tv']:.4g}} (continuous-time), "
+          f"2-norm {{m['l2']:.4g}} / {{a['l2']:.4g}}")
+
+# %% What the model predicts (t_sigma, t_e on the nominal plant; the steady offset and the bound)
+for j, p in enumerate(predict(scenario), 1):
+    print(f"joint {{j}}: " + ", ".join(f"{{k}} = {{v:.4g}}" for k, v in p.items()))
+
+# %% The time series: result.t (s), result.q, result.e, result.sigma (rad), result.tau_cmd (N·m), one column per joint
+try:
+    import matplotlib.pyplot as plt  # not a dependency of tsmc-lab: pip install matplotlib to draw
+except ImportError:
+    plt = None
+if plt is not None:
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
+    for ax, (label, y) in zip(axes, (("e (rad)", result.e), ("σ (rad)", result.sigma), ("τ (N·m)", result.tau_cmd))):
+        ax.plot(result.t, y)
+        ax.set_ylabel(label)
+    axes[-1].set_xlabel("t (s)")
+    plt.show()
+'''
+
+
+def to_script(sc: Scenario, name: str = "case.py", title: str = "") -> str:
+    """The case ``sc`` as a Python script (Jupytext's percent format: each ``# %%`` is a notebook
+    cell): the preset, the run and its metrics, the continuous-time check, the predictions, and a
+    plot of e, σ and τ where matplotlib is installed. ``name`` is the file name it says to run."""
+    text = to_preset_json(sc)
+    if '"""' in text:  # cannot happen for JSON of a Scenario (strings are escaped), but never emit broken code
+        raise ValueError("preset: cannot be embedded in a script")
+    return SCRIPT.format(title=title or f"tsmc-lab case: {sc.robot}, {sc.controller}", name=name, preset=text)
