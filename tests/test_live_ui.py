@@ -252,3 +252,31 @@ def test_live_mode_in_the_page(app_page):
     assert session.wait_idle(DEADLINE)
     wait_for(lambda: page.locator(".tsmc-metrics table").count() >= 1, what="the batch metric row")
     shot(page, "live_off.png", settle=1.0)
+
+
+def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budget_whole(session):
+    """The page's clicks arrive as parallel callbacks (viser's thread pool): many threads toggle
+    the switch at once; afterwards the tab holds its share once while on, and none when off."""
+    s = session
+    used = live_view.BUDGET.used
+    cost = live_view.live_cost(2)
+    go = threading.Barrier(4)
+
+    def toggle(first: bool) -> None:
+        go.wait()
+        for i in range(12):
+            s.live.controls.switch.value = (i % 2 == 0) == first
+
+    threads = [threading.Thread(target=toggle, args=(k % 2 == 0,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(DEADLINE)
+    s.live.controls.switch.value = True
+    assert wait(lambda: s.live.on)
+    assert live_view.BUDGET.used == pytest.approx(used + cost) and len(live_threads()) == 1
+    s.live.controls.switch.value = False
+    assert not s.live.on and live_threads() == []
+    assert live_view.BUDGET.used == pytest.approx(used)
+    s.live.stop(resume=False)  # a second stop gives nothing back twice
+    assert live_view.BUDGET.used == pytest.approx(used)

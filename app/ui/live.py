@@ -75,25 +75,44 @@ def live_cost(dof: int) -> float:
 
 
 class Budget:
-    """The share of the server process that live arms may use together (a sum under a lock).
-    Live loops are threads of the web server's process and share its one GIL: bench_live holds
-    real time up to ≈ 0.8 of a core (16 planar tabs); :data:`LIVE_BUDGET` keeps the rest of the
-    process for the websocket, the page and the batch results."""
+    """The share of the server process that live arms may use together: one share per owner (a
+    tab), under a lock. Live loops are threads of the web server's process and share its one
+    GIL: bench_live holds real time up to ≈ 0.8 of a core (16 planar tabs); :data:`LIVE_BUDGET`
+    keeps the rest of the process for the websocket, the page and the batch results.
+
+    Idempotent per owner: :meth:`take` sets the owner's share (again: replaces it), :meth:`give`
+    frees it (again: nothing), so no sequence of a tab's calls can count its arm twice."""
 
     def __init__(self, limit: float):
-        self.limit, self.used = limit, 0.0
+        self.limit = limit
+        self._shares: dict[int, float] = {}
         self._lock = threading.Lock()
 
-    def take(self, cost: float) -> bool:
+    @property
+    def used(self) -> float:
+        """The cores the owners hold together."""
         with self._lock:
-            if self.used + cost > self.limit + 1e-9:
+            return sum(self._shares.values())
+
+    def take(self, owner: object, cost: float) -> bool:
+        """``owner``'s share becomes ``cost`` if the others leave room for it (else False, and
+        its share stays what it was)."""
+        with self._lock:
+            others = sum(c for o, c in self._shares.items() if o != id(owner))
+            if others + cost > self.limit + 1e-9:
                 return False
-            self.used += cost
+            self._shares[id(owner)] = cost
             return True
 
-    def give(self, cost: float) -> None:
+    def give(self, owner: object) -> None:
+        """``owner`` holds nothing any more."""
         with self._lock:
-            self.used = max(0.0, self.used - cost)
+            self._shares.pop(id(owner), None)
+
+    def held(self, owner: object) -> float:
+        """``owner``'s share (0 if none)."""
+        with self._lock:
+            return self._shares.get(id(owner), 0.0)
 
 
 LIVE_BUDGET = 0.6  # cores: 4 planar arms, 3 PUMA, 1 Panda (+ a planar one) at once
@@ -303,7 +322,7 @@ class Live:
         self.pacer: Pacer | None = None
         self.thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._cost = 0.0  # this tab's share of BUDGET while live
+        self._switching = threading.RLock()  # start, stop, restart: one at a time (callbacks run in parallel)
         self.frames = 0
         self.cpu = {"sim": 0.0, "draw": 0.0}  # thread CPU seconds of the loop: stepping, drawing
         self.target_status = ""
@@ -336,30 +355,34 @@ class Live:
                 self._quiet.on = False
 
     def _switched(self) -> None:
+        """A click on the switch. Clicks arrive as parallel callbacks: each reads the switch's
+        newest value under the switching lock, so the last one leaves the tab as the switch says."""
         if getattr(self._quiet, "on", False):
             return
-        want = bool(self.controls.switch.value)
-        if want and not self.on:
-            sc = self.current()
-            if sc is not None:
-                self.start(sc)
-        elif not want and self.on:
-            self.stop()
+        with self._switching:
+            want = bool(self.controls.switch.value)
+            if want and not self.on:
+                sc = self.current()
+                if sc is not None:
+                    self.start(sc)
+            elif not want and self.on:
+                self.stop()
 
     def start(self, sc: Scenario) -> bool:
         """Live mode on ``sc`` (False, said, if the server's live budget has no room for its arm)."""
-        if self.on:
+        with self._switching:
+            if self.on:
+                return True
+            if not self._take(sc):
+                self._set_switch(False)
+                return False
+            self._set_switch(True)
+            self.playback.suspend(True)
+            self.scene.show_trails(False)
+            self.results.set_live(True)
+            self.controls.show(True)
+            self._begin(sc)
             return True
-        if not self._take(sc):
-            self._set_switch(False)
-            return False
-        self._set_switch(True)
-        self.playback.suspend(True)
-        self.scene.show_trails(False)
-        self.results.set_live(True)
-        self.controls.show(True)
-        self._begin(sc)
-        return True
 
     def _begin(self, sc: Scenario) -> None:
         """A new run of ``sc`` from t = 0 and its thread."""
@@ -388,47 +411,48 @@ class Live:
             thread.join(5.0)
 
     def stop(self, resume: bool = True) -> None:
-        """Live mode off: the loop ends now; the tab shows batch runs again (of the live scenario)."""
-        self._end_thread()
-        BUDGET.give(self._cost)
-        self._cost = 0.0
-        sc = self.scenario
-        with contextlib.suppress(Exception):  # the client may be gone (close)
-            self._set_switch(False)
-            self.controls.show(False)
-            self.plots.show(False)
-            self.results.set_live(False)
-            self.scene.show_trails(True)
-            self.playback.suspend(False)
-            if self.view is not None:
-                self.view.remove()
-        self.view, self.run = None, None
-        if resume and sc is not None:
-            self.ended(sc)
+        """Live mode off: the loop ends now; the tab shows batch runs again (of the live scenario).
+        Again (or when off): nothing more is given back."""
+        with self._switching:
+            self._end_thread()
+            BUDGET.give(self)
+            sc = self.scenario
+            with contextlib.suppress(Exception):  # the client may be gone (close)
+                self._set_switch(False)
+                self.controls.show(False)
+                self.plots.show(False)
+                self.results.set_live(False)
+                self.scene.show_trails(True)
+                self.playback.suspend(False)
+                if self.view is not None:
+                    self.view.remove()
+            self.view, self.run = None, None
+            if resume and sc is not None:
+                self.ended(sc)
 
     def _take(self, sc: Scenario) -> bool:
-        """This tab's share of the live budget for ``sc``'s arm (False, said, if there is no room)."""
+        """This tab's share of the live budget: ``sc``'s arm's (False, said, if there is no room;
+        the share held stays as it was)."""
         cost = live_cost(sc.dof)
-        if not BUDGET.take(cost):
+        if not BUDGET.take(self, cost):
             self.notify("Live mode is busy", f"the live arms on this server use {BUDGET.used:.2f} of the "
                         f"{BUDGET.limit:g} core they may (the most it keeps in real time); a {sc.dof}-joint arm "
                         f"needs {cost:.2f}: try again when one stops, or a smaller arm")
             return False
-        self._cost = cost
         return True
 
     def restart(self, sc: Scenario) -> None:
         """Start over from t = 0 with ``sc`` (also another robot: its share of the budget is
-        taken anew; if there is no room, live mode ends and says so)."""
-        self._end_thread()
-        if self.run is not None and sc.dof != self.run.sc.dof:
-            BUDGET.give(self._cost)
-            self._cost = 0.0
-            if not self._take(sc):
+        taken anew; if there is no room, live mode ends and says so). Nothing if live mode is off."""
+        with self._switching:
+            if not self.on:
+                return
+            self._end_thread()
+            if self.run is not None and sc.dof != self.run.sc.dof and not self._take(sc):
                 self.stop(resume=False)
                 self.ended(sc)  # the new arm as a batch run
                 return
-        self._begin(sc)
+            self._begin(sc)
 
     def close(self) -> None:
         self.stop(resume=False)
