@@ -15,6 +15,7 @@ from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a 
 from app.core.sim.live import LiveRun
 from app.ui import live as live_view
 from app.ui.controls import ROBOT_TITLES
+from app.ui.plots import Overlay, with_overlay
 from app.ui.server import App
 from app.ui.session import Session
 
@@ -280,3 +281,44 @@ def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budge
     assert live_view.BUDGET.used == pytest.approx(used)
     s.live.stop(resume=False)  # a second stop gives nothing back twice
     assert live_view.BUDGET.used == pytest.approx(used)
+
+
+def _overlay_one_marker_at_a_time(t, curves, labels, events):
+    """The oracle: each marker inserted on its own in time order (with_overlay before it was linear)."""
+    finite = np.concatenate([c[np.isfinite(c)] for c in curves])
+    lo, hi = float(finite.min()), float(finite.max())
+    times = sorted(((label, m) for label in labels for m in events.get(label, []) if t[0] <= m <= t[-1]),
+                   key=lambda p: p[1])
+    x, ys = t.copy(), [c.copy() for c in curves]
+    marks = {label: np.full(len(t), np.nan) for label in labels}
+    for label, m in times:
+        k = int(np.searchsorted(x, m, side="right"))
+        vals = [y[-1] if k >= len(y) else y[k - 1] + (y[k] - y[k - 1]) * (m - x[k - 1]) / (x[k] - x[k - 1]) for y in ys]
+        x = np.insert(x, k, [m, m])
+        ys = [np.insert(y, k, [v, v]) for y, v in zip(ys, vals)]
+        for name in marks:
+            marks[name] = np.insert(marks[name], k, [np.nan, np.nan])
+        marks[label][k], marks[label][k + 1] = lo, hi
+    return (x, *ys, *(marks[label] for label in labels))
+
+
+def test_many_live_markers_are_merged_in_one_pass(monkeypatch):
+    """A drag while live marks every change: 300 markers (ties, one at each end, a NaN in a curve)
+    give the arrays of inserting them one by one, built in one merge (no copy per marker)."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(5.0, 15.0, 400)
+    curves = [np.sin(t), np.cos(3 * t)]
+    curves[1][17] = np.nan
+    labels = [label for label, _ in live_view.MARKERS]
+    events = {label: list(rng.uniform(5.0, 15.0, 100)) for label in labels}
+    events["change"] += [5.0, 15.0, events["push"][0], 20.0]  # the window's ends, a tie, one outside
+    expected = _overlay_one_marker_at_a_time(t, curves, labels, events)
+
+    def no_insert(*args, **kwargs):
+        raise AssertionError("np.insert: a copy of every array per marker")
+
+    monkeypatch.setattr(np, "insert", no_insert)
+    got = with_overlay(t, curves, labels, Overlay([], [], None, [], events=events), False)
+    assert len(got) == len(expected) and len(got[0]) == 400 + 2 * 303
+    for a, b in zip(got, expected):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

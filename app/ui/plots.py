@@ -266,17 +266,7 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
                 times += [(label, m) for m in overlay.predicted if math.isfinite(m) and t[0] <= m <= t[-1]]
             elif label in overlay.events:
                 times += [(label, m) for m in overlay.events[label] if math.isfinite(m) and t[0] <= m <= t[-1]]
-    # two samples per marker, inserted in time order
-    x = t.copy()
-    ys = [c.copy() for c in curves]
-    marks = {label: np.full(len(t), np.nan) for label in labels}
-    for label, m in sorted(times, key=lambda p: p[1]):
-        k = int(np.searchsorted(x, m, side="right"))
-        x = np.insert(x, k, [m, m])
-        ys = [np.insert(y, k, [_interp(x, y, k, m)] * 2) for y in ys]
-        for name in marks:
-            marks[name] = np.insert(marks[name], k, [np.nan, np.nan])
-        marks[label][k], marks[label][k + 1] = lo, hi  # NaN before and after: a lone segment
+    x, ys, marks = _merge_markers(t, curves, labels, times, lo, hi)
     out = [x, *ys]
     for label in labels:
         if label.endswith("measured") or label.endswith("predicted") or (overlay is not None and label in overlay.events):
@@ -297,16 +287,35 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
     return tuple(np.asarray(a, dtype=float) for a in out)
 
 
-def _interp(x: np.ndarray, y: np.ndarray, k: int, m: float) -> float:
-    """y at time m between samples k − 1 and k of (x, y) (before the insertion at k)."""
-    if k == 0:
-        return float(y[0])
-    if k >= len(y):
-        return float(y[-1])
-    x0, x1 = x[k - 1], x[k]
-    if x1 == x0:
-        return float(y[k])
-    return float(y[k - 1] + (y[k] - y[k - 1]) * (m - x0) / (x1 - x0))
+def _merge_markers(t: np.ndarray, curves: list[np.ndarray], labels: list[str], times: list[tuple[str, float]],
+                   lo: float, hi: float) -> tuple[np.ndarray, list[np.ndarray], dict[str, np.ndarray]]:
+    """x and the curves with two samples per marker of ``times`` (label, time) merged in, in time
+    order (a marker after the samples at its time, ties in their order), and per label its marker
+    series: (lo, hi) at its markers' samples, NaN elsewhere (a lone vertical segment each). One
+    pass for all markers (a drag while live marks hundreds): each array is written once. A
+    marker's curve samples lie on the curve, interpolated between its neighbours."""
+    order = sorted(range(len(times)), key=lambda i: times[i][1])
+    m = np.array([times[i][1] for i in order], dtype=float)
+    n, count = len(t), len(m)
+    after = np.searchsorted(t, m, side="right")  # original samples at or before each marker
+    at = after + 2 * np.arange(count)  # each marker's first sample in the merged arrays
+    keep = np.arange(n) + 2 * np.searchsorted(m, t, side="left")  # the original samples' places
+    x = np.empty(n + 2 * count)
+    x[keep], x[at], x[at + 1] = t, m, m
+    inside = after < n  # a marker at the last sample takes its value
+    left, right = np.maximum(after - 1, 0), np.minimum(after, n - 1)
+    span = t[right] - t[left]
+    frac = np.where(inside & (span > 0), (m - t[left]) / np.where(span > 0, span, 1.0), 0.0)
+    ys = []
+    for c in curves:
+        y = np.empty(n + 2 * count)
+        value = np.where(inside, c[left] + (c[right] - c[left]) * frac, c[-1])
+        y[keep], y[at], y[at + 1] = c, value, value
+        ys.append(y)
+    marks = {label: np.full(n + 2 * count, np.nan) for label in labels}
+    for j, i in enumerate(order):
+        marks[times[i][0]][at[j]], marks[times[i][0]][at[j] + 1] = lo, hi
+    return x, ys, marks
 
 
 def phase_pair(a: Result, b: Result | None, j: int, idx: np.ndarray) -> tuple[np.ndarray, ...]:
