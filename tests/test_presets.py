@@ -108,3 +108,38 @@ def test_hostile_presets_are_refused_with_a_message():
     doc["scenario"]["duration"] = 600.0  # 600 s on 7 joints at 1 ms: 4.2e6 joint-steps
     with pytest.raises(ValueError, match=r"exceeds the budget of 1e\+06 \(at dt = 0.001 s this robot allows at most 142.857 s\)"):
         from_preset_json(json.dumps(doc))
+
+
+NUMBERS = ("beta", "gamma", "k1", "k2", "rho", "boundary", "lam", "kp", "kd", "uncertainty", "uncertainty_mix",
+           "noise_power", "noise_sample_time", "seed", "duration", "dt", "control", "q_noise", "velocity_cutoff",
+           "q0", "v0", "band")
+
+
+@pytest.mark.parametrize("name", NUMBERS)
+def test_a_400_digit_integer_is_refused_naming_its_field(name):
+    """Issue 25 item 3: a 400-digit integer (float() raises OverflowError, which handlers of
+    ValueError did not catch: the tab hung on its first run) in a file, a code or a link."""
+    doc = json.loads(to_preset_json(CASE))
+    doc["scenario"][name] = 10**400 if name not in ("uncertainty_mix", "q0", "v0") else [10**400] * 3
+    text = json.dumps(doc)
+    for load, given in ((from_preset_json, text),
+                        (decode, base64.urlsafe_b64encode(zlib.compress(text.encode())).decode().rstrip("="))):
+        with pytest.raises(ValueError, match=rf"^{name}(\[0\])?: must be .*an integer of 401 digits") as caught:
+            load(given)
+        assert len(str(caught.value)) < 200  # said, not printed in full
+
+
+def test_a_link_with_a_huge_integer_opens_the_opening_case_and_says_why(monkeypatch):
+    doc = json.loads(to_preset_json(CASE))
+    doc["scenario"]["k1"] = 10**400
+    code = base64.urlsafe_b64encode(zlib.compress(json.dumps(doc).encode())).decode().rstrip("=")
+    said = []
+    monkeypatch.setattr(Session, "on_error", lambda self, title, text: said.append((title, text)))
+    app = App(port=0)
+    try:
+        s = Session(app.server, scheduler=app.scheduler, preset_code=code)
+        assert s.wait_idle(DEADLINE) and s.result.scenario.robot == "planar_rr"
+        assert said and said[0][0] == "Preset link not loaded" and said[0][1].startswith("k1[0]: must be")
+        s.close()
+    finally:
+        app.stop()

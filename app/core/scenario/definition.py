@@ -25,7 +25,7 @@ from typing import Any
 from ..control.laws import CONTROLLERS
 from ..model.dynamics import UNCERTAIN
 from ..model.robots import ROBOT_NAMES, RobotSpec, check_robot_name, robot_spec
-from .rules import Vector, choice, control_rate, flag, nonneg, open_interval, positive, vector
+from .rules import Vector, choice, control_rate, flag, nonneg, open_interval, positive, shown, vector
 
 SURFACES = ("printed", "inverse")
 # the fields that make a run's *situation* (robot, plant, actuators, noise, horizon, initial
@@ -133,7 +133,7 @@ class Scenario:
             raise ValueError(f"noise_sample_time: must be a whole multiple of dt = {dt:g} s (the noise is held over whole steps), got {ts!r}")
         set_("noise_sample_time", ts)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < MAX_SEED:
-            raise ValueError(f"seed: must be an integer in [0, 2**63), got {self.seed!r}")
+            raise ValueError(f"seed: must be an integer in [0, 2**63), got {shown(self.seed)}")
         set_("control", control_rate(self.control, dt))
         set_("q_noise", nonneg("q_noise", self.q_noise))
         set_("velocity_cutoff", positive("velocity_cutoff", self.velocity_cutoff))

@@ -42,6 +42,8 @@ def from_preset_json(text: str | bytes) -> Scenario:
         doc = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"preset: not JSON ({exc})") from None
+    except ValueError:  # an integer of more than Python's 4300 digits
+        raise ValueError("preset: holds a number too long to be one (more than 4300 digits)") from None
     except RecursionError:
         raise ValueError("preset: nested too deeply to be a tsmc-lab preset") from None
     if not isinstance(doc, dict) or doc.get("tsmc_lab_preset") != VERSION or not isinstance(doc.get("scenario"), dict):

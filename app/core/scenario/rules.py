@@ -8,13 +8,31 @@ from typing import Any
 Vector = tuple[float, ...]
 
 
+SHOWN = 60  # characters of a bad value a message repeats
+
+
+def shown(value: Any) -> str:
+    """``value`` for a message: an integer too long to print as "an integer of N digits", any
+    other value's repr cut to :data:`SHOWN` characters (a preset may hold 16 kB of one value)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        digits = len(str(abs(value))) if value.bit_length() < 14_000 else int(value.bit_length() * math.log10(2)) + 1
+        return f"an integer of {digits} digits"
+    try:
+        text = repr(value)
+    except ValueError:  # (e.g. an integer inside a list, beyond Python's 4300 digits)
+        return f"a {type(value).__name__} too long to show"
+    return text if len(text) <= SHOWN else f"{text[:SHOWN]}… ({len(text)} characters)"
+
+
 def finite(name: str, value: Any) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be a number, got {value!r}") from None
+        raise ValueError(f"{name}: must be a number, got {shown(value)}") from None
+    except OverflowError:  # an integer beyond the largest float (a preset may hold 400 digits)
+        raise ValueError(f"{name}: must be a finite number, got {shown(value)}") from None
     if isinstance(value, bool) or not math.isfinite(x):
-        raise ValueError(f"{name}: must be a finite number, got {value!r}")
+        raise ValueError(f"{name}: must be a finite number, got {shown(value)}")
     return x
 
 
@@ -50,7 +68,7 @@ def vector(name: str, value: Any, n: int, low: float | None = None, strict: bool
     try:
         items = list(items)
     except TypeError:
-        raise ValueError(f"{name}: must be a number or a sequence of {n} numbers, got {value!r}") from None
+        raise ValueError(f"{name}: must be a number or a sequence of {n} numbers, got {shown(value)}") from None
     if len(items) != n:
         raise ValueError(f"{name}: must have {n} entries (one per joint), got {len(items)}")
     out = tuple(finite(f"{name}[{i}]", x) for i, x in enumerate(items))
@@ -64,7 +82,7 @@ def vector(name: str, value: Any, n: int, low: float | None = None, strict: bool
 
 def choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
-        raise ValueError(f"{name}: must be one of {', '.join(allowed)}; got {value!r}")
+        raise ValueError(f"{name}: must be one of {', '.join(allowed)}; got {shown(value)}")
 
 
 def control_rate(value: Any, dt: float) -> str | float:
@@ -74,7 +92,7 @@ def control_rate(value: Any, dt: float) -> str | float:
         try:
             value = float(value)
         except ValueError:
-            raise ValueError(f"control: must be 'continuous' or a sample rate in Hz, got {value!r}") from None
+            raise ValueError(f"control: must be 'continuous' or a sample rate in Hz, got {shown(value)}") from None
     rate = positive("control", value)
     steps = 1.0 / (rate * dt)
     if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6 * steps:
