@@ -358,3 +358,69 @@ def test_the_command_line_answers_before_the_heavy_imports():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
     assert "expected a port number 0 to 65535, got 99999" in out.stderr
+
+
+class Broken(Exception):
+    """What a test makes a Session's build raise."""
+
+
+@pytest.mark.parametrize("where", ["link", "first run"])
+def test_a_session_whose_build_raises_closes_what_it_built(monkeypatch, where):
+    """Issue 25 item 3: a Session whose build raised (a preset's OverflowError, once a viser
+    "deque mutated during iteration") kept its 30 fps animation thread for good: it now closes
+    what it built, before the first run (its link) or after it (the run in flight)."""
+    app = App(port=0)
+    try:
+        warm = server.Session(app.server, scheduler=app.scheduler)  # the shared pool's threads, started once
+        assert warm.wait_idle(DEADLINE)
+        warm.close()
+        before = {t.ident for t in threading.enumerate()}
+        if where == "link":
+            def decode(code):
+                raise Broken("int too large to convert to float")
+
+            monkeypatch.setattr("app.ui.session.decode", decode)
+        else:
+            apply = server.Session.apply
+
+            def apply_then_raise(self, *args, **kwargs):
+                apply(self, *args, **kwargs)
+                raise Broken("deque mutated during iteration")
+
+            monkeypatch.setattr(server.Session, "apply", apply_then_raise)
+        with pytest.raises(Broken):
+            server.Session(app.server, scheduler=app.scheduler, preset_code="abc")
+        wait_for(lambda: {t.ident for t in threading.enumerate()} <= before, DEADLINE, "the half-built tab's threads to end")
+    finally:
+        app.stop()
+
+
+def test_a_tab_whose_session_raises_keeps_no_thread_and_the_server_serves_on(monkeypatch, capsys):
+    """server._connect: the error goes to the log, the tab keeps nothing, the next tab opens."""
+    done = {"connect": 0, "disconnect": 0}
+    monkeypatch.setattr(App, "_connect", counting(App._connect, done, "connect"))
+    apply = server.Session.apply
+    broken = {"left": 1, "built": 0}
+
+    def apply_once_broken(self, *args, **kwargs):
+        apply(self, *args, **kwargs)
+        if broken["left"]:
+            broken["left"] -= 1
+            raise Broken("deque mutated during iteration")
+        broken["built"] += 1
+
+    monkeypatch.setattr(server.Session, "apply", apply_once_broken)
+    app = App(port=0)
+    try:
+        baseline = animate_threads()
+        url = f"ws://127.0.0.1:{app.port}"
+        open_tabs(url, count=1, hold=1.0)
+        wait_for(lambda: done["connect"] == 1 and animate_threads() == baseline and not app.tabs.building,
+                 DEADLINE, "the broken tab's connect to end, closing its animation")
+        assert not app.sessions and "Broken: deque mutated during iteration" in capsys.readouterr().err
+        done["connect"] = 0
+        open_tabs(url, holds=[3.0])  # the next tab gets its Session
+        wait_for(lambda: done["connect"] == 1 and broken["built"] == 1 and not app.sessions
+                 and animate_threads() == baseline, DEADLINE, "the next tab's Session, built and closed")
+    finally:
+        app.stop()

@@ -2,12 +2,14 @@
 to bind. The command line is :mod:`app.ui.cli`."""
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import shutil
 import socket
 import tempfile
 import threading
+import traceback
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -224,6 +226,11 @@ class App:
             page = page_url(self.public or host or f"127.0.0.1:{self.port}", self.token)
             session = Session(client, scheduler=self.scheduler, host=page,
                               preset_code=code_from_path(path), study_client=self.study_client)
+        except Exception:  # the half-built Session closed itself (its threads ended): say so, serve on
+            traceback.print_exc()
+            with contextlib.suppress(Exception):  # the client may be gone
+                client.add_notification("This tab could not be opened", "an error on the server (it is in the "
+                                        "server's log); reload the page", color="red", with_close_button=True)
         finally:
             if not self.tabs.built(tab, session) and session is not None:
                 session.close()

@@ -68,13 +68,24 @@ class Session:
     ):
         """``host``: the page's address as the browser reached it (for share links);
         ``preset_code``: a code from the tab's link (see :mod:`app.ui.links`), applied instead of
-        the opening case; ``study_client()``: the dask client of studies (None: in-process)."""
+        the opening case; ``study_client()``: the dask client of studies (None: in-process).
+        If building the tab raises (anything), what was built is closed (its threads end) and the
+        error goes on to the caller."""
+        self._closed = threading.Event()
+        try:
+            self._build(target, robot, scheduler, host, preset_code, study_client)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, target: Any, robot: str, scheduler: Scheduler | None, host: str, preset_code: str | None,
+               study_client: Callable[[], Any] | None) -> None:
+        """The tab's views, its wiring and its first run (see :meth:`__init__`)."""
         self.target, self.host = target, host
         self.gui = target.gui
         self._own_scheduler = scheduler is None
         self.scheduler = scheduler if scheduler is not None else Scheduler(workers=1)
         self._quiet = threading.local()  # setting a handle from Python runs its callbacks in *this* thread
-        self._closed = threading.Event()
         self.lesson: int | None = None
         self.drawn = -1  # the Runs.version the results column shows
         self._canvas = 0  # the 3D canvas's last reported width (px)
@@ -448,19 +459,31 @@ class Session:
                                   and self.drawn >= self.runs.version, timeout)
 
     def close(self) -> None:
+        """End the tab: its timers, live loop, runs, long jobs, own scheduler, animation and scene.
+        Also of a half-built tab (its constructor raised): what exists is closed. Every part is
+        closed even if one raises (the first error goes on)."""
         self._closed.set()
-        if self._layout_timer is not None:
-            self._layout_timer.cancel()
-        self.live.close()
-        self.runs.close()
-        self.longjobs.cancel()
-        if self._own_scheduler:
-            self.scheduler.close()
-        self.playback.close()
-        try:
-            self.scene.clear()
-        except Exception:  # the client may already be gone
-            pass
+        built = self.__dict__
+        steps: list[Callable[[], Any]] = []
+        if built.get("_layout_timer") is not None:
+            steps.append(self._layout_timer.cancel)
+        steps += [getattr(built[name], method) for name, method in
+                  (("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
+        if built.get("_own_scheduler") and "scheduler" in built:
+            steps.append(self.scheduler.close)
+        if "playback" in built:
+            steps.append(self.playback.close)
+        failed: BaseException | None = None
+        for step in steps:
+            try:
+                step()
+            except Exception as exc:
+                failed = failed or exc
+        if "scene" in built:
+            with contextlib.suppress(Exception):  # the client may already be gone
+                self.scene.clear()
+        if failed is not None:
+            raise failed
 
 
 def _peek(controls: Controls) -> Scenario | None:
