@@ -2,7 +2,8 @@
 
 What each plot carries, so that it teaches (issue "plots that teach"): axis labels with units;
 the ±band of t_σ and t_e (grey, dotted); vertical markers at the measured t_σ / t_e (grey) and the
-predicted ones (purple, :mod:`app.core.studies.theory`); the predicted ultimate bound (purple, dashed);
+predicted ones (purple, :mod:`app.core.studies.theory`); each joint's predicted ultimate bound (its colour,
+dashed, from where the run has entered it for good);
 the effort limits on τ when the arm saturates; in compare mode case B dashed. The log view plots
 log₁₀|e| and log₁₀|σ| on a linear axis (finite time shows as a plunge, exponential decay as a
 straight slope; uPlot's own log axis labels small values "0").
@@ -76,7 +77,7 @@ def legend_html(dof: int, compare: bool) -> str:
     if compare:
         joints += " " + swatch("#666", text="A") + " " + swatch("#666", dashed=True, text="B")
     marks = " ".join((swatch(MARK, True, "t measured"), swatch(PREDICTED, True, "predicted"),
-                      swatch(BAND, True, "±band"), swatch(PREDICTED, True, "±bound"), swatch("#b00020", True, "τ limit")))
+                      swatch(BAND, True, "±band"), swatch("#777", True, "±bound (per joint, once reached)"), swatch("#b00020", True, "τ limit")))
     return f'<div class="tsmc-legend tsmc-note">{joints} {marks}</div>'
 
 
@@ -151,7 +152,7 @@ class Plots:
                 j = i // 2 if (compare or kind == "q") else i
                 dashed = (compare or kind == "q") and i % 2 == 1
                 series.append(line_series(label, COLORS[j % len(COLORS)], width, [6, 4] if dashed else None))
-            extra = self._overlay_labels(kind, logged)
+            extra = self._overlay_labels(kind, logged, dof)
             for label, color, dash in extra:
                 series.append(line_series(label, color, 1.2, dash))
             self.extra[kind] = [label for label, _, _ in extra]
@@ -183,13 +184,15 @@ class Plots:
                     visible=not self.hidden,
                 )
 
-    def _overlay_labels(self, kind: str, logged: bool) -> list[tuple[str, str, list[int] | None]]:
+    def _overlay_labels(self, kind: str, logged: bool, dof: int) -> list[tuple[str, str, list[int] | None]]:
         if kind == "e" or kind == "sigma":
             name = "t_e" if kind == "e" else "t_σ"
             out = [(f"{name} measured", MARK, [2, 3]), (f"{name} predicted", PREDICTED, [2, 3])]
             out += [("band", BAND, [1, 3])] if logged else [("band +", BAND, [1, 3]), ("band −", BAND, [1, 3])]
-            out += [("bound (predicted)", PREDICTED, [8, 4])] if logged else [("bound +", PREDICTED, [8, 4]),
-                                                                                ("bound −", PREDICTED, [8, 4])]
+            for j in range(dof):  # each joint's own bound, in its colour (one line at the largest of them drew the PUMA's 0.0006 rad at 0.046)
+                color = COLORS[j % len(COLORS)]
+                out += [(f"bound {j + 1}", color, [8, 4])] if logged else [(f"bound {j + 1} +", color, [8, 4]),
+                                                                         (f"bound {j + 1} −", color, [8, 4])]
             return out
         if kind == "tau":
             return [("limit +", "#b00020", [4, 4]), ("limit −", "#b00020", [4, 4])]
@@ -275,16 +278,32 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
             level = overlay.band if overlay is not None and overlay.band else np.nan
             out.append(np.full(len(x), math.log10(level) if logged else (-level if label.endswith("−") else level)))
         elif label.startswith("bound"):
-            b = [v for v in (overlay.bound if overlay is not None else []) if math.isfinite(v)]
-            level = max(b) if b else np.nan
-            if logged:
-                out.append(np.full(len(x), math.log10(max(level, LOG_FLOOR)) if level > 0 else np.nan))
-            else:
-                out.append(np.full(len(x), -level if label.endswith("−") else level))
+            out.append(_bound_line(label, x, ys, overlay, logged))
         elif label.startswith("limit"):
             lim = max(overlay.limits) if overlay is not None and overlay.limits else np.nan
             out.append(np.full(len(x), -lim if label.endswith("−") else lim))
     return tuple(np.asarray(a, dtype=float) for a in out)
+
+
+def _bound_line(label: str, x: np.ndarray, ys: list[np.ndarray], overlay: Overlay | None, logged: bool) -> np.ndarray:
+    """The predicted bound of joint j (``label`` "bound j", "bound j +" or "bound j −") as a level
+    drawn from where the run's curve of joint j enters it for good (NaN before, and everywhere if
+    it never does or there is no finite bound): a bound is what the error settles into, not a
+    line across a transient or a run that never gets there. The curves are A's (and B's in
+    compare mode, alternating): joint j's is the first of its pair when there are two per joint."""
+    j = int(label.split()[1]) - 1
+    bound = overlay.bound[j] if overlay is not None and j < len(overlay.bound) else math.nan
+    line = np.full(len(x), np.nan)
+    if not (math.isfinite(bound) and bound > 0.0) or not ys:
+        return line
+    per = 2 if len(ys) == 2 * len(overlay.bound) else 1
+    curve = ys[j * per]
+    level = math.log10(max(bound, LOG_FLOOR)) if logged else bound
+    outside = np.flatnonzero(~((curve <= level) if logged else (np.abs(curve) <= level)))
+    start = outside[-1] + 1 if outside.size else 0
+    if start < len(x):
+        line[start:] = level if logged or not label.endswith("−") else -level
+    return line
 
 
 def _merge_markers(t: np.ndarray, curves: list[np.ndarray], labels: list[str], times: list[tuple[str, float]],
