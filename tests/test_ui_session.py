@@ -442,3 +442,17 @@ def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
     assert len(session.results.plots.handles["phase0"].data[0]) == whole
     session.results.zoom.value = False
     assert wait(lambda: session.results.plots.handles["e"].data[0][-1] == session.result.t[-1])
+
+
+def test_the_plant_is_shown_and_can_be_the_controllers_own_model(session):
+    """Lesson 1 runs on the exact model (plant = nominal); the panel says so, hides u (which the
+    controller's own model does not have) and a user can pick either plant."""
+    c = session.controls
+    assert c.plant.value == "the true arm (+ u)" and c.uncertainty.visible
+    session.lessons.go(1)  # lesson 1
+    assert wait(lambda: session.result_b is not None)
+    assert session.result.scenario.plant == "nominal"
+    assert c.plant.value == "the controller's model (exact)" and not c.uncertainty.visible
+    session.lessons.pick.value = session.lessons.pick.options[0]
+    c.plant.value = "the true arm (+ u)"
+    assert session.wait_idle(DEADLINE) and session.result.scenario.plant == "true" and c.uncertainty.visible

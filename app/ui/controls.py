@@ -25,6 +25,7 @@ RATES = ("continuous", "1000 Hz", "500 Hz", "200 Hz", "100 Hz", "50 Hz")
 ROBOT_TITLES = {name: robot_spec(name).title for name in ROBOT_NAMES}
 CONTROLLER_TITLES = {v: k for k, v in CONTROLLERS.items()}
 SURFACE_TITLES = {"inverse": "1/β: σ = e + β⁻¹·sig(ė)^γ", "printed": "as printed: σ = e + β·sig(ė)^γ"}
+PLANT_TITLES = {"true": "the true arm (+ u)", "nominal": "the controller's model (exact)"}
 SWITCH_TITLES = {"sign": "sign(σ) (eq. 10)", "sat": "boundary layer sat(σ/Δ)"}
 PAPER_TITLE = "Finite Time Continuous Terminal Sliding Mode Control for Trajectory Tracking of Robotic Manipulator"
 USES = {  # which gains each controller reads (the others are hidden)
@@ -75,6 +76,9 @@ class Controls:
             self.kp = gui.add_slider("CTC kp", 1.0, 1000.0, 1.0, 100.0)
             self.kd = gui.add_slider("CTC kd", 1.0, 100.0, 0.5, 20.0)
         with gui.add_folder("Situation: model error, noise, actuators", expand_by_default=False):
+            self.plant = gui.add_dropdown("Plant", tuple(PLANT_TITLES.values()), initial_value=PLANT_TITLES["true"],
+                                          hint="the arm the controller drives: the true one (its masses differ from the "
+                                               "controller's model, plus u), or exactly the controller's model")
             self.uncertainty = gui.add_slider("Uncertainty u", 0.0, 2.0, 0.05, 1.0, hint="0 = true parameters, 1 = the paper's bounds (eq. 17 / 19)")
             self.noise = gui.add_slider("Noise (× preset)", 0.0, 10.0, 0.1, 1.0,
                                         hint="Band-limited white noise on τ, variance P/Ts per joint; 1 = the preset's P (0.1 on the paper's arms), 0 = off")
@@ -120,7 +124,7 @@ class Controls:
             "controller": [self.controller], "surface": [self.surface], "control": [self.control],
             "switching": [self.switching], "beta": [self.beta_all, *self.beta], "k1": [self.k1_all, *self.k1],
             "k2": [self.k2_all, *self.k2], "gamma": [self.gamma], "rho": [self.rho], "boundary": [self.boundary],
-            "lam": [self.lam], "kp": [self.kp], "kd": [self.kd], "uncertainty": [self.uncertainty],
+            "lam": [self.lam], "kp": [self.kp], "kd": [self.kd], "plant": [self.plant], "uncertainty": [self.uncertainty],
             "noise_power": [self.noise], "noise_sample_time": [self.noise_ts], "seed": [self.seed],
             "duration": [self.duration], "saturate": [self.saturate], "friction": [self.friction],
             "q_noise": [self.q_noise], "velocity": [self.filtered], "velocity_cutoff": [self.cutoff],
@@ -161,6 +165,7 @@ class Controls:
             single.value = _clip(single, values[0])  # type: ignore[index]
         self.gamma.value, self.rho.value, self.boundary.value = sc.gamma, sc.rho, sc.boundary
         self.lam.value, self.kp.value, self.kd.value = _clip(self.lam, sc.lam[0]), _clip(self.kp, sc.kp[0]), _clip(self.kd, sc.kd[0])  # type: ignore[index]
+        self.plant.value = PLANT_TITLES[sc.plant]
         self.uncertainty.value = _clip(self.uncertainty, sc.uncertainty)
         self.noise.value = _clip(self.noise, round(noise_level(sc), 6))
         self.noise_ts.value = _clip(self.noise_ts, sc.noise_sample_time)
@@ -187,7 +192,8 @@ class Controls:
         want += [(getattr(self, name), name in used) for name in ("gamma", "rho", "lam", "kp", "kd", "switching")]
         want += [(self.boundary, "boundary" in used and sc.switching == "sat"), (self.surface, "beta" in used),
                  (self.friction, robot_spec(sc.robot).friction is not None), (self.q_noise, sampled),
-                 (self.filtered, sampled), (self.cutoff, sampled and sc.velocity == "filtered")]
+                 (self.filtered, sampled), (self.cutoff, sampled and sc.velocity == "filtered"),
+                 (self.uncertainty, sc.plant == "true")]  # the controller's own model has no uncertainty
         for handle, visible in want:
             if handle.visible != visible:
                 handle.visible = visible
@@ -224,6 +230,8 @@ class Controls:
                 out[name] = {v: k for k, v in SURFACE_TITLES.items()}[self.surface.value]
             elif name == "switching":
                 out[name] = {v: k for k, v in SWITCH_TITLES.items()}[self.switching.value]
+            elif name == "plant":
+                out[name] = {v: k for k, v in PLANT_TITLES.items()}[self.plant.value]
             elif name == "control":
                 out[name] = "continuous" if self.control.value == "continuous" else float(self.control.value.split()[0])
             elif name == "noise_power":

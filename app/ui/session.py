@@ -225,7 +225,7 @@ class Session:
 
             self._submit(read)
             return
-        if handle in (c.control, c.switching, c.filtered):
+        if handle in (c.control, c.switching, c.filtered, c.plant):
             c.show_relevant(_peek(c))
         self._submit(self._read_and_say)
 
