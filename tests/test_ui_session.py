@@ -220,6 +220,7 @@ def test_markers_at_the_measured_and_predicted_times(session):
 
 
 def test_log_scale_shows_magnitudes(session):
+    session.results.zoom.value = False  # the whole run, thinned
     session.results.log.value = True
     assert wait(lambda: session.results.plots.log)
     session.on_extra()
@@ -434,7 +435,7 @@ def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
     thinned to ≤ 400); the phase portraits keep the whole run."""
     h, phase = session.results.plots.handles["e"], session.results.plots.handles["phase0"]
     whole = len(phase.data[0])
-    session.results.zoom.value = True
+    assert session.results.zoom.value  # on when the page opens: the opening case's transient
     assert wait(lambda: h.data[0][-1] <= 2.0)
     t = h.data[0]
     assert t[-1] > 1.99 and 300 <= len(t) <= 420 and np.all(np.diff(t) <= 0.0065)  # 5 ms (whole run: 25 ms); ≤ 400 samples + the markers' points
@@ -442,6 +443,8 @@ def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
     assert len(session.results.plots.handles["phase0"].data[0]) == whole
     session.results.zoom.value = False
     assert wait(lambda: session.results.plots.handles["e"].data[0][-1] == session.result.t[-1])
+    session.lessons.go(1)  # a lesson shows the whole run
+    assert wait(lambda: session.result_b is not None) and not session.results.zoom.value
 
 
 def test_the_plant_is_shown_and_can_be_the_controllers_own_model(session):

@@ -63,7 +63,9 @@ class Results:
             self.lesson = gui.add_html("", visible=False)
             self.metrics = gui.add_html('<div class="tsmc-note">simulating…</div>')
             self.log = gui.add_checkbox("log |e|, |σ|", False, hint="finite time shows as a plunge, exponential decay as a straight slope")
-            self.zoom = gui.add_checkbox(f"first {ZOOM:g} s", False, hint=f"the e, σ, τ and q plots show the first {ZOOM:g} s, "
+            # on at first: the opening case's transient lasts 0.3 s of its 10 s (the lessons, whose
+            # stories run over the whole run, switch it off)
+            self.zoom = gui.add_checkbox(f"first {ZOOM:g} s", True, hint=f"the e, σ, τ and q plots show the first {ZOOM:g} s, "
                                          "where the finite-time transient is, with every sample there")
             self.legend = gui.add_html("")
         self.more: Any = None  # the second column on wide windows

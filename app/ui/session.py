@@ -289,6 +289,7 @@ class Session:
         self.results.set_lesson(callout(index, lesson, len(items)), lesson.highlight)
         with self._silently():
             self.results.log.value = lesson.log
+            self.results.zoom.value = False  # a lesson's story runs over the whole run (β: 16 s of sliding)
             self.controls.effort.value = {"peak": "equal peak |τ|", "rms": "equal RMS τ"}.get(lesson.equal_effort or "", "as set")
         if self.runs.b_side is not None and lesson.b is None:
             self.stop_compare()
