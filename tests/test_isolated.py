@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from app.core import paper_scenario, simulate
+from app.core.model.trajectory import ExpTrajectory
 from app.core.run.isolated import SNAPSHOT_PERIOD, IsolatedSimulator, Reporter, Stream
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -84,6 +85,16 @@ def test_without_progress_the_child_reports_nothing(child, monkeypatch):
         monkeypatch.setattr(child, "_conn", counting.conn)
 
 
+def ticking(step):
+    """A clock that moves on by ``step`` s at every reading."""
+    now = [0.0]
+
+    def clock():
+        now[0] += step
+        return now[0]
+    return clock
+
+
 def test_reporter_and_stream_carry_a_run_as_deltas():
     """The two ends of a stream, as the pipe and dask use them: the running end sends a delta with
     the first report and then at most every SNAPSHOT_PERIOD (fractions in between); joined, the
@@ -91,15 +102,6 @@ def test_reporter_and_stream_carry_a_run_as_deltas():
     without a delta are thinned out. The reporters read a clock of the test's own, which moves on by
     a fixed step per report, so the counts are the code's rules, not the machine's speed."""
     sc = dataclasses.replace(paper_scenario("planar_rr"), duration=20.0)  # 80 reports (chunks of 250 steps)
-
-    def ticking(step):  # a clock that moves on by ``step`` s at every reading
-        now = [0.0]
-
-        def clock():
-            now[0] += step
-            return now[0]
-        return clock
-
     step = SNAPSHOT_PERIOD / 3.5  # a delta every fourth report (4 steps: 1.14 periods; 3: 0.86)
     sent = []
     res = simulate(sc, progress=Reporter(lambda f, d: sent.append((f, d)), clock=ticking(step)))
@@ -118,3 +120,37 @@ def test_reporter_and_stream_carry_a_run_as_deltas():
     thinned = []
     simulate(sc, progress=Reporter(lambda f, d: thinned.append(d), every=SNAPSHOT_PERIOD, clock=ticking(step)))
     assert thinned[0] is not None and len(thinned) == len(deltas)  # with ``every``: no report between the deltas
+
+
+def test_a_streamed_snapshot_costs_its_new_rows_not_the_run_so_far(monkeypatch):
+    """Issue 25 item 5: every snapshot rebuilt the whole partial result (the reference q_d(t)
+    and the errors over every row so far, on both ends), so streaming a long run cost the server
+    super-linear time and memory. Counted in rows of q_d(t) evaluated (not in seconds): streaming
+    adds none where the run goes, and the following end evaluates each row once, however many
+    snapshots it is asked for; the snapshots are still the run's prefixes."""
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=20.0)  # 80 reports
+    evaluated = []
+    reference = ExpTrajectory.__call__
+
+    def counted(self, t):
+        evaluated.append(np.size(t))
+        return reference(self, t)
+
+    monkeypatch.setattr(ExpTrajectory, "__call__", counted)
+    simulate(sc)
+    alone = sum(evaluated)
+    evaluated.clear()
+    sent = []
+    res = simulate(sc, progress=Reporter(lambda f, d: sent.append((f, d)), clock=ticking(2 * SNAPSHOT_PERIOD)))
+    assert sum(d is not None for _, d in sent) == len(sent) == 79  # a delta with every report
+    assert sum(evaluated) == alone  # building the deltas evaluated no reference
+    evaluated.clear()
+    stream, seen = Stream(), []
+    for f, d in sent:
+        stream.relay(lambda f, snap: seen.append(snap()), f, d)
+    assert sum(evaluated) == len(seen[-1].t)  # each streamed row once (before: every row at every snapshot)
+    for part in seen[::10] + seen[-1:]:
+        k = len(part.t)
+        for name in ("t", "q", "v", "q_ref", "v_ref", "e", "ed", "sigma", "tau_cmd", "tau"):
+            assert np.array_equal(getattr(part, name), getattr(res, name)[:k]), name
+        assert part.status == "running" and part.reference is not None

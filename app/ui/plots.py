@@ -207,8 +207,7 @@ class Plots:
         full = thin(len(res.t))  # the phase portraits show the whole run
         idx = full
         if self.zoom is not None and res.t[-1] > self.zoom:  # the first seconds, at full resolution
-            start = np.flatnonzero(res.t <= self.zoom)
-            idx = start[thin(len(start))]
+            idx = thin(int(np.searchsorted(res.t, self.zoom, side="right")))  # (t is sorted: no pass over the run)
         t = res.t[idx]
         overlays = overlays or {}
         for kind in self.order:

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..model.trajectory import ExpTrajectory
 from ..scenario.definition import Scenario
-from ..sim.result import STREAMED, Result, result_from
+from ..sim.result import STREAMED, Result, Snapshot
 from ..sim.simulate import simulate
 
 SNAPSHOT_PERIOD = 0.1  # s between partial results sent by the child
@@ -68,38 +68,63 @@ class Delta:
         rows = {name: np.array(getattr(res, name)[start:]) for name in STREAMED}
         return cls(res.scenario, res.reference, start, rows, res.elapsed)
 
+    @classmethod
+    def of(cls, snapshot: Callable[[], Result], start: int) -> "Delta":
+        """The rows ``start`` … of a run's ``snapshot``: only those rows are built if it can
+        (a :class:`~app.core.sim.result.Snapshot`), else from the whole partial result."""
+        if not isinstance(snapshot, Snapshot):
+            return cls.since(snapshot(), start)
+        return cls(snapshot.scenario, snapshot.reference, start, snapshot.rows(start), snapshot.elapsed)
+
 
 class Stream:
-    """The parent's copy of a streamed run: deltas joined in order (a gap or a repeat raises)."""
+    """The parent's copy of a streamed run: deltas joined in order (a gap or a repeat raises).
+
+    Each delta costs its own rows: they go into arrays that grow by doubling, with their
+    reference rows and errors computed once, so a snapshot (:meth:`result`, views of the rows so
+    far) costs the same at any length of the run."""
 
     def __init__(self) -> None:
-        self.blocks: dict[str, list[np.ndarray]] = {name: [] for name in STREAMED}
         self.count = 0
         self.scenario: Scenario | None = None
         self.reference: ExpTrajectory | None = None
         self.elapsed = 0.0
+        self._data: dict[str, np.ndarray] = {}  # STREAMED, t, q_ref, v_ref, e, ed: room for some rows each
         self._cached: Result | None = None
 
     def add(self, delta: Delta) -> None:
         if delta.start != self.count:
             raise RuntimeError(f"stream: expected rows from {self.count}, got {delta.start}")
-        for name in STREAMED:
-            self.blocks[name].append(delta.rows[name])
-        self.count += len(delta.rows["q"])
+        new = len(delta.rows["q"])
+        t = np.arange(self.count, self.count + new) * delta.scenario.dt
+        qd, vd, _ = delta.reference(t)
+        rows = dict(delta.rows, t=t, q_ref=qd, v_ref=vd, e=delta.rows["q"] - qd, ed=delta.rows["v"] - vd)
+        self._grow(self.count + new, rows)
+        for name, block in rows.items():
+            self._data[name][self.count:self.count + new] = block
+        self.count += new
         self.scenario, self.reference, self.elapsed, self._cached = delta.scenario, delta.reference, delta.elapsed, None
 
+    def _grow(self, rows: int, like: dict[str, np.ndarray]) -> None:
+        """Room for ``rows`` rows in every array (doubling: each row is copied O(1) times)."""
+        held = len(self._data["q"]) if self._data else 0
+        if rows <= held:
+            return
+        size = max(rows, 2 * held, 64)
+        for name, block in like.items():
+            grown = np.empty((size, *block.shape[1:]), dtype=block.dtype)
+            if name in self._data:
+                grown[:self.count] = self._data[name][:self.count]
+            self._data[name] = grown
+
     def result(self) -> Result | None:
-        """The partial result so far (joined once per new delta)."""
+        """The partial result so far (views of the rows joined; made once per new delta)."""
         if self.scenario is None:
             return None
         if self._cached is None:
-            arrays = {}
-            for name in STREAMED:
-                blocks = self.blocks[name]
-                if len(blocks) > 1:
-                    blocks[:] = [np.concatenate(blocks)]
-                arrays[name] = blocks[0]
-            self._cached = result_from(self.scenario, self.reference, arrays, "running", "", self.elapsed)  # type: ignore[arg-type]
+            a = {name: block[:self.count] for name, block in self._data.items()}
+            self._cached = Result(self.scenario, a["t"], a["q"], a["v"], a["q_ref"], a["v_ref"], a["e"], a["ed"], a["sigma"],
+                                  a["tau_cmd"], a["tau"], "running", "", self.elapsed, reference=self.reference)
         return self._cached
 
     def relay(self, progress: Callable | None, fraction: float, delta: Delta | None) -> None:
@@ -133,9 +158,8 @@ class Reporter:
         part = None
         if snapshot is not None and now - self._last_delta >= SNAPSHOT_PERIOD:
             self._last_delta = now
-            res = snapshot()
-            part = Delta.since(res, self._rows)
-            self._rows = len(res.t)
+            part = Delta.of(snapshot, self._rows)
+            self._rows = part.start + len(part.rows["q"])
         elif now - self._last_sent < self.every:
             return
         self._last_sent = now

@@ -1,10 +1,12 @@
 """A run's record: :class:`Result` (arrays on the grid t_k = k·dt, status, metrics) and how one is
 built from the recorded rows (:func:`build_result`) or from streamed ones (:func:`result_from`);
-:func:`thin` for plots of long records.
+:class:`Snapshot`, a running run's partial result, whole or its newest rows; :func:`thin` for
+plots of long records.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -78,6 +80,38 @@ def result_from(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.nda
     qd, vd, _ = reference(t)
     return Result(sc, t, q, arrays["v"], qd, vd, q - qd, arrays["v"] - vd, arrays["sigma"], arrays["tau_cmd"],
                   arrays["tau"], status, message, elapsed, method=method, reference=reference, kernel=kernel)
+
+
+def streamed_rows(arrays: dict[str, np.ndarray], start: int) -> dict[str, np.ndarray]:
+    """The :data:`STREAMED` rows ``start`` … of recorded ``arrays`` (:data:`FIELDS`), copied: what
+    :func:`build_result` makes of them, at a cost of the rows asked for."""
+    tau_cmd = np.array(arrays["tau"][start:])
+    return {"q": np.array(arrays["q"][start:]), "v": np.array(arrays["v"][start:]), "sigma": np.array(arrays["sigma"][start:]),
+            "tau_cmd": tau_cmd, "tau": tau_cmd + arrays["w"][start:]}
+
+
+class Snapshot:
+    """The partial result of a running run, built when asked: whole (call it: a :class:`Result`,
+    O(run so far)) or only its rows since a given one (:meth:`rows`, what a stream sends:
+    O(new rows)). ``records()`` gives views of the recorded :data:`FIELDS`, ``elapsed()`` the
+    wall-clock seconds so far."""
+
+    def __init__(self, sc: Scenario, reference: ExpTrajectory, records: Callable[[], dict[str, np.ndarray]],
+                 elapsed: Callable[[], float], kernel: str = ""):
+        self.scenario, self.reference, self.kernel = sc, reference, kernel
+        self._records, self._elapsed = records, elapsed
+
+    @property
+    def elapsed(self) -> float:
+        return self._elapsed()
+
+    def __call__(self) -> Result:
+        return build_result(self.scenario, self.reference, self._records(), "running", "", self._elapsed(), False,
+                            kernel=self.kernel)
+
+    def rows(self, start: int) -> dict[str, np.ndarray]:
+        """The :data:`STREAMED` rows ``start`` … recorded so far (copies)."""
+        return streamed_rows(self._records(), start)
 
 
 def build_result(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str,

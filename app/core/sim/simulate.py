@@ -35,7 +35,7 @@ from ..model.noise import step_sample
 from ..model.trajectory import ExpTrajectory
 from ..scenario.definition import Scenario
 from .kernel import Loop, Records, State, loop_for
-from .result import Result, build_result
+from .result import Result, Snapshot, build_result
 from .setup import Setup, prepare
 
 Q_LIMIT = 1e3  # rad
@@ -95,7 +95,8 @@ def simulate(
     """Run scenario ``sc``; returns a :class:`Result` with metrics.
 
     ``progress(fraction, snapshot)`` is called every few hundred steps; ``snapshot()`` builds
-    the partial result so far (only when the caller wants it). ``cancel()`` is polled as
+    the partial result so far (only when the caller wants it; ``snapshot.rows(k)`` only its rows
+    from k on: a :class:`~app.core.sim.result.Snapshot`). ``cancel()`` is polled as
     often; when it returns True the run stops with status ``cancelled``.
     """
     start = time.perf_counter()
@@ -115,8 +116,7 @@ def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[
     rec = Records(steps + 1, n)
     state = State.initial(sc.q0, sc.v0)  # τ = 0: the first step computes it
     status, message = "ok", ""
-    snapshot = lambda: build_result(sc, setup.reference, rec.arrays(), "running", "", time.perf_counter() - start, False,  # noqa: E731
-                                    kernel=loop.kernel)
+    snapshot = Snapshot(sc, setup.reference, rec.arrays, lambda: time.perf_counter() - start, loop.kernel)
     k = 0
     try:
         while k < steps:
