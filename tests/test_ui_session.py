@@ -434,3 +434,14 @@ def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
     assert len(session.results.plots.handles["phase0"].data[0]) == whole
     session.results.zoom.value = False
     assert wait(lambda: session.results.plots.handles["e"].data[0][-1] == session.result.t[-1])
+
+
+def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(session):
+    """Issue 25 item 6: each refused value started a Timer thread of its own (3000 refusals: 277
+    threads at once); now the tab's refusals wait on one thread, and the newest is said."""
+    before = threading.active_count()
+    for i in range(300):
+        session.controls.k1[1].value = -1.0 - i
+    assert threading.active_count() <= before + 1
+    assert wait(lambda: "not run: k1 joint 2: -300 is outside the slider's range [0, 100]" in session.results.status.content)
+    assert session.controls.k1[1].value == session.result.scenario.k1[1]

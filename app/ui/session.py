@@ -18,6 +18,7 @@ import contextlib
 import html
 import threading
 import time
+import traceback
 from typing import Any, Callable
 
 from ..core import (
@@ -54,6 +55,53 @@ from .uploads import limit_uploads
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
 REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
+
+
+class Later:
+    """Calls the newest of the functions handed to :meth:`call` after its delay, on one thread
+    (started at the first call, ended by :meth:`close`): a burst of calls costs one thread, not
+    one each (a Timer per call: 3000 refused values, 277 threads), and a newer call replaces the
+    one still waiting."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self._cond = threading.Condition()
+        self._pending: tuple[float, Callable[[], None]] | None = None  # (when, what)
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    def call(self, delay: float, fn: Callable[[], None]) -> None:
+        """``fn()`` in ``delay`` s, unless another call comes first (then that one, in its delay)."""
+        with self._cond:
+            if self._closed:
+                return
+            self._pending = (time.monotonic() + delay, fn)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name=f"later-{self.name}", daemon=True)
+                self._thread.start()
+            self._cond.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._closed and (self._pending is None or self._pending[0] > time.monotonic()):
+                    self._cond.wait(None if self._pending is None else self._pending[0] - time.monotonic())
+                if self._closed:
+                    return
+                fn, self._pending = self._pending[1], None  # type: ignore[index]
+            try:
+                fn()
+            except Exception:  # a closing tab's handles may be gone: the thread serves on
+                traceback.print_exc()
+
+    def close(self) -> None:
+        """Nothing more is called; the thread ends (joined)."""
+        with self._cond:
+            self._closed, self._pending = True, None
+            self._cond.notify()
+            thread = self._thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(5.0)
 
 
 class Session:
@@ -93,6 +141,7 @@ class Session:
         self._layout_timer: threading.Timer | None = None
         self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
         self._edit_lock = threading.Lock()
+        self._refusals = Later("refuse")  # one thread for the tab's refusals, however many come
         self._notice = ""  # said with the status until the next run is shown
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
@@ -205,9 +254,7 @@ class Session:
             if latest and not self._closed.is_set():
                 self._refuse(message)
 
-        timer = threading.Timer(REFUSE_AFTER, refuse)
-        timer.daemon = True
-        timer.start()
+        self._refusals.call(REFUSE_AFTER, refuse)
 
     def _changed(self, handle: Any) -> None:
         if self._muted():
@@ -468,7 +515,7 @@ class Session:
         if built.get("_layout_timer") is not None:
             steps.append(self._layout_timer.cancel)
         steps += [getattr(built[name], method) for name, method in
-                  (("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
+                  (("_refusals", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
         if built.get("_own_scheduler") and "scheduler" in built:
             steps.append(self.scheduler.close)
         if "playback" in built:
