@@ -72,7 +72,9 @@ def test_gain_map_grid_and_best_cell():
 
 @pytest.mark.parametrize(
     "args, message",
-    [(("k9", 1, 2, 3), "gain: must be one of"), (("k1", 2, 1, 3), "0 < low < high"), (("rho", 0.5, 0.5, 3), "low < high"), (("k1", 1, 2, 1), "2 to 16")],
+    [(("k9", 1, 2, 3), "gain: must be one of"), (("k1", 2, 1, 3), "0 < low < high"), (("rho", 0.5, 0.5, 3), "low < high"), (("k1", 1, 2, 1), "2 to 16"),
+     (("k2", 1.0, math.inf, 3), r"^k2 to: must be a finite number, got inf"),  # issue 25: inf was a map of NaN gains
+     (("rho", -math.inf, 0.5, 3), r"^rho from: must be a finite number, got -inf"), (("kp", 1.0, 10**400, 3), "kp to: must be a finite")],
 )
 def test_bad_axes(args, message):
     with pytest.raises(ValueError, match=message):

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..run.executors import Split, splittable
 from ..scenario.definition import Scenario
+from ..scenario.rules import finite
 from ..sim.batch import simulate_batch
 
 GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default high, log axis)
@@ -51,6 +52,7 @@ def axis(field: str, low: float, high: float, count: int) -> np.ndarray:
         raise ValueError(f"gain: must be one of {', '.join(GAINS)}; got {field!r}")
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not (2 <= count <= MAX_CELLS):
         raise ValueError(f"grid: must have 2 to {MAX_CELLS} cells per axis, got {count!r}")
+    low, high = finite(f"{field} from", low), finite(f"{field} to", high)  # (∞: a map of NaN gains)
     if GAINS[field][2]:
         if not 0 < low < high:
             raise ValueError(f"{field}: the range must satisfy 0 < low < high, got {low:g}, {high:g}")
