@@ -221,22 +221,28 @@ def test_same_gains_on_every_joint_for_a_seven_joint_arm(app_page):
     shot(page, "app_panda.png", settle=2.0)
 
 
-def test_a_rejected_value_returns_the_box_and_says_so(app_page):
+def test_a_rejected_value_is_said_and_left_in_its_box(app_page):
+    """A value outside the slider's range is not run and the status says why at once; the box
+    keeps it (the server never writes into a box being typed in, issue 24) until a valid value
+    is typed."""
     app, page, session = app_page
     shown = session.result.scenario
     type_number(page, "β1", "999")
     wait_for(lambda: "not run: β1: 999 is outside the slider's range" in page.inner_text("body"), what="the refusal")
-    wait_for(lambda: number_box(page, "β1").input_value() == "15", what="the box back at the value on show")
-    assert session.result.scenario == shown
+    assert number_box(page, "β1").input_value() == "999" and session.runs.wanted == shown
+    type_number(page, "β1", "20")
+    wait_for(lambda: session.runs.idle() and session.result.scenario.beta == (20.0, 15.0), what="β1 = 20 run")
+    assert "not run" not in session.results.status.content
+    shown = session.result.scenario
     type_number(page, "k1 joint 2", "-1")
     wait_for(lambda: "not run: k1 joint 2: -1" in page.inner_text("body"), what="the second refusal")
-    assert session.result.scenario == shown
+    assert session.runs.wanted == shown
 
 
 def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
-    """A teacher types ρ = 0.7 key by key: the page sends "0" first, outside 0 < ρ < 1. The
-    refusal waits for the typing to end (it reset the box to 0.4 at once, so 0.7 could not be
-    typed; found in a review at 1280x720). A value left invalid is still refused."""
+    """A teacher types ρ = 0.7 key by key: the page sends "0" first, outside 0 < ρ < 1. That "0"
+    is not run, and the box is left alone (resetting it to 0.4 under the typing hand made 0.7
+    impossible to type; found in a review at 1280x720). A value left invalid stays refused."""
     app, page, session = app_page
     box = number_box(page, "ρ (0 < ρ < 1)")
     box.click()
@@ -250,7 +256,58 @@ def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
     box.press("Control+a")
     page.keyboard.type("0", delay=150)  # and stops there
     wait_for(lambda: "not run: ρ" in page.inner_text("body"), timeout=DEADLINE, what="the refusal of ρ = 0")
-    wait_for(lambda: box.input_value() == "0.7", what="the box back at the value on show")
+    assert box.input_value() == "0" and session.runs.wanted.rho == 0.7
+
+
+# issue 24: the server wrote the value on show back into a box 1.5 s after a key it refused ("1"
+# on the way to γ = 1.75) unless another key had reached it by then. On a busy machine the page
+# (software WebGL on 2 shared cores) handles the keys late: the write came between two keys, the
+# page put the box back to its last valid text with the caret after the first digit, and the next
+# keys landed in that text (γ 1.75 ran as 1.7522222, ρ 0.65 as 0.55). STALL makes the page that
+# busy after the first key, so the write (if any) comes between two keys every time.
+STALL = 1.6  # s the page's main thread is busy after the first key (longer than the old 1.5 s grace)
+DECIMALS = (("γ (1 < γ < 2)", "gamma", ("1.75", "1.35", "1.05", "1.5")),
+            ("ρ (0 < ρ < 1)", "rho", ("0.65", "0.25", "0.05", "0.85")))
+
+
+def type_key_by_key(page, text, stall=0.0, delay=0.12):
+    """Type ``text`` one key every ``delay`` s; after the first key the page is busy ``stall`` s."""
+    for i, key in enumerate(text):
+        page.keyboard.press(key)
+        if i == 0 and stall:
+            page.evaluate(f"() => {{ const end = performance.now() + {1000 * stall}; while (performance.now() < end) {{}} }}")
+        time.sleep(delay)
+
+
+@pytest.mark.parametrize("stall", [0.0, STALL], ids=["idle page", "busy page"])
+def test_decimals_typed_key_by_key_run_as_typed(app_page, stall):
+    """Eight decimals typed key by key (120 ms per key, then Enter) into γ and ρ: each runs as
+    typed and its box keeps the typed text, whether the page handles the keys at once or late."""
+    app, page, session = app_page
+    for label, field, texts in DECIMALS:
+        box = number_box(page, label)
+        for text in texts:
+            box.click()
+            box.press("Control+a")
+            type_key_by_key(page, text, stall)
+            box.press("Enter")
+            wait_for(lambda: box.input_value() != text or (session.runs.idle() and getattr(session.result.scenario, field) == float(text)),
+                     what=f"{field} = {text} run, or the box rewritten")
+            assert box.input_value() == text, f"typed {text}, the box shows {box.input_value()}"
+            assert getattr(session.result.scenario, field) == float(text), f"typed {text}, ran {getattr(session.result.scenario, field)}"
+    assert session.result.scenario.gamma == 1.5 and session.result.scenario.rho == 0.85
+    assert "not run" not in session.results.status.content
+
+
+def test_gamma_shows_the_digits_of_its_step(app_page):
+    """The paper's γ = 11/9 showed as 1.2222222 (viser took the box's digits from the initial
+    value): it shows as 1.22, and the run keeps 11/9 (the page sends nothing back for it)."""
+    app, page, session = app_page
+    wait_for(lambda: number_box(page, "γ (1 < γ < 2)").input_value() == "1.22", what="γ shown as 1.22")
+    assert number_box(page, "ρ (0 < ρ < 1)").input_value() == "0.4"
+    session.controls.k1[0].value = 6.0  # a run after the page has shown γ: still the paper's γ
+    assert session.wait_idle(DEADLINE)
+    assert session.controls.gamma.value == 11 / 9 and session.result.scenario.gamma == 11 / 9
 
 
 def test_a_lesson_is_one_click(app_page):

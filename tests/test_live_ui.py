@@ -84,7 +84,7 @@ def test_a_gain_change_applies_to_the_running_arm_and_is_marked(session):
     assert wait(lambda: np.isfinite(s.live.plots.handles["e"].data[1 + 2]).sum() == 2)  # the marker on the e plot
     s.controls.beta[0].value = 999.0  # a bad value is refused as in batch mode, and the live status says so
     assert wait(lambda: "live · t =" in s.results.status.content and "not run: β1: 999 is outside" in s.results.status.content)
-    assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 15.0
+    assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 999.0  # the box left as typed
 
 
 def test_kick_buttons_push_the_joint_and_the_row_says_when_it_is_back(session):

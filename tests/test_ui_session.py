@@ -13,7 +13,7 @@ from app.core import paper_scenario
 from app.core.scenario.cases import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
-from app.ui.session import REFUSE_AFTER, Session
+from app.ui.session import Session
 
 
 @pytest.fixture()
@@ -87,39 +87,40 @@ def test_same_gains_on_every_joint_drives_all_joints(session):
     assert c.k2[1].visible
 
 
-def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(session):
+def test_an_invalid_value_is_refused_at_once_and_its_box_left_to_the_typing_hand(session):
+    """Issue 24: the refusal used to write the value on show back into the box 1.5 s later, under
+    the typing hand when the page was slow. It is said at once, nothing runs, the box keeps what
+    was typed; when another control changes, the box returns to the run's value and it is said."""
     shown = session.result.scenario
     started = session.scheduler.by_kind[("main", "started")]
-    session.controls.k1[1].value = -1.0
-    time.sleep(0.3)  # at once: a word, but the box is left alone (the user may be typing)
-    assert "waiting: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
-    assert session.controls.k1[1].value == -1.0
-    time.sleep(REFUSE_AFTER + 0.5)
-    status = session.results.status.content
-    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in status
-    assert session.controls.k1[1].value == shown.k1[1] == session.result.scenario.k1[1]
+    c = session.controls
+    c.k1[1].value = -1.0
+    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
+    assert c.k1[1].value == -1.0 and session.runs.wanted == shown
     assert session.scheduler.by_kind[("main", "started")] == started  # (the accuracy check may start meanwhile)
     session.wait_checked(DEADLINE)  # a later background update does not hide the refusal
-    assert "not run" in session.results.status.content
+    assert "not run" in session.results.status.content and c.k1[1].value == -1.0
+    c.k2[0].value = 25.0  # the user moved on
+    assert c.k1[1].value == shown.k1[1]
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k2 == (25.0, shown.k2[1])
+    assert session.result.scenario.k1 == shown.k1
+    assert wait(lambda: f"k1 joint 2 back to {shown.k1[1]:g} (-1 was not run)" in session.results.status.content)
 
 
 def test_a_nan_seed_is_refused_with_a_message(session):
     session.controls.seed.value = float("nan")
-    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: Noise seed: nan is not a number" in session.results.status.content
     session.controls.seed.value = 2.5
-    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
 
 
-def test_a_value_typed_on_within_the_grace_is_not_refused(session):
-    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is not refused (the panel would
-    jump back to 0.4 under the typing hand); the 0.7 runs."""
+def test_a_value_typed_on_is_run(session):
+    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is refused (said) without touching
+    the box, the 0.7 runs."""
     session.controls.rho.value = 0.0
-    time.sleep(0.3)
+    assert "not run: ρ" in session.results.status.content and session.controls.rho.value == 0.0
     session.controls.rho.value = 0.7
     assert session.wait_idle(DEADLINE) and session.result.scenario.rho == 0.7
-    time.sleep(REFUSE_AFTER + 0.3)
     assert "not run" not in session.results.status.content and session.controls.rho.value == 0.7
 
 

@@ -68,7 +68,9 @@ class Controls:
             self.beta = [gui.add_slider(f"β{j + 1}", 0.05, 50.0, 0.05, 15.0) for j in range(MAX_DOF)]
             self.k1 = [gui.add_slider(f"k1 joint {j + 1}", 0.0, 100.0, 0.1, 5.0) for j in range(MAX_DOF)]
             self.k2 = [gui.add_slider(f"k2 joint {j + 1}", 0.0, 400.0, 0.5, 30.0) for j in range(MAX_DOF)]
-            self.gamma = gui.add_slider("γ (1 < γ < 2)", 1.01, 1.99, 0.01, 11 / 9, hint="the exponent of ė in σ; larger: a shorter sliding phase")
+            # the step's digits: viser takes a box's digits from the initial value too, and the paper's
+            # γ = 11/9 showed as 1.2222222 (the box shows 1.22, the run keeps 11/9 until γ is changed)
+            self.gamma = gui.add_slider("γ (1 < γ < 2)", 1.01, 1.99, 0.01, 1.22, hint="the exponent of ė in σ; larger: a shorter sliding phase")
             self.rho = gui.add_slider("ρ (0 < ρ < 1)", 0.01, 0.99, 0.01, 0.4, hint="the exponent of σ in the reaching law (12); smaller: stronger near σ = 0")
             self.boundary = gui.add_slider("Boundary layer Δ", 0.001, 1.0, 0.001, 0.05, hint="sat(σ/Δ) when the switching is the boundary layer")
             self.lam = gui.add_slider("SMC slope λ", 0.1, 50.0, 0.1, 5.0, hint="Conventional SMC surface s = ė + λe")
@@ -153,21 +155,30 @@ class Controls:
             self.linked.value = True
         elif len({*sc.beta}) > 1 or len({*sc.k1}) > 1 or len({*sc.k2}) > 1:  # type: ignore[arg-type]
             self.linked.value = False
-        for group, single, values in ((self.beta, self.beta_all, sc.beta), (self.k1, self.k1_all, sc.k1), (self.k2, self.k2_all, sc.k2)):
-            for j, h in enumerate(group[:n]):
-                h.value = _clip(h, values[j])  # type: ignore[index]
-            single.value = _clip(single, values[0])  # type: ignore[index]
-        self.gamma.value, self.rho.value, self.boundary.value = sc.gamma, sc.rho, sc.boundary
-        self.lam.value, self.kp.value, self.kd.value = _clip(self.lam, sc.lam[0]), _clip(self.kp, sc.kp[0]), _clip(self.kd, sc.kd[0])  # type: ignore[index]
-        self.uncertainty.value = _clip(self.uncertainty, sc.uncertainty)
-        self.noise.value = _clip(self.noise, round(noise_level(sc), 6))
-        self.noise_ts.value = _clip(self.noise_ts, sc.noise_sample_time)
-        self.seed.value, self.duration.value = float(min(sc.seed, 2**31 - 1)), _clip(self.duration, sc.duration)
-        self.saturate.value, self.friction.value = bool(sc.saturate), sc.friction
-        self.q_noise.value, self.filtered.value = _clip(self.q_noise, sc.q_noise), sc.velocity == "filtered"
-        self.cutoff.value = _clip(self.cutoff, sc.velocity_cutoff)
+        for handle, value in self._values(sc):
+            handle.value = value
         self._shown = {id(h): h.value for h in self.inputs()}
         self.show_relevant(sc)
+
+    def _values(self, sc: Scenario) -> list[tuple[Any, Any]]:
+        """(handle, value) for every numeric control and checkbox as :meth:`show` sets it from ``sc``."""
+        n = sc.dof
+        out: list[tuple[Any, Any]] = []
+        for group, single, values in ((self.beta, self.beta_all, sc.beta), (self.k1, self.k1_all, sc.k1), (self.k2, self.k2_all, sc.k2)):
+            out += [(h, _clip(h, values[j])) for j, h in enumerate(group[:n])]  # type: ignore[index]
+            out.append((single, _clip(single, values[0])))  # type: ignore[index]
+        out += [(self.gamma, sc.gamma), (self.rho, sc.rho), (self.boundary, sc.boundary)]
+        out += [(self.lam, _clip(self.lam, sc.lam[0])), (self.kp, _clip(self.kp, sc.kp[0])), (self.kd, _clip(self.kd, sc.kd[0]))]  # type: ignore[index]
+        out += [(self.uncertainty, _clip(self.uncertainty, sc.uncertainty)), (self.noise, _clip(self.noise, round(noise_level(sc), 6))),
+                (self.noise_ts, _clip(self.noise_ts, sc.noise_sample_time)), (self.seed, float(min(sc.seed, 2**31 - 1))),
+                (self.duration, _clip(self.duration, sc.duration)), (self.saturate, bool(sc.saturate)), (self.friction, sc.friction),
+                (self.q_noise, _clip(self.q_noise, sc.q_noise)), (self.filtered, sc.velocity == "filtered"),
+                (self.cutoff, _clip(self.cutoff, sc.velocity_cutoff))]
+        return out
+
+    def value_in(self, handle: Any, sc: Scenario) -> Any:
+        """What ``handle`` shows for ``sc`` (None: a control :meth:`show` does not set from a value)."""
+        return next((value for h, value in self._values(sc) if h is handle), None)
 
     def show_relevant(self, sc: Scenario | None = None) -> None:
         """Show the controls that ``sc`` (default: the last shown scenario) uses. Runs at every

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import html
+import math
 import threading
 import time
 from typing import Any, Callable
@@ -53,7 +54,6 @@ from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a tab opens during which its canvas reports are taken at their narrowest
-REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
 
 
 class Session:
@@ -80,7 +80,7 @@ class Session:
         self._canvas = 0  # the 3D canvas's last reported width (px)
         self._born = time.monotonic()
         self._layout_timer: threading.Timer | None = None
-        self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
+        self._invalid: tuple[Any, Any] | None = None  # (handle, value): a box left with a refused value
         self._edit_lock = threading.Lock()
         self._notice = ""  # said with the status until the next run is shown
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
@@ -168,40 +168,56 @@ class Session:
             return "<b>Opened from a link</b>: " + html.escape(describe(sc))
         return ""
 
-    def _submit(self, read: Callable[[], Scenario]) -> None:
-        """Run the scenario ``read()`` gives (in live mode: apply it to the running arm)."""
-        with self._edit_lock:
-            self._edits += 1
-            edit = self._edits
+    def _submit(self, read: Callable[[], Scenario], handle: Any = None) -> None:
+        """Run the scenario ``read()`` gives (in live mode: apply it to the running arm); a bad
+        value (``handle``'s, when a control changed) is refused at once (:meth:`_refuse`)."""
+        before = None if handle is None else handle.value
         try:
             if self.live.on:
                 self.live.submit(read())
             else:
                 self.runs.submit(read)
         except ValueError as exc:  # the core (or a slider's range) names the field
-            self._refuse_later(str(exc), edit)
+            if handle is not None:
+                if not _same(handle.value, before):
+                    return  # typed on meanwhile: the newer value's own callback runs it (or refuses it)
+                with self._edit_lock:
+                    self._invalid = (handle, before)
+            self._refuse(str(exc))
+            return
+        with self._edit_lock:
+            self._invalid = None
 
-    def _refuse_later(self, message: str, edit: int) -> None:
-        """A bad value, maybe half typed: the page sends a number box's text at every key, so
-        typing ρ = 0.7 sends 0 first (outside 0 < ρ < 1). The status says so at once; the panel
-        returns to the values on show (:meth:`_refuse`) only if no other change came within
-        :data:`REFUSE_AFTER` s."""
-        self.results.set_status(f"waiting: {message} (still typing?)")
-
-        def refuse() -> None:
+    def _restore_invalid(self, handle: Any) -> None:
+        """The user moved on from a box left with a refused value (``handle`` changed, not it):
+        that box returns to the value on show, and the next status says so. Never the box being
+        typed in: the page sends its text at every key, and a value written into it under the
+        typing hand makes the next keys land in that text (issue 24: ρ "0.65" ran as 0.55)."""
+        with self._edit_lock:
+            invalid, self._invalid = self._invalid, None
+        if invalid is None:
+            return
+        box, refused = invalid
+        if box is handle:  # still being typed in: its own change says what happens
             with self._edit_lock:
-                latest = self._edits == edit
-            if latest and not self._closed.is_set():
-                self._refuse(message)
-
-        timer = threading.Timer(REFUSE_AFTER, refuse)
-        timer.daemon = True
-        timer.start()
+                self._invalid = invalid
+            return
+        if not _same(box.value, refused):  # changed since (the page clamped it, or it was set)
+            return
+        good = self.live.scenario if self.live.on else self.runs.wanted  # the newest valid scenario
+        shown = None if good is None else self.controls.value_in(box, good)
+        if shown is None:
+            return
+        with self._silently():
+            box.value = shown
+        self.controls.notices.append(f"{box.label} back to {shown:g} ({refused:g} was not run)"
+                                     if isinstance(shown, float) else f"{box.label} back to the value on show")
 
     def _changed(self, handle: Any) -> None:
         if self._muted():
             return
         c = self.controls
+        self._restore_invalid(handle)
         if handle is c.controller:  # a controller in its textbook form (e.g. eq. 10-11: sign, k1 = 0)
             def read() -> Scenario:
                 sc = switch_controller(c.read(), CONTROLLER_TITLES[c.controller.value])
@@ -213,7 +229,7 @@ class Session:
             return
         if handle in (c.control, c.switching, c.filtered):
             c.show_relevant(_peek(c))
-        self._submit(self._read_and_say)
+        self._submit(self._read_and_say, handle)
 
     def _read_and_say(self) -> Scenario:
         sc = self.controls.read()
@@ -221,15 +237,14 @@ class Session:
         return sc
 
     def _refuse(self, message: str) -> None:
-        """A bad value: the panel returns to the scenario on show and the status says why."""
-        wanted = self.live.scenario if self.live.on else self.runs.wanted
-        if wanted is not None:
-            with self._silently():
-                self.controls.show(wanted)
-        self.results.set_status(f"not run: {message} — the panel shows the last valid values again")
+        """A bad value is not run, and the status says why at once. The box keeps what was typed:
+        the user may be typing on (ρ = 0.7 reaches the server as 0 first), and the server cannot
+        tell; it returns to the value on show when another control changes
+        (:meth:`_restore_invalid`), and the page itself clamps a slider's box to its range when
+        the box loses the focus."""
+        self.results.set_status(f"not run: {message} — the run on show is unchanged")
         if self.live.on:
             self.live.notice(f"not run: {message}")
-        self.on_error("Invalid value", message)
 
     # ---- compare mode ------------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
@@ -461,6 +476,11 @@ class Session:
             self.scene.clear()
         except Exception:  # the client may already be gone
             pass
+
+
+def _same(a: Any, b: Any) -> bool:
+    """``a == b``, NaN equal to NaN (a box left at NaN is still the refused value)."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
 
 
 def _peek(controls: Controls) -> Scenario | None:
