@@ -421,6 +421,44 @@ def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(sessi
     assert session.results._previous is shown
 
 
+def test_the_deltas_compare_like_with_like(monkeypatch):
+    """Issue 24 (lesson 5 → 6): TV said "▼99%" against the previous run's fixed-step 43 522 while
+    that run's cell showed ≈354. Once the run on show is checked, a ▼▲ compares with the previous
+    run's value as it was on show; before its check, fixed step with fixed step."""
+    import re
+
+    import app.ui.results as results
+    from app.core import simulate
+
+    monkeypatch.setattr(results, "SETTLED", 0.0)
+    before = simulate(dataclasses.replace(opening_scenario("planar_rr"), duration=1.0))
+    now = simulate(dataclasses.replace(opening_scenario("planar_rr"), duration=1.0, k2=(40.0, 40.0)))
+    tv_before, tv_now = before.metrics[0]["tv"], now.metrics[0]["tv"]
+    accurate_before = [dict(m) for m in before.metrics]
+    accurate_before[0]["tv"] = tv_now / 1.5  # the previous run's TV was an artefact: its ≈ was on show
+    flags_before = [{k: not (j == 0 and k == "tv") for k in m} for j, m in enumerate(before.metrics)]
+    agree = [{k: True for k in m} for m in now.metrics]
+
+    def tv_cell(view):
+        cell = re.findall(r"<tr><td>joint 1</td>(.*?)</tr>", view.metrics.content)[0]
+        return re.findall(r"<td[^>]*>(.*?)</td>", cell)[2]  # IAE, t_e, TV
+
+    app = App(port=0)
+    try:
+        view = results.Results(app.server.gui)
+        view.build(2)
+        view.show(before, checking=True)
+        view.show(before, accurate=accurate_before, flags=flags_before)  # its check came: ≈ on show
+        assert tv_cell(view).startswith("≈")
+        view.show(now, checking=True)  # the next run, not checked yet: fixed step against fixed step
+        change = (tv_now - tv_before) / tv_before
+        assert f"{'▼' if change < 0 else '▲'}{abs(change) * 100:.0f}%" in tv_cell(view)
+        view.show(now, accurate=now.metrics, flags=agree)  # checked: against the ≈ that was on show
+        assert "▲50%" in tv_cell(view) and "values on show" in tv_cell(view)
+    finally:
+        app.stop()
+
+
 def test_first_two_seconds_shows_the_transient_at_full_resolution(session):
     """The opening case settles in 0.31 s of a 10 s run: on the whole axis the transient has ~12
     of the 400 plotted samples. "first 2 s" plots [0, 2] s with every sample there (dt = 1 ms,

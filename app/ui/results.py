@@ -79,6 +79,8 @@ class Results:
         self.size = "normal"  # or "projector"
         self._previous: Result | None = None  # the baseline of the ▼▲ deltas: the last run on show ≥ SETTLED s
         self._shown: Result | None = None
+        self._shown_check: tuple[list[dict] | None, list[dict] | None] = (None, None)  # its accurate metrics, flags
+        self._previous_check: tuple[list[dict] | None, list[dict] | None] = (None, None)  # the baseline's
         self._shown_at = 0.0  # when the run on show was first drawn (time.monotonic)
 
     # ---- layout -------------------------------------------------------------------------
@@ -187,11 +189,13 @@ class Results:
         if res is not self._shown:  # a new run (a check or case B re-shows the same one)
             now = time.monotonic()
             if self._shown is not None and (self._previous is None or now - self._shown_at >= SETTLED):
-                self._previous = self._shown
+                self._previous, self._previous_check = self._shown, self._shown_check
             self._shown, self._shown_at = res, now
+        self._shown_check = (accurate, flags)  # the deltas of the next run compare with what was on show
         self._sync_zoom()
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
-                                               b if compare else None, b_pending=compare and b is None)
+                                               b if compare else None, b_pending=compare and b is None,
+                                               previous_accurate=self._previous_check[0], previous_flags=self._previous_check[1])
         self.plots.update(res, b, overlays(res, predictions))
         self.table.content = compare_table(res, b) if compare else full_table(res, accurate, flags, predictions, checking)
         self.progress.value = 100.0

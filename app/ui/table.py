@@ -41,22 +41,37 @@ def shown(res: Result, j: int, key: str, accurate: list[dict] | None, flags: lis
     return value, False
 
 
-def _delta(now: float, before: float | None) -> str:
+def _delta(now: float, before: float | None, what: str = "") -> str:
     if before is None or not (math.isfinite(now) and math.isfinite(before)) or before == 0:
         return ""
     change = (now - before) / abs(before)
     if abs(change) < 0.005:
         return ""
     arrow, cls = ("▼", "delta-good") if change < 0 else ("▲", "delta-bad")
-    return f' <span class="{cls}" title="change since the previous run">{arrow}{abs(change) * 100:.0f}%</span>'
+    return f' <span class="{cls}" title="change since the previous run{what}">{arrow}{abs(change) * 100:.0f}%</span>'
+
+
+def baseline(previous: Result, j: int, key: str, checked: bool, replaced: bool, accurate: list[dict] | None,
+             flags: list[dict] | None) -> tuple[float | None, str]:
+    """What a cell's ▼▲ compares with, like with like, and its words for the tooltip: once the
+    run on show is checked, the previous run's value as it was on show (``accurate``, ``flags``:
+    its check; its ≈ value where that was an artefact); before, or when the previous run was
+    never checked, its fixed-step value — and nothing for a ≈ cell with no ≈ to compare with."""
+    if checked and flags is not None:
+        return shown(previous, j, key, accurate, flags)[0], " (the values on show: ≈ where the fixed step was off)"
+    if replaced:
+        return None, ""
+    return previous.metrics[j][key], " (fixed-step values)"
 
 
 def metric_row_html(res: Result, previous: Result | None = None, accurate: list[dict] | None = None,
                     flags: list[dict] | None = None, checking: bool = False, highlight: tuple[str, ...] = (),
-                    b: Result | None = None, b_pending: bool = False) -> str:
+                    b: Result | None = None, b_pending: bool = False, previous_accurate: list[dict] | None = None,
+                    previous_flags: list[dict] | None = None) -> str:
     """The compact metric row: per joint IAE, t_e, TV, peak |τ| (A / B in compare mode), with the
-    change since the previous run, the accurate value where the fixed step was off, and the
-    cells a lesson points at highlighted."""
+    change since the previous run (``previous``, with its check's ``previous_accurate`` and
+    ``previous_flags`` if it came: see :func:`baseline`), the accurate value where the fixed step
+    was off, and the cells a lesson points at highlighted."""
     sc = res.scenario
     head = "".join(f'<th title="{unit}">{name}</th>' for _, name, unit in ROW)
     rows = []
@@ -86,7 +101,8 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
                 elif b is not None:
                     text = f"<b>{text}</b> / ✕"
                 elif same:
-                    text += _delta(value, previous.metrics[j][key])  # type: ignore[union-attr]
+                    text += _delta(value, *baseline(previous, j, key, flags is not None, replaced,  # type: ignore[arg-type]
+                                                    previous_accurate, previous_flags))
                 cls = ' class="hl"' if f"metric:{key}" in highlight else ""
                 cells.append(f"<td{cls}{tip}>{text}</td>")
             rows.append(f"<tr><td>joint {j + 1}</td>{''.join(cells)}</tr>")
