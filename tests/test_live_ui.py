@@ -128,11 +128,17 @@ def test_the_target_handle_moves_the_reference_and_says_when_it_is_out_of_reach(
     view, run = s.live.view, s.live.run
     assert view.target.visible
     with s.live.lock:
-        goal = run.kinematics.position(run.q) + np.array([0.2, 0.0, -0.2])
-    asyncio.run(view._targeted(handle_event(view.target, "start", goal)))
+        tool = run.kinematics.position(run.q)
+        target = run.kinematics.position(run.last_ref[0])
+    grip = np.asarray(view.target.position, dtype=float)  # where the page shows the target's handle
+    # not on the drag handle (issue 24: it took every grab), which rides on the tool near the target: two gizmos apart
+    assert np.linalg.norm(grip - target) >= 2 * view.drag.scale
+    assert np.allclose(grip + np.asarray(view.dot.position, dtype=float), target)  # its dot on the present target
+    goal = tool + np.array([0.2, 0.0, -0.2])
+    asyncio.run(view._targeted(handle_event(view.target, "start", grip + (goal - target))))  # the grip moved by goal - target
     assert wait(lambda: run.target_q is not None and "target reached" in s.results.status.content)
     assert wait(lambda: np.linalg.norm(run.kinematics.position(run.q) - goal) < 5e-3, 15)
-    asyncio.run(view._targeted(handle_event(view.target, "update", (5.0, 0.0, 0.0))))
+    asyncio.run(view._targeted(handle_event(view.target, "update", view.grip + (5.0, 0.0, 0.0))))
     assert wait(lambda: "target out of reach" in s.results.status.content)
     assert [e.kind for e in run.recent_events()].count("target") == 1  # a drag of the handle is one mark
 

@@ -60,6 +60,7 @@ PLOT_EVERY = 3  # frames between plot updates (10 Hz)
 TEXT_EVERY = 8  # frames between metric-row and status updates
 PLOT_POINTS = 400
 NOTICE = 6.0  # s a notice stays in the live status
+GRIP = 0.6  # the target handle's grip from the target, × the arm's reach: clear of the drag handle's gizmo (0.25 × reach)
 PUSH = "#c62828"  # kicks and drags on the plots, the force arrow
 MARKERS = (("change", MARK), ("push", PUSH), ("target", PREDICTED))  # marker series: event kinds
 MARKER_LABELS = {label for label, _ in MARKERS}
@@ -142,9 +143,14 @@ class LiveScene:
         reach = max(float(np.linalg.norm(tool)), 0.3)
         axes = _moving_axes(kinematics)
         common = dict(scale=0.25 * reach, disable_rotations=True, active_axes=axes, depth_test=False)
+        # the target's grip sits beside the target (the dot), off the drag handle on the tool: on it,
+        # the drag handle took every grab (issue 24) and the target could not be moved
+        self.grip = _grip_offset(axes, GRIP * reach)
         self.drag = scene.add_transform_controls("/live/drag", position=tool, **common)
-        self.target = scene.add_transform_controls("/live/target", position=tool, visible=False, **common)
-        self.dot = scene.add_icosphere("/live/target/dot", radius=0.02 * reach, color=(119, 104, 174))
+        self.target = scene.add_transform_controls("/live/target", position=tool + self.grip, visible=False, **common)
+        self.dot = scene.add_icosphere("/live/target/dot", radius=0.02 * reach, color=(119, 104, 174), position=-self.grip)
+        self.stem = scene.add_line_segments("/live/target/stem", np.array([[np.zeros(3), -self.grip]]), (119, 104, 174),
+                                            thickness=2.0, thickness_units="screen")
         self.arrow = scene.add_arrows("/live/force", np.zeros((1, 2, 3)), colors=(198, 40, 40), shaft_radius=0.008 * reach,
                                       head_radius=0.02 * reach, head_length=0.05 * reach, visible=False)
         self.dragging = False
@@ -159,7 +165,7 @@ class LiveScene:
         self.handle = np.array(event.target.position, dtype=float) if self.dragging else None
 
     async def _targeted(self, event: Any) -> None:
-        self.goal = np.array(event.target.position, dtype=float)
+        self.goal = np.array(event.target.position, dtype=float) - self.grip  # the dot, not the grip
         self.goal_started = self.goal_started or event.phase == "start"
 
     def follow(self, tool: np.ndarray, force: np.ndarray, stiffness: float) -> None:
@@ -174,10 +180,18 @@ class LiveScene:
             self.arrow.visible = True
 
     def remove(self) -> None:
-        for node in (self.dot, self.target, self.drag, self.arrow):
+        for node in (self.dot, self.stem, self.target, self.drag, self.arrow):
             if not node._impl.removed:  # (scenes sharing one scene API replace each other's nodes)
                 with contextlib.suppress(Exception):
                     node.remove()
+
+
+def _grip_offset(axes: tuple[bool, bool, bool], length: float) -> np.ndarray:
+    """From the target to its grip: ``length`` along the highest world axis the tool moves along
+    (up, for an arm that moves in z), so the grip stays in the plane of a planar arm."""
+    offset = np.zeros(3)
+    offset[max(i for i, moving in enumerate(axes) if moving)] = length
+    return offset
 
 
 def _moving_axes(kin: ToolKinematics) -> tuple[bool, bool, bool]:
@@ -471,7 +485,7 @@ class Live:
             on = bool(self.controls.target.value)
             self.view.target.visible = on
             if on:
-                self.view.target.position = self.run.kinematics.position(self.run.last_ref[0])
+                self.view.target.position = self.run.kinematics.position(self.run.last_ref[0]) + self.view.grip
 
     # ---- the loop (its own thread) ------------------------------------------------------------------
     def _loop(self) -> None:
