@@ -203,6 +203,34 @@ def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(
     assert np.all(band == 0.01)
 
 
+def test_the_json_export_agrees_with_the_table(session):
+    """Issue 24: the JSON held only the fixed-step metrics, so it could disagree with the table's ≈
+    values. With the check in, it holds the accurate metrics, the flags, the artefacts and the
+    values as shown (the PUMA's printed paper case: joint 1's TV is an artefact)."""
+    from app.ui.table import shown
+
+    sent = {}
+
+    class Event:
+        class client:
+            @staticmethod
+            def send_file_download(name, content):
+                sent[name] = json.loads(content)
+
+    session.apply(paper_scenario("puma560"))
+    assert session.wait_checked(DEADLINE)
+    session.download(Event(), "json")
+    check = sent["tsmc_puma560_tsm.json"]["accuracy_check"]
+    r = session.runs
+    assert check["run"] and check["agrees"] == r.flags and "tv joint 1" in check["artefacts"]
+    for j in range(3):
+        for key, value in check["metrics_shown"][j].items():
+            want = shown(r.result, j, key, r.accurate.metrics, r.flags)[0]
+            assert value == (json.loads(json.dumps(want)) if math.isfinite(want) else "inf"), (j, key)
+    assert check["metrics_shown"][0]["tv"] == r.accurate.metrics[0]["tv"] != r.result.metrics[0]["tv"]
+    assert f"≈{check['metrics_shown'][0]['tv']:.4g}" in session.results.metrics.content  # what the row shows
+
+
 def test_markers_at_the_measured_and_predicted_times(session):
     assert session.wait_checked(DEADLINE)
     plots = session.results.plots

@@ -405,8 +405,12 @@ class Session:
         return getattr(self._quiet, "depth", 0) > 0
 
     def download(self, event: Any, kind: str) -> None:
-        """The run on show as CSV or JSON (what the panel shows: the same Result object)."""
-        res = self.runs.result
+        """The run on show as CSV or JSON (what the panel shows: the same Result object, and in
+        the JSON its accuracy check, as the table shows it: the ≈ values and the artefacts)."""
+        r = self.runs
+        with r.lock:  # the check and the predictions of this very result
+            res, predicted, flags = r.result, r.predicted, r.flags
+            accurate = r.accurate.metrics if r.accurate is not None else None
         client = getattr(event, "client", None) or self.target
         if res is None or not hasattr(client, "send_file_download"):
             return
@@ -414,7 +418,7 @@ class Session:
         if kind == "csv":
             client.send_file_download(name + ".csv", to_csv(res).encode())
         else:
-            client.send_file_download(name + ".json", to_json(res, self.runs.predicted).encode())
+            client.send_file_download(name + ".json", to_json(res, predicted, accurate, flags).encode())
 
     def _save_preset(self, event: Any) -> None:
         client = getattr(event, "client", None) or self.target

@@ -33,9 +33,14 @@ def _clean(x):
     return x
 
 
-def to_json(res: Result, predictions: list[dict] | None = None) -> str:
+def to_json(res: Result, predictions: list[dict] | None = None, accurate: list[dict] | None = None,
+            flags: list[dict] | None = None) -> str:
     """Scenario, status, metrics and the model's predictions (:func:`app.core.studies.theory.predict`,
-    if given); non-finite times are written as "inf"."""
+    if given); non-finite times are written as "inf". With the accuracy check's ``accurate``
+    metrics and ``flags`` (per joint and metric: does the fixed step agree within 2 %?,
+    :func:`app.core.sim.accuracy.agreement`), also ``accuracy_check``: those two, the artefacts by
+    name and ``metrics_shown``, the values the page shows (the accurate one where the fixed step
+    was off, as its table does); without them ``accuracy_check`` says it has not run."""
     doc = {
         "scenario": res.scenario.to_dict(),
         "status": res.status,
@@ -44,5 +49,15 @@ def to_json(res: Result, predictions: list[dict] | None = None) -> str:
         "t_end": res.t_end,
         "metrics": res.metrics,
         "predictions": predictions if predictions is not None else res.theory,
+        "accuracy_check": _check(res, accurate, flags),
     }
     return json.dumps(_clean(doc), indent=1)
+
+
+def _check(res: Result, accurate: list[dict] | None, flags: list[dict] | None) -> dict:
+    if accurate is None or flags is None:
+        return {"run": False}
+    shown = [{k: (accurate[j][k] if not flags[j].get(k, True) else v) for k, v in m.items()} for j, m in enumerate(res.metrics)]
+    artefacts = [f"{k} joint {j + 1}" for j, row in enumerate(flags) for k, ok in row.items() if not ok]
+    return {"run": True, "tolerance": "2 %", "agrees": flags, "accurate_metrics": accurate, "artefacts": artefacts,
+            "metrics_shown": shown}
