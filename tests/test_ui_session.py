@@ -13,7 +13,7 @@ from app.core import from_preset_json, paper_scenario
 from app.core.scenario.cases import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
-from app.ui.session import REFUSE_AFTER, Session
+from app.ui.session import Session
 
 
 @pytest.fixture()
@@ -87,39 +87,40 @@ def test_same_gains_on_every_joint_drives_all_joints(session):
     assert c.k2[1].visible
 
 
-def test_an_invalid_value_is_refused_and_the_panel_returns_to_the_run_on_show(session):
+def test_an_invalid_value_is_refused_at_once_and_its_box_left_to_the_typing_hand(session):
+    """Issue 24: the refusal used to write the value on show back into the box 1.5 s later, under
+    the typing hand when the page was slow. It is said at once, nothing runs, the box keeps what
+    was typed; when another control changes, the box returns to the run's value and it is said."""
     shown = session.result.scenario
     started = session.scheduler.by_kind[("main", "started")]
-    session.controls.k1[1].value = -1.0
-    time.sleep(0.3)  # at once: a word, but the box is left alone (the user may be typing)
-    assert "waiting: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
-    assert session.controls.k1[1].value == -1.0
-    time.sleep(REFUSE_AFTER + 0.5)
-    status = session.results.status.content
-    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in status
-    assert session.controls.k1[1].value == shown.k1[1] == session.result.scenario.k1[1]
+    c = session.controls
+    c.k1[1].value = -1.0
+    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
+    assert c.k1[1].value == -1.0 and session.runs.wanted == shown
     assert session.scheduler.by_kind[("main", "started")] == started  # (the accuracy check may start meanwhile)
     session.wait_checked(DEADLINE)  # a later background update does not hide the refusal
-    assert "not run" in session.results.status.content
+    assert "not run" in session.results.status.content and c.k1[1].value == -1.0
+    c.k2[0].value = 25.0  # the user moved on
+    assert c.k1[1].value == shown.k1[1]
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k2 == (25.0, shown.k2[1])
+    assert session.result.scenario.k1 == shown.k1
+    assert wait(lambda: f"k1 joint 2 back to {shown.k1[1]:g} (-1 was not run)" in session.results.status.content)
 
 
 def test_a_nan_seed_is_refused_with_a_message(session):
     session.controls.seed.value = float("nan")
-    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: Noise seed: nan is not a number" in session.results.status.content
     session.controls.seed.value = 2.5
-    time.sleep(REFUSE_AFTER + 0.5)
     assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
 
 
-def test_a_value_typed_on_within_the_grace_is_not_refused(session):
-    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is not refused (the panel would
-    jump back to 0.4 under the typing hand); the 0.7 runs."""
+def test_a_value_typed_on_is_run(session):
+    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is refused (said) without touching
+    the box, the 0.7 runs."""
     session.controls.rho.value = 0.0
-    time.sleep(0.3)
+    assert "not run: ρ" in session.results.status.content and session.controls.rho.value == 0.0
     session.controls.rho.value = 0.7
     assert session.wait_idle(DEADLINE) and session.result.scenario.rho == 0.7
-    time.sleep(REFUSE_AFTER + 0.3)
     assert "not run" not in session.results.status.content and session.controls.rho.value == 0.7
 
 
@@ -205,6 +206,34 @@ def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(
     assert np.isfinite(marker).sum() == 0  # predicted t_e lie beyond the 10 s run (printed β)
     band = h.data[1 + 3 + labels.index("band +")]
     assert np.all(band == 0.01)
+
+
+def test_the_json_export_agrees_with_the_table(session):
+    """Issue 24: the JSON held only the fixed-step metrics, so it could disagree with the table's ≈
+    values. With the check in, it holds the accurate metrics, the flags, the artefacts and the
+    values as shown (the PUMA's printed paper case: joint 1's TV is an artefact)."""
+    from app.ui.table import shown
+
+    sent = {}
+
+    class Event:
+        class client:
+            @staticmethod
+            def send_file_download(name, content):
+                sent[name] = json.loads(content)
+
+    session.apply(paper_scenario("puma560"))
+    assert session.wait_checked(DEADLINE)
+    session.download(Event(), "json")
+    check = sent["tsmc_puma560_tsm.json"]["accuracy_check"]
+    r = session.runs
+    assert check["run"] and check["agrees"] == r.flags and "tv joint 1" in check["artefacts"]
+    for j in range(3):
+        for key, value in check["metrics_shown"][j].items():
+            want = shown(r.result, j, key, r.accurate.metrics, r.flags)[0]
+            assert value == (json.loads(json.dumps(want)) if math.isfinite(want) else "inf"), (j, key)
+    assert check["metrics_shown"][0]["tv"] == r.accurate.metrics[0]["tv"] != r.result.metrics[0]["tv"]
+    assert f"≈{check['metrics_shown'][0]['tv']:.4g}" in session.results.metrics.content  # what the row shows
 
 
 def test_markers_at_the_measured_and_predicted_times(session):
@@ -427,6 +456,44 @@ def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(sessi
     session.controls.k2[0].value = 60.0
     assert session.wait_idle(DEADLINE) and session.result.scenario.k2[0] == 60.0
     assert session.results._previous is shown
+
+
+def test_the_deltas_compare_like_with_like(monkeypatch):
+    """Issue 24 (lesson 5 → 6): TV said "▼99%" against the previous run's fixed-step 43 522 while
+    that run's cell showed ≈354. Once the run on show is checked, a ▼▲ compares with the previous
+    run's value as it was on show; before its check, fixed step with fixed step."""
+    import re
+
+    import app.ui.results as results
+    from app.core import simulate
+
+    monkeypatch.setattr(results, "SETTLED", 0.0)
+    before = simulate(dataclasses.replace(opening_scenario("planar_rr"), duration=1.0))
+    now = simulate(dataclasses.replace(opening_scenario("planar_rr"), duration=1.0, k2=(40.0, 40.0)))
+    tv_before, tv_now = before.metrics[0]["tv"], now.metrics[0]["tv"]
+    accurate_before = [dict(m) for m in before.metrics]
+    accurate_before[0]["tv"] = tv_now / 1.5  # the previous run's TV was an artefact: its ≈ was on show
+    flags_before = [{k: not (j == 0 and k == "tv") for k in m} for j, m in enumerate(before.metrics)]
+    agree = [{k: True for k in m} for m in now.metrics]
+
+    def tv_cell(view):
+        cell = re.findall(r"<tr><td>joint 1</td>(.*?)</tr>", view.metrics.content)[0]
+        return re.findall(r"<td[^>]*>(.*?)</td>", cell)[2]  # IAE, t_e, TV
+
+    app = App(port=0)
+    try:
+        view = results.Results(app.server.gui)
+        view.build(2)
+        view.show(before, checking=True)
+        view.show(before, accurate=accurate_before, flags=flags_before)  # its check came: ≈ on show
+        assert tv_cell(view).startswith("≈")
+        view.show(now, checking=True)  # the next run, not checked yet: fixed step against fixed step
+        change = (tv_now - tv_before) / tv_before
+        assert f"{'▼' if change < 0 else '▲'}{abs(change) * 100:.0f}%" in tv_cell(view)
+        view.show(now, accurate=now.metrics, flags=agree)  # checked: against the ≈ that was on show
+        assert "▲50%" in tv_cell(view) and "values on show" in tv_cell(view)
+    finally:
+        app.stop()
 
 
 def test_first_two_seconds_shows_the_transient_at_full_resolution(session):

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import contextlib
 import html
+import math
 import threading
 import time
-import traceback
 from typing import Any, Callable
 
 from ..core import (
@@ -56,54 +56,6 @@ from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a page's first canvas report during which its reports are taken at their narrowest
-REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
-
-
-class Later:
-    """Calls the newest of the functions handed to :meth:`call` after its delay, on one thread
-    (started at the first call, ended by :meth:`close`): a burst of calls costs one thread, not
-    one each (a Timer per call: 3000 refused values, 277 threads), and a newer call replaces the
-    one still waiting."""
-
-    def __init__(self, name: str):
-        self.name = name
-        self._cond = threading.Condition()
-        self._pending: tuple[float, Callable[[], None]] | None = None  # (when, what)
-        self._thread: threading.Thread | None = None
-        self._closed = False
-
-    def call(self, delay: float, fn: Callable[[], None]) -> None:
-        """``fn()`` in ``delay`` s, unless another call comes first (then that one, in its delay)."""
-        with self._cond:
-            if self._closed:
-                return
-            self._pending = (time.monotonic() + delay, fn)
-            if self._thread is None:
-                self._thread = threading.Thread(target=self._run, name=f"later-{self.name}", daemon=True)
-                self._thread.start()
-            self._cond.notify()
-
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                while not self._closed and (self._pending is None or self._pending[0] > time.monotonic()):
-                    self._cond.wait(None if self._pending is None else self._pending[0] - time.monotonic())
-                if self._closed:
-                    return
-                fn, self._pending = self._pending[1], None  # type: ignore[index]
-            try:
-                fn()
-            except Exception:  # a closing tab's handles may be gone: the thread serves on
-                traceback.print_exc()
-
-    def close(self) -> None:
-        """Nothing more is called; the thread ends (joined)."""
-        with self._cond:
-            self._closed, self._pending = True, None
-            self._cond.notify()
-            thread = self._thread
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(5.0)
 
 
 class Session:
@@ -141,9 +93,8 @@ class Session:
         self._canvas = 0  # the 3D canvas's last reported width (px)
         self._first_report: float | None = None  # when the page first reported its canvas (monotonic s)
         self._layout_timer: threading.Timer | None = None
-        self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
+        self._invalid: tuple[Any, Any] | None = None  # (handle, value): a box left with a refused value
         self._edit_lock = threading.Lock()
-        self._refusals = Later("refuse")  # one thread for the tab's refusals, however many come
         self._notice = ""  # said with the status until the next run is shown
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
@@ -231,38 +182,56 @@ class Session:
             return "<b>Opened from a link</b>: " + html.escape(describe(sc))
         return ""
 
-    def _submit(self, read: Callable[[], Scenario]) -> None:
-        """Run the scenario ``read()`` gives (in live mode: apply it to the running arm)."""
-        with self._edit_lock:
-            self._edits += 1
-            edit = self._edits
+    def _submit(self, read: Callable[[], Scenario], handle: Any = None) -> None:
+        """Run the scenario ``read()`` gives (in live mode: apply it to the running arm); a bad
+        value (``handle``'s, when a control changed) is refused at once (:meth:`_refuse`)."""
+        before = None if handle is None else handle.value
         try:
             if self.live.on:
                 self.live.submit(read())
             else:
                 self.runs.submit(read)
         except ValueError as exc:  # the core (or a slider's range) names the field
-            self._refuse_later(str(exc), edit)
+            if handle is not None:
+                if not _same(handle.value, before):
+                    return  # typed on meanwhile: the newer value's own callback runs it (or refuses it)
+                with self._edit_lock:
+                    self._invalid = (handle, before)
+            self._refuse(str(exc))
+            return
+        with self._edit_lock:
+            self._invalid = None
 
-    def _refuse_later(self, message: str, edit: int) -> None:
-        """A bad value, maybe half typed: the page sends a number box's text at every key, so
-        typing ρ = 0.7 sends 0 first (outside 0 < ρ < 1). The status says so at once; the panel
-        returns to the values on show (:meth:`_refuse`) only if no other change came within
-        :data:`REFUSE_AFTER` s."""
-        self.results.set_status(f"waiting: {message} (still typing?)")
-
-        def refuse() -> None:
+    def _restore_invalid(self, handle: Any) -> None:
+        """The user moved on from a box left with a refused value (``handle`` changed, not it):
+        that box returns to the value on show, and the next status says so. Never the box being
+        typed in: the page sends its text at every key, and a value written into it under the
+        typing hand makes the next keys land in that text (issue 24: ρ "0.65" ran as 0.55)."""
+        with self._edit_lock:
+            invalid, self._invalid = self._invalid, None
+        if invalid is None:
+            return
+        box, refused = invalid
+        if box is handle:  # still being typed in: its own change says what happens
             with self._edit_lock:
-                latest = self._edits == edit
-            if latest and not self._closed.is_set():
-                self._refuse(message)
-
-        self._refusals.call(REFUSE_AFTER, refuse)
+                self._invalid = invalid
+            return
+        if not _same(box.value, refused):  # changed since (the page clamped it, or it was set)
+            return
+        good = self.live.scenario if self.live.on else self.runs.wanted  # the newest valid scenario
+        shown = None if good is None else self.controls.value_in(box, good)
+        if shown is None:
+            return
+        with self._silently():
+            box.value = shown
+        self.controls.notices.append(f"{box.label} back to {shown:g} ({refused:g} was not run)"
+                                     if isinstance(shown, float) else f"{box.label} back to the value on show")
 
     def _changed(self, handle: Any) -> None:
         if self._muted():
             return
         c = self.controls
+        self._restore_invalid(handle)
         if handle is c.controller:  # a controller in its textbook form (e.g. eq. 10-11: sign, k1 = 0)
             def read() -> Scenario:
                 sc = switch_controller(c.read(), CONTROLLER_TITLES[c.controller.value])
@@ -274,7 +243,7 @@ class Session:
             return
         if handle in (c.control, c.switching, c.filtered, c.plant):
             c.show_relevant(_peek(c))
-        self._submit(self._read_and_say)
+        self._submit(self._read_and_say, handle)
 
     def _read_and_say(self) -> Scenario:
         sc = self.controls.read()
@@ -282,15 +251,14 @@ class Session:
         return sc
 
     def _refuse(self, message: str) -> None:
-        """A bad value: the panel returns to the scenario on show and the status says why."""
-        wanted = self.live.scenario if self.live.on else self.runs.wanted
-        if wanted is not None:
-            with self._silently():
-                self.controls.show(wanted)
-        self.results.set_status(f"not run: {message} — the panel shows the last valid values again")
+        """A bad value is not run, and the status says why at once. The box keeps what was typed:
+        the user may be typing on (ρ = 0.7 reaches the server as 0 first), and the server cannot
+        tell; it returns to the value on show when another control changes
+        (:meth:`_restore_invalid`), and the page itself clamps a slider's box to its range when
+        the box loses the focus."""
+        self.results.set_status(f"not run: {message} — the run on show is unchanged")
         if self.live.on:
             self.live.notice(f"not run: {message}")
-        self.on_error("Invalid value", message)
 
     # ---- compare mode ------------------------------------------------------------------------
     def start_compare(self, b: Scenario) -> None:
@@ -466,9 +434,13 @@ class Session:
         return getattr(self._quiet, "depth", 0) > 0
 
     def download(self, event: Any, kind: str) -> None:
-        """The run on show as CSV or JSON (what the panel shows: the same Result object), or its
-        case as a Python script (``py``)."""
-        res = self.runs.result
+        """The run on show as CSV or JSON (what the panel shows: the same Result object, and in
+        the JSON its accuracy check, as the table shows it: the ≈ values and the artefacts), or
+        its case as a Python script (``py``)."""
+        r = self.runs
+        with r.lock:  # the check and the predictions of this very result
+            res, predicted, flags = r.result, r.predicted, r.flags
+            accurate = r.accurate.metrics if r.accurate is not None else None
         client = getattr(event, "client", None) or self.target
         if res is None or not hasattr(client, "send_file_download"):
             return
@@ -479,7 +451,7 @@ class Session:
             title = f"tsmc-lab case: {robot_spec(res.scenario.robot).title}, {controller_label(res.scenario)}"
             client.send_file_download(name + ".py", to_script(res.scenario, name + ".py", title).encode())
         else:
-            client.send_file_download(name + ".json", to_json(res, self.runs.predicted).encode())
+            client.send_file_download(name + ".json", to_json(res, predicted, accurate, flags).encode())
 
     def _save_preset(self, event: Any) -> None:
         client = getattr(event, "client", None) or self.target
@@ -537,7 +509,7 @@ class Session:
         if built.get("_layout_timer") is not None:
             steps.append(self._layout_timer.cancel)
         steps += [getattr(built[name], method) for name, method in
-                  (("_refusals", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
+                  (("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
         if built.get("_own_scheduler") and "scheduler" in built:
             steps.append(self.scheduler.close)
         if "playback" in built:
@@ -553,6 +525,11 @@ class Session:
                 self.scene.clear()
         if failed is not None:
             raise failed
+
+
+def _same(a: Any, b: Any) -> bool:
+    """``a == b``, NaN equal to NaN (a box left at NaN is still the refused value)."""
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
 
 
 def _peek(controls: Controls) -> Scenario | None:
