@@ -530,10 +530,11 @@ def test_the_plant_is_shown_and_can_be_the_controllers_own_model(session):
 
 def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(session):
     """Issue 25 item 6: each refused value started a Timer thread of its own (3000 refusals: 277
-    threads at once); now the tab's refusals wait on one thread, and the newest is said."""
+    threads at once); now a refusal is said at once, on no thread of its own, the newest last."""
     before = threading.active_count()
     for i in range(300):
         session.controls.k1[1].value = -1.0 - i
     assert threading.active_count() <= before + 1
     assert wait(lambda: "not run: k1 joint 2: -300 is outside the slider's range [0, 100]" in session.results.status.content)
-    assert session.controls.k1[1].value == session.result.scenario.k1[1]
+    # the box keeps what was typed (never rewritten under the typing hand); the run is the valid one
+    assert session.controls.k1[1].value == -300.0 and session.result.scenario.k1[1] == 5.0
