@@ -345,6 +345,18 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     assert heat.count("title=") == 9 and 'class="cur' in heat or 'class="cur best"' in heat
     assert ("extend the range" in heat) == gm.on_edge("iae")
     assert gm_view.front_box.visible and len(gm_view.front_pick.options) == 1 + len(gm.pareto())
+    # the front plot (issue 24): on its log scales uPlot drew every NaN at the axis, so each point
+    # had a line to it; no series that draws a line holds a NaN, and the legend has no "--"
+    plot = gm_view.front_plot
+    x, *ys = plot.data
+    for series, y in zip(plot.series[1:], ys):
+        assert series.get("width", 1) == 0 or np.isfinite(y).all(), series["label"]
+    labels = [series["label"] for series in plot.series]
+    line, marks = ys[labels.index("Pareto front") - 1], ys[labels.index("front cells") - 1]
+    front = sorted((gm.maps["iae"][i, j], gm.maps["tv"][i, j]) for i, j in gm.pareto())
+    assert np.allclose(sorted(zip(x[np.isfinite(marks)], marks[np.isfinite(marks)])), front)  # every front cell, no other
+    assert np.allclose(line[np.isfinite(marks)], marks[np.isfinite(marks)]) and np.all(np.diff(line) <= 1e-9 * line[:-1])
+    assert plot.legend["live"] is False
     assert len(gm_view._tiles) == 9 + 3  # clickable tiles and three labels
     gm_view.best.value = True  # load the best cell
     assert session.wait_idle(DEADLINE)

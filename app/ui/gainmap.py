@@ -170,25 +170,20 @@ class GainMapView(BackgroundView):
             self.front_box.visible = False
             return
         cells.sort()
-        x = np.array([c[0] for c in cells])
-        every = np.array([c[1] for c in cells])
         on_front = {(i, j) for i, j in self.front}
-        front = np.array([c[1] if (c[2], c[3]) in on_front else np.nan for c in cells])
-        # points only for "every cell": a NaN after each point keeps uPlot from joining them
-        xs = np.repeat(x, 2)
-        xs[1::2] = xs[::2] * (1 + 1e-9)
-        ys = np.repeat(every, 2)
-        ys[1::2] = np.nan
-        fr = np.repeat(front, 2)
-        fr[1::2] = np.nan
-        series = (uplot.Series(label="Σ IAE (rad·s)"),
-                  uplot.Series(label="cells: Σ TV (N·m)", stroke="#888", width=0, points={"show": True, "size": 5}),
-                  uplot.Series(label="Pareto front", stroke="#e4572e", width=2, points={"show": True, "size": 7}, spanGaps=True))
+        data = front_series(np.array([c[0] for c in cells]), np.array([c[1] for c in cells]),
+                            np.array([(c[2], c[3]) in on_front for c in cells]))
+        dots = {"show": True, "size": 5, "stroke": "#888", "fill": "#fff"}
+        series = (uplot.Series(label="Σ IAE (rad·s)"),  # width 0: points only, no line between the cells
+                  uplot.Series(label="cells: Σ TV (N·m)", stroke="#888", width=0, points=dots),
+                  uplot.Series(label="Pareto front", stroke="#e4572e", width=2, points={"show": False}),
+                  uplot.Series(label="front cells", stroke="#e4572e", width=0, points={**dots, "size": 7, "stroke": "#e4572e"}))
         with self.front_box:  # this runs in a worker thread: say where the plot goes
             self.front_plot = self.gui.add_uplot(
-                (xs, ys, fr), series, title="Σ TV against Σ IAE (log scales; lower left is better)",
+                data, series, title="Σ TV against Σ IAE (log scales; lower left is better)",
                 scales={"x": uplot.Scale(time=False, distr=3, log=10), "y": uplot.Scale(distr=3, log=10)},
                 axes=(uplot.Axis(label="Σ IAE (rad·s)"), uplot.Axis(label="Σ TV (N·m)", size=70)), aspect=1.3,
+                legend=uplot.Legend(live=False),  # names only: no "--" value placeholders
                 order=self.front_pick.order - 0.5,
             )
         labels = [f"Σ IAE {short(gm.maps['iae'][i, j])}, Σ TV {short(gm.maps['tv'][i, j])}: "
@@ -240,6 +235,17 @@ class GainMapView(BackgroundView):
             self.front_plot = None
         self.front_box.visible = False
         self.best.visible = False
+
+
+def front_series(x: np.ndarray, tv: np.ndarray, on_front: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The front plot's data over the cells' Σ IAE ``x`` (sorted): every cell's Σ TV, the front's
+    line and the front's cells. On a log scale uPlot draws a NaN at the axis, so a line series
+    has none: the front's line is interpolated (log-log) between its cells at the other cells' x,
+    and held at its last cell's Σ TV beyond it (the edge of what the front dominates); the
+    series of points alone (width 0) keep their NaN where they have no point."""
+    fx, fy = np.log10(x[on_front]), np.log10(tv[on_front])
+    line = 10 ** np.interp(np.log10(x), fx, fy)  # (np.interp holds the end values outside fx)
+    return x, tv, line, np.where(on_front, tv, np.nan)
 
 
 def _gain(sc: Scenario, field: str) -> float:
