@@ -358,6 +358,9 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     assert np.allclose(line[np.isfinite(marks)], marks[np.isfinite(marks)]) and np.all(np.diff(line) <= 1e-9 * line[:-1])
     assert plot.legend["live"] is False
     assert len(gm_view._tiles) == 9 + 3  # clickable tiles and three labels
+    words = [heat, gm_view.status.content, *gm_view.front_pick.options, *gm_view.x_field.options, gm_view._tiles[-2].text]
+    assert "rows: β ↑" in heat and gm_view._tiles[-2].text == "β ↑"  # the gains as the panel names them
+    assert not any("beta" in w for w in words)
     gm_view.best.value = True  # load the best cell
     assert session.wait_idle(DEADLINE)
     i, j = gm.best("iae")

@@ -20,6 +20,16 @@ import viser.uplot as uplot
 from ..core import GAINS, MAP_SUMMARY, MAX_CELLS, GainMap, Scenario, axis, check_axes, check_map, gain_map, robot_spec
 from .background import BackgroundView, short
 
+SYMBOLS = {"beta": "β", "gamma": "γ", "rho": "ρ", "lam": "λ", "boundary": "Δ"}  # a gain as the panel names it
+
+
+def symbol(field: str) -> str:
+    """The gain ``field`` as the panel names it ("beta" → "β")."""
+    return SYMBOLS.get(field, field)
+
+
+FIELD_OF = {symbol(field): field for field in GAINS}  # the gain-map dropdowns' options -> fields
+
 TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s)"}
 # a perceptual ramp (dark blue → teal → yellow), low = good
 RAMP = np.array([[48, 18, 59], [70, 107, 227], [40, 187, 236], [50, 241, 152], [164, 252, 60], [251, 185, 56], [240, 93, 30]], float)
@@ -63,7 +73,7 @@ def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str
         cells = [f"<th>{short(gm.y[i])}</th>"]
         for j in range(nx):
             classes = [c for c, on in (("cur", (i, j) == (ci, cj)), ("best", (i, j) == (bi, bj))) if on]
-            tip = f"{gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}: {TITLES[key]} = {short(values[i, j])}"
+            tip = f"{symbol(gm.x_field)} = {short(gm.x[j])}, {symbol(gm.y_field)} = {short(gm.y[i])}: {TITLES[key]} = {short(values[i, j])}"
             if gm.status[i, j] != "ok":
                 tip += f" ({gm.status[i, j]})"
             mark = "★" if (i, j) == (bi, bj) else ""
@@ -77,7 +87,7 @@ def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str
     edge = ""
     if gm.on_edge(key):
         edge = '<div class="tsmc-note bad">★ is on the edge of the grid: the best gains may lie outside — extend the range.</div>'
-    return (f'<div class="tsmc-heat"><b>{TITLES[key]}</b> — rows: {gm.y_field} ↑, columns: {gm.x_field} →'
+    return (f'<div class="tsmc-heat"><b>{TITLES[key]}</b> — rows: {symbol(gm.y_field)} ↑, columns: {symbol(gm.x_field)} →'
             f"<table>{''.join(rows)}{ticks}</table>"
             f'<div class="tsmc-note"><span style="display:inline-block;width:8em;height:0.7em;background:{bar}"></span> '
             f"low (better) → high, log scale: {span}; grey = ∞ (never settled or diverged); ★ best; outlined: the current gains</div>"
@@ -92,11 +102,11 @@ class GainMapView(BackgroundView):
         self.map: GainMap | None = None
         self.current: Scenario | None = None  # the scenario the map was made around
         self._tiles: list[Any] = []
-        fields = tuple(GAINS)
+        fields = tuple(symbol(f) for f in GAINS)
         self.x_field = gui.add_dropdown("X gain", fields, initial_value="k2")
         self.x_low = gui.add_number("X from", GAINS["k2"][0])
         self.x_high = gui.add_number("X to", GAINS["k2"][1])
-        self.y_field = gui.add_dropdown("Y gain", fields, initial_value="beta")
+        self.y_field = gui.add_dropdown("Y gain", fields, initial_value=symbol("beta"))
         self.y_low = gui.add_number("Y from", GAINS["beta"][0])
         self.y_high = gui.add_number("Y to", GAINS["beta"][1])
         self.size = gui.add_slider("Cells per axis", 3, MAX_CELLS, 1, 12)
@@ -123,14 +133,14 @@ class GainMapView(BackgroundView):
         self.front_pick.on_update(lambda _e: self._load_front())
 
     def _defaults(self, field: Any, low: Any, high: Any) -> None:
-        low.value, high.value = GAINS[field.value][0], GAINS[field.value][1]
+        low.value, high.value = GAINS[FIELD_OF[field.value]][0], GAINS[FIELD_OF[field.value]][1]
 
     def job_call(self, base: Scenario) -> tuple[Callable, tuple]:
         """What the scheduler runs (in a worker's child process): :func:`gain_map` of the
         current settings around ``base``, as (function, arguments). ``ValueError`` at once for a
         grid the core refuses (the user hears before anything is queued)."""
         n = int(self.size.value)
-        xf, yf = self.x_field.value, self.y_field.value
+        xf, yf = FIELD_OF[self.x_field.value], FIELD_OF[self.y_field.value]
         check_axes(xf, yf)
         x = axis(xf, float(self.x_low.value), float(self.x_high.value), n)
         y = axis(yf, float(self.y_low.value), float(self.y_high.value), n)
@@ -148,9 +158,9 @@ class GainMapView(BackgroundView):
         self._draw_front(gm)
         i, j = gm.best("iae")
         self.stopped(
-            f"**{gm.y_field}** (rows, {short(gm.y[0])} → {short(gm.y[-1])}) × **{gm.x_field}** "
+            f"**{symbol(gm.y_field)}** (rows, {short(gm.y[0])} → {short(gm.y[-1])}) × **{symbol(gm.x_field)}** "
             f"(columns, {short(gm.x[0])} → {short(gm.x[-1])}): {gm.maps['iae'].size} runs in {gm.elapsed:.1f} s. "
-            f"Best Σ IAE {short(gm.maps['iae'][i, j])} at {gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}"
+            f"Best Σ IAE {short(gm.maps['iae'][i, j])} at {symbol(gm.x_field)} = {short(gm.x[j])}, {symbol(gm.y_field)} = {short(gm.y[i])}"
             + (" — on the edge of the grid: extend the range" if gm.on_edge("iae") else "")
             + f"; {int((gm.status != 'ok').sum())} cells diverged."
         )
@@ -187,7 +197,7 @@ class GainMapView(BackgroundView):
                 order=self.front_pick.order - 0.5,
             )
         labels = [f"Σ IAE {short(gm.maps['iae'][i, j])}, Σ TV {short(gm.maps['tv'][i, j])}: "
-                  f"{gm.x_field} = {short(gm.x[j])}, {gm.y_field} = {short(gm.y[i])}" for i, j in self.front]
+                  f"{symbol(gm.x_field)} = {short(gm.x[j])}, {symbol(gm.y_field)} = {short(gm.y[i])}" for i, j in self.front]
         self.front_pick.options = ("—", *labels)
         self.front_pick.value = "—"
         self.front_box.visible = True
@@ -219,8 +229,8 @@ class GainMapView(BackgroundView):
                 )
                 tile.on_click(lambda _e, i=i, j=j: self.load(gm.scenario(i, j)))
                 self._tiles.append(tile)
-        self._tiles.append(self.scene.add_label("/gainmap/x", f"{gm.x_field} →", position=(x0 + nx * TILE / 2, 0.3, z0 - 0.08)))
-        self._tiles.append(self.scene.add_label("/gainmap/y", f"{gm.y_field} ↑", position=(x0 - 0.12, 0.3, z0 + ny * TILE / 2)))
+        self._tiles.append(self.scene.add_label("/gainmap/x", f"{symbol(gm.x_field)} →", position=(x0 + nx * TILE / 2, 0.3, z0 - 0.08)))
+        self._tiles.append(self.scene.add_label("/gainmap/y", f"{symbol(gm.y_field)} ↑", position=(x0 - 0.12, 0.3, z0 + ny * TILE / 2)))
         self._tiles.append(self.scene.add_label("/gainmap/title", TITLES[key], position=(x0 + nx * TILE / 2, 0.3, z0 + ny * TILE + 0.05)))
 
     def clear(self) -> None:
