@@ -17,6 +17,8 @@ import urllib.error
 import urllib.request
 from collections.abc import Sequence
 
+from deadlines import DEADLINE
+
 from test_browser import wait_for  # noqa: F401  (one helper for every test module)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -55,7 +57,7 @@ class Served:
     def stderr(self) -> str:
         return "".join(self._err)
 
-    def wait_for(self, text: str, timeout: float = 90.0) -> None:
+    def wait_for(self, text: str, timeout: float = DEADLINE) -> None:
         """Wait until ``text`` is on stdout; fail with the output if the process ends first."""
         end = time.monotonic() + timeout
         while text not in self.stdout:
@@ -71,7 +73,7 @@ class Served:
         for t in self._readers:
             t.join(timeout)
 
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 15.0) -> int:
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = DEADLINE) -> int:
         """Send ``sig`` (if still running), wait, and return the exit code (kills after ``timeout``)."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
@@ -95,7 +97,7 @@ def start_app(args: Sequence[str] = (), python: str = sys.executable, port: int 
     return served
 
 
-def wait_http(url: str, served: Served | None = None, timeout: float = 90.0) -> bytes:
+def wait_http(url: str, served: Served | None = None, timeout: float = DEADLINE) -> bytes:
     """GET ``url`` until it answers 200 (the body); fails early if ``served`` exits."""
     end = time.monotonic() + timeout
     while True:

@@ -191,7 +191,12 @@ def test_a_projector_at_1280x720_keeps_a_third_for_the_3d_view_and_whole_labels(
     width = lambda: page.evaluate("() => document.querySelector('canvas').getBoundingClientRect().width")  # noqa: E731
     wait_for(lambda: width() >= 1280 / 3, what=f"a 3D view of a third of the window (it is {width():.0f} px)")
     wait_for(lambda: not page.get_by_text("Replay", exact=True).is_visible(), what="the 3D panel minimized")
-    assert page.get_by_text("3D view", exact=True).first.is_visible()  # its title bar stays
+    assert page.get_by_text("3D view", exact=True).first.is_visible()  # its title bar stays, and opens it:
+    page.locator('[data-dock-bar="true"]', has=page.get_by_text("3D view", exact=True)).get_by_role("button", name="Expand panel").click()
+    wait_for(lambda: page.get_by_text("Replay", exact=True).is_visible(), what="the 3D panel open again")
+    session._relayout()  # a later layout decision keeps what the user chose
+    time.sleep(0.5)
+    assert page.get_by_text("Replay", exact=True).is_visible()
     robot = row(page, "Robot").get_by_role("combobox")
     fits = lambda: robot.evaluate("e => e.scrollWidth <= e.clientWidth + 1")  # noqa: E731
     wait_for(fits, what="the robot's name whole in its box")

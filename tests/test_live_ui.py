@@ -230,6 +230,12 @@ def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
 def test_live_mode_in_the_page(app_page):
     """Live on, a kick: the e plot scrolls and the arm moves (two screenshots differ); Live off."""
     app, page, session = app_page
+    # at 1280x720 the 3D panel starts minimized to its title bar (it would cover the arm): open it, as a user does
+    wait_for(lambda: session.playback._narrow is not None, what="the first layout")
+    if not page.get_by_text("Replay", exact=True).is_visible():
+        bar = page.locator('[data-dock-bar="true"]', has=page.get_by_text("3D view", exact=True))
+        bar.get_by_role("button", name="Expand panel").click()
+    wait_for(lambda: page.get_by_text("Live: the arm runs in real time", exact=True).is_visible(), what="the 3D panel open")
     page.get_by_text("Live: the arm runs in real time", exact=True).click()
     wait_for(lambda: session.live.on and "live · t =" in page.inner_text("body"), what="live mode")
     wait_for(lambda: session.live.run.t > 2.5, what="2.5 s of live motion")

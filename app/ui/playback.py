@@ -47,6 +47,7 @@ class Playback:
             self.time = gui.add_slider("Time (s)", 0.0, 10.0, 0.01, 0.0)
         self.panel.float(x=10, y=-10, width=330)
         self._narrow: bool | None = None  # the last fit: minimized for a narrow 3D view
+        self.touched = False  # a replay button was pressed: the panel is in use
         self.playing = True  # loops at the end
         self.suspended = False  # live mode poses the arm itself
         self.speed = 1.0
@@ -63,10 +64,13 @@ class Playback:
     def fit(self, canvas: int) -> None:
         """Minimize the panel when the 3D view is narrower than NARROW px (at 1280×720 the expanded
         panel covered half the view and the arm's base), expand it when the view is wide again;
-        only when the view crosses that width, so a user's own expand or minimize is kept."""
+        only when the view crosses that width, so a user's own expand or minimize is kept, and never
+        while the panel is in use (a replay button pressed, live mode on)."""
         narrow = 0 < canvas < NARROW
         if narrow != self._narrow:
             self._narrow = narrow
+            if narrow and (self.touched or self.suspended):
+                return  # in use (a replay button pressed, live mode on): never fold it under the hand
             (self.panel.minimize if narrow else self.panel.expand)()
 
     def show(self, res: Result | None, b: Result | None = None, restart: bool = True) -> None:
@@ -119,6 +123,7 @@ class Playback:
         self.legend.visible = self.buttons.visible = self.time.visible = not on
 
     def _button(self, which: str) -> None:
+        self.touched = True
         if which.endswith("×"):
             self.speed = {"¼×": 0.25, "1×": 1.0}[which]
             return
