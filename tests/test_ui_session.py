@@ -470,3 +470,35 @@ def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(sess
     assert threading.active_count() <= before + 1
     assert wait(lambda: "not run: k1 joint 2: -300 is outside the slider's range [0, 100]" in session.results.status.content)
     assert session.controls.k1[1].value == session.result.scenario.k1[1]
+
+
+@pytest.mark.parametrize("kind, name, said", [("check", "simulate_accurate", "accuracy check failed"),
+                                              ("predict", "predictions", "prediction failed")])
+def test_a_failed_check_or_prediction_keeps_the_runs_status_and_says_what_failed(monkeypatch, kind, name, said):
+    """Issue 25: a dead accuracy-check child said "error inside the simulation" of a fine run, and
+    the tab said it was checking for good."""
+    import app.ui.runs as runs_module
+    from app.ui.scheduler import Scheduler
+
+    def dies(*args, **kwargs):
+        raise RuntimeError("the simulation's child process died")
+
+    monkeypatch.setattr(runs_module, name, dies)
+    app = App(port=0)
+    sched = Scheduler(workers=2, isolate=False)  # in-thread, so that the patched function is the one run
+    s = Session(app.server, scheduler=sched)
+    try:
+        assert s.wait_idle(DEADLINE) and s.result.status == "ok"
+        assert wait(lambda: said in s.results.status.content), s.results.status.content
+        status = s.results.status.content
+        assert status.startswith("**Status:** ok:") and "child process died" in status, status
+        assert "error inside the simulation" not in status
+        assert wait(lambda: s.drawn >= s.runs.version)
+        if kind == "check":
+            assert not s.runs.checking()
+            assert "Accuracy check failed: RuntimeError" in s.results.table.content
+            assert "solving the continuous-time" not in s.results.table.content
+    finally:
+        s.close()
+        sched.close()
+        app.stop()

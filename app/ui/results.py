@@ -179,14 +179,15 @@ class Results:
 
     def show(self, res: Result, b: Result | None = None, accurate: list[dict] | None = None,
              flags: list[dict] | None = None, predictions: list[dict] | None = None, checking: bool = False,
-             compare: bool = False, match: EffortMatch | None = None) -> None:
+             compare: bool = False, match: EffortMatch | None = None, check_failed: str | None = None) -> None:
         """A finished run (and B in compare mode, ``match``: how B's effort was matched to A's):
-        metric row, plots with their overlays, table."""
+        metric row, plots with their overlays, table (``check_failed``: why its accuracy check failed)."""
         with self.lock:
-            self._show(res, b, accurate, flags, predictions, checking, compare, match)
+            self._show(res, b, accurate, flags, predictions, checking, compare, match, check_failed)
 
     def _show(self, res: Result, b: Result | None, accurate: list[dict] | None, flags: list[dict] | None,
-              predictions: list[dict] | None, checking: bool, compare: bool, match: EffortMatch | None = None) -> None:
+              predictions: list[dict] | None, checking: bool, compare: bool, match: EffortMatch | None = None,
+              check_failed: str | None = None) -> None:
         if res is not self._shown:  # a new run (a check or case B re-shows the same one)
             now = time.monotonic()
             if self._shown is not None and (self._previous is None or now - self._shown_at >= SETTLED):
@@ -196,7 +197,7 @@ class Results:
         self.metrics.content = metric_row_html(res, self._previous, accurate, flags, checking, self.highlight,
                                                b if compare else None, b_pending=compare and b is None)
         self.plots.update(res, b, overlays(res, predictions))
-        self.table.content = compare_table(res, b, match) if compare else full_table(res, accurate, flags, predictions, checking)
+        self.table.content = compare_table(res, b, match) if compare else full_table(res, accurate, flags, predictions, checking, check_failed)
         self.progress.value = 100.0
 
 

@@ -25,8 +25,10 @@ from typing import Any, Callable, Protocol
 
 from ..core import EffortMatch, Result, Scenario, agreement, matched, predict, same_conditions, simulate, simulate_accurate
 from .scheduler import Job, Scheduler
+from .table import status_line
 
 STREAM_PERIOD = 0.25  # s between streamed plot updates while a run is going
+ABOUT = {"check": "accuracy check", "predict": "prediction"}  # the background jobs about the result on show
 
 
 class Display(Protocol):
@@ -71,6 +73,7 @@ class Runs:
         self.match_b: EffortMatch | None = None  # how B's effort was matched (with result_b)
         self.result_b: Result | None = None
         self._jobs: dict[str, Job | None] = {"check": None, "predict": None, "compare": None}
+        self.failed: dict[str, str] = {}  # per kind of ABOUT: why that job about the result on show failed
         self._last_stream = 0.0
         self._queued_at: int | None = None
         self.streamed = 0
@@ -162,6 +165,7 @@ class Runs:
             newest = job is self.job
             self._last_stream = 0.0 if newest else self._last_stream
             self.accurate = self.flags = self.predicted = None
+            self.failed = {}
             self.result, self._shown_seq, self.interim = res, seq, not newest
             self.version += 1
             if not newest:  # an interim result: shown, nothing more is computed for it
@@ -204,10 +208,30 @@ class Runs:
         self.display.on_extra()
 
     def _error(self, job: Job, text: str) -> None:
+        lines = text.strip().splitlines()
+        why = lines[-1] if lines else "unknown error"
+        if job.kind in ABOUT:
+            self._about_failed(job, why)
+            return
         if job is not self.job and job is not self._jobs.get(job.kind):
             return
         self.display.on_status("error inside the simulation; see the notification")
-        self.display.on_error("Simulation error", text.strip().splitlines()[-1])
+        self.display.on_error("Simulation error", why)
+
+    def _about_failed(self, job: Job, why: str) -> None:
+        """A check or prediction of the result on show failed (its child died, say): the run itself
+        is fine, so its status stays, followed by what failed; the check is no longer running."""
+        with self.lock:
+            res = self.result
+            if self.closed or res is None or job is not self._jobs.get(job.kind):
+                return
+            self._jobs[job.kind] = None  # ends "checking"
+            self.failed[job.kind] = why
+            self.version += 1
+        what = ABOUT[job.kind]
+        self.display.on_extra()
+        self.display.on_status(f"{status_line(res)} · {what} failed: {why}")
+        self.display.on_error(f"{what.capitalize()} failed", why)
 
     # ---- state for tests and the session ------------------------------------------------------
     def checking(self) -> bool:

@@ -387,7 +387,7 @@ class Session:
         if compare and self.results.plots.compare is False:
             self.results.build(res.scenario.dof, compare=True)
         self.results.show(res, r.result_b, r.accurate.metrics if r.accurate else None, r.flags, r.predicted,
-                          r.checking(), compare=compare, match=r.match_b)
+                          r.checking(), compare=compare, match=r.match_b, check_failed=r.failed.get("check"))
         if compare:
             self.playback.show(res, r.result_b, restart=False)
         self.drawn = max(self.drawn, version)

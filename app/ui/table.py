@@ -115,9 +115,9 @@ def status_line(res: Result) -> str:
 
 
 def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict] | None = None,
-               predictions: list[dict] | None = None, checking: bool = False) -> str:
+               predictions: list[dict] | None = None, checking: bool = False, check_failed: str | None = None) -> str:
     """Every metric per joint (Markdown), the accurate values, the predictions and, for the
-    paper's presets, the paper's printed numbers."""
+    paper's presets, the paper's printed numbers; ``check_failed``: why the accuracy check failed."""
     sc = res.scenario
     lines = [f"**{robot_spec(sc.robot).title}**, {controller_label(sc)}, β read as {'printed' if sc.surface == 'printed' else '1/β'}, "
              f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
@@ -143,7 +143,7 @@ def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict
         if paper is not None:
             cells += [f"{paper[key][j]:g}" if key in paper else "–" for j in range(n)]  # as printed
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", accuracy_line(res, flags, checking)]
+    lines += ["", accuracy_line(res, flags, checking, check_failed)]
     if paper is not None:
         lines += ["", f"Paper columns: {paper['name']} (its metrics are undefined; see docs/paper-notes.md)."]
     if predictions:
@@ -159,9 +159,12 @@ def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict
     return "\n".join(lines)
 
 
-def accuracy_line(res: Result, flags: list[dict] | None, checking: bool) -> str:
-    """One line on the accuracy check: running, all agree, or which metrics are artefacts."""
+def accuracy_line(res: Result, flags: list[dict] | None, checking: bool, failed: str | None = None) -> str:
+    """One line on the accuracy check: running, failed (``failed``: why), all agree, or which
+    metrics are artefacts."""
     if flags is None:
+        if failed:
+            return f"Accuracy check failed: {failed} (the run's own numbers stand, unchecked)"
         if checking:
             return "Accuracy check: solving the continuous-time closed loop…"
         return "Accuracy check: not run" + ("" if comparable(res.status) else " (the run did not finish)")
