@@ -502,3 +502,32 @@ def test_a_failed_check_or_prediction_keeps_the_runs_status_and_says_what_failed
         s.close()
         sched.close()
         app.stop()
+
+
+def test_a_burst_of_changes_from_one_tab_costs_a_bounded_number_of_reads_and_submits(session):
+    """Issue 25 item 4: every change read the panel and submitted a run (≈ 8 ms of the web
+    server's CPU each, no limit), so one client sending hundreds of changes a second slowed every
+    tab. Now a tab's panel is read and submitted at most once per COALESCE s, the newest values,
+    the last change always. The clock is the test's: frozen during the burst, so the 500 changes
+    make one read and submit at once and one more when the period is over."""
+    now = [0.0]
+    if hasattr(session, "_changes"):  # the old code had none: each of its 500 callbacks read and submitted
+        session._changes.clock = lambda: now[0]
+    counts = {"read": 0, "submit": 0}
+
+    def counted(name, inner):
+        def call(*args, **kwargs):
+            counts[name] += 1
+            return inner(*args, **kwargs)
+        return call
+
+    session.controls.read = counted("read", session.controls.read)
+    session.runs.submit = counted("submit", session.runs.submit)
+    values = [round(5.0 + 0.001 * (i + 1), 6) for i in range(500)]
+    for v in values:
+        session.controls.k1[0].value = v
+    assert counts == {"read": 1, "submit": 1}, counts
+    now[0] += 1.0  # the period is over: the newest values go
+    assert session.wait_idle(DEADLINE)
+    assert counts == {"read": 2, "submit": 2}, counts
+    assert session.result.scenario.k1[0] == values[-1] == session.runs.wanted.k1[0]

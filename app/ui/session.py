@@ -57,40 +57,47 @@ from .uploads import limit_uploads
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
 EARLY = 4.0  # s after a page's first canvas report during which its reports are taken at their narrowest
 REFUSE_AFTER = 1.5  # s an invalid value waits for the next keystroke before it is refused
+COALESCE = 0.1  # s: a tab's panel is read and submitted at most once per this, whatever its rate of changes
 
 
 class Later:
-    """Calls the newest of the functions handed to :meth:`call` after its delay, on one thread
-    (started at the first call, ended by :meth:`close`): a burst of calls costs one thread, not
-    one each (a Timer per call: 3000 refused values, 277 threads), and a newer call replaces the
-    one still waiting."""
+    """Calls, per key, the newest of the functions handed to :meth:`call` after its delay, on one
+    thread (started at the first call, ended by :meth:`close`): a burst of calls costs one thread,
+    not one each (a Timer per call: 3000 refused values, 277 threads), a newer call replaces the
+    one of its key still waiting, and one thread serves a tab's keys (its refusals, its changes)."""
 
     def __init__(self, name: str):
         self.name = name
         self._cond = threading.Condition()
-        self._pending: tuple[float, Callable[[], None]] | None = None  # (when, what)
+        self._pending: dict[str, tuple[float, Callable[[], None]]] = {}  # key -> (when, what)
         self._thread: threading.Thread | None = None
         self._closed = False
 
-    def call(self, delay: float, fn: Callable[[], None]) -> None:
-        """``fn()`` in ``delay`` s, unless another call comes first (then that one, in its delay)."""
+    def call(self, delay: float, fn: Callable[[], None], key: str = "") -> None:
+        """``fn()`` in ``delay`` s, unless another call of ``key`` comes first (then that one, in its delay)."""
         with self._cond:
             if self._closed:
                 return
-            self._pending = (time.monotonic() + delay, fn)
+            self._pending[key] = (time.monotonic() + delay, fn)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._run, name=f"later-{self.name}", daemon=True)
                 self._thread.start()
             self._cond.notify()
 
+    def _due(self) -> str | None:
+        """(Under the lock.) The key whose call is due, else None."""
+        now = time.monotonic()
+        return next((k for k, (when, _) in self._pending.items() if when <= now), None)
+
     def _run(self) -> None:
         while True:
             with self._cond:
-                while not self._closed and (self._pending is None or self._pending[0] > time.monotonic()):
-                    self._cond.wait(None if self._pending is None else self._pending[0] - time.monotonic())
+                while not self._closed and (key := self._due()) is None:
+                    soonest = min((when for when, _ in self._pending.values()), default=None)
+                    self._cond.wait(None if soonest is None else soonest - time.monotonic())
                 if self._closed:
                     return
-                fn, self._pending = self._pending[1], None  # type: ignore[index]
+                fn = self._pending.pop(key)[1]
             try:
                 fn()
             except Exception:  # a closing tab's handles may be gone: the thread serves on
@@ -99,11 +106,98 @@ class Later:
     def close(self) -> None:
         """Nothing more is called; the thread ends (joined)."""
         with self._cond:
-            self._closed, self._pending = True, None
+            self._closed = True
+            self._pending.clear()
             self._cond.notify()
             thread = self._thread
         if thread is not None and thread is not threading.current_thread():
             thread.join(5.0)
+
+
+class Coalesce:
+    """At most one call per ``period`` s of the newest function handed to :meth:`call`, and the
+    last one always made: a call that comes within ``period`` s of the previous one (or while one
+    runs) waits, replacing any that waits, until the period is over (on a :class:`Later`
+    thread). So a burst of changes from one tab (a dragged slider: 20 a second; a raw client:
+    hundreds) costs at most one read and submit per period, of its newest values; the first
+    change of a pause is made at once, in the caller's thread. ``clock``: monotonic seconds
+    (a test drives its own); ``later``: the thread that makes the calls that wait (shared with
+    the tab's other waits, under the key ``name``)."""
+
+    def __init__(self, period: float, name: str, later: Later, clock: Callable[[], float] = time.monotonic):
+        self.period, self.name, self.clock = period, name, clock
+        self._lock = threading.Lock()
+        self._pending: Callable[[], None] | None = None
+        self._busy = False  # a call is being made (by the thread that made it busy)
+        self._next = float("-inf")  # no call starts before this (clock s)
+        self._later = later
+        self.made = 0  # calls made so far
+
+    def call(self, fn: Callable[[], None]) -> None:
+        """Make ``fn()`` now if the period allows and none runs, else as soon as it does (unless a
+        newer call replaces it)."""
+        with self._lock:
+            self._pending = fn
+            if not self._take():
+                return
+        self._drain()
+
+    def _take(self) -> bool:
+        """(Under the lock, a call pending.) Become the thread that makes calls, or leave it to the
+        one making them, or to the Later thread at the end of the period."""
+        if self._busy:
+            return False
+        if self.clock() < self._next:
+            self._defer()
+            return False
+        self._busy = True
+        return True
+
+    def _defer(self) -> None:
+        """(Under the lock.) The pending call at the end of the period, on the Later thread."""
+        self._later.call(max(0.0, self._next - self.clock()), self._flush, self.name)
+
+    def _flush(self) -> None:
+        with self._lock:
+            if self._pending is None or not self._take():
+                return
+        self._drain()
+
+    def _drain(self) -> None:
+        """(Busy.) Make the pending call, then any that came meanwhile, as the period allows."""
+        while True:
+            with self._lock:
+                fn = self._pending
+                if fn is None or self.clock() < self._next:
+                    self._busy = False
+                    if fn is not None:
+                        self._defer()
+                    return
+                self._pending, self._next = None, self.clock() + self.period
+                self.made += 1
+            try:
+                fn()
+            except BaseException:
+                with self._lock:
+                    self._busy = False
+                    if self._pending is not None:
+                        self._defer()
+                raise
+
+    def drop(self) -> None:
+        """Forget the call waiting, if any (what it would read has been replaced)."""
+        with self._lock:
+            self._pending = None
+
+    def idle(self) -> bool:
+        """No call waiting or being made."""
+        with self._lock:
+            return self._pending is None and not self._busy
+
+    def close(self) -> None:
+        """No more calls (the Later thread is its owner's to end)."""
+        with self._lock:
+            self._pending = None
 
 
 class Session:
@@ -143,7 +237,8 @@ class Session:
         self._layout_timer: threading.Timer | None = None
         self._edits = 0  # changes from the panel so far: a refusal waits to see whether another came
         self._edit_lock = threading.Lock()
-        self._refusals = Later("refuse")  # one thread for the tab's refusals, however many come
+        self._refusals = Later("tab")  # one thread for the tab's refusals and waiting changes, however many come
+        self._changes = Coalesce(COALESCE, "changes", self._refusals)  # the panel read and submitted at most once per COALESCE s
         self._notice = ""  # said with the status until the next run is shown
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
@@ -203,6 +298,7 @@ class Session:
         """Show ``sc`` in the panel (without one run per control) and run it; ``case`` says where
         it comes from ("opening", "paper", "link", "" = a preset, a cell, a lesson…)."""
         robot_changed = self.scene.robot != sc.robot
+        self._changes.drop()  # a change still waiting would read the panel that now shows sc
         with self._silently():
             self.controls.show(sc, self._case_line(sc, case))
         if robot_changed:
@@ -257,9 +353,11 @@ class Session:
             if latest and not self._closed.is_set():
                 self._refuse(message)
 
-        self._refusals.call(REFUSE_AFTER, refuse)
+        self._refusals.call(REFUSE_AFTER, refuse, "refuse")
 
     def _changed(self, handle: Any) -> None:
+        """A control changed (a GUI callback): the panel is read and run, at most once per
+        :data:`COALESCE` s (:class:`Coalesce`: the newest values, the last change always)."""
         if self._muted():
             return
         c = self.controls
@@ -270,11 +368,11 @@ class Session:
                     c.show(sc)
                 return sc
 
-            self._submit(read)
+            self._changes.call(lambda: self._submit(read))
             return
         if handle in (c.control, c.switching, c.filtered, c.plant):
             c.show_relevant(_peek(c))
-        self._submit(self._read_and_say)
+        self._changes.call(lambda: self._submit(self._read_and_say))
 
     def _read_and_say(self) -> Scenario:
         sc = self.controls.read()
@@ -519,12 +617,14 @@ class Session:
         return self.runs.result_b
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Until the newest run has finished and the results column shows it."""
-        return self.runs.wait_for(lambda: self.drawn >= self.runs.version, timeout)
+        """Until the newest change is submitted, its run has finished and the results column shows it."""
+        return self.runs.wait_for(lambda: self._changes.idle() and self.runs.idle() and self.drawn >= self.runs.version,
+                                  timeout)
 
     def wait_checked(self, timeout: float = 60.0) -> bool:
         """Until the newest result's accuracy check and predictions are in, and shown."""
-        return self.runs.wait_for(lambda: self.runs.flags is not None and self.runs.predicted is not None
+        return self.runs.wait_for(lambda: self._changes.idle() and self.runs.idle() and self.runs.flags is not None
+                                  and self.runs.predicted is not None
                                   and self.drawn >= self.runs.version, timeout)
 
     def close(self) -> None:
@@ -537,7 +637,7 @@ class Session:
         if built.get("_layout_timer") is not None:
             steps.append(self._layout_timer.cancel)
         steps += [getattr(built[name], method) for name, method in
-                  (("_refusals", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
+                  (("_changes", "close"), ("_refusals", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
         if built.get("_own_scheduler") and "scheduler" in built:
             steps.append(self.scheduler.close)
         if "playback" in built:
