@@ -553,3 +553,64 @@ def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(sess
     assert wait(lambda: "not run: k1 joint 2: -300 is outside the slider's range [0, 100]" in session.results.status.content)
     # the box keeps what was typed (never rewritten under the typing hand); the run is the valid one
     assert session.controls.k1[1].value == -300.0 and session.result.scenario.k1[1] == 5.0
+
+
+@pytest.mark.parametrize("kind, name, said", [("check", "simulate_accurate", "accuracy check failed"),
+                                              ("predict", "predictions", "prediction failed")])
+def test_a_failed_check_or_prediction_keeps_the_runs_status_and_says_what_failed(monkeypatch, kind, name, said):
+    """Issue 25: a dead accuracy-check child said "error inside the simulation" of a fine run, and
+    the tab said it was checking for good."""
+    import app.ui.runs as runs_module
+    from app.ui.scheduler import Scheduler
+
+    def dies(*args, **kwargs):
+        raise RuntimeError("the simulation's child process died")
+
+    monkeypatch.setattr(runs_module, name, dies)
+    app = App(port=0)
+    sched = Scheduler(workers=2, isolate=False)  # in-thread, so that the patched function is the one run
+    s = Session(app.server, scheduler=sched)
+    try:
+        assert s.wait_idle(DEADLINE) and s.result.status == "ok"
+        assert wait(lambda: said in s.results.status.content), s.results.status.content
+        status = s.results.status.content
+        assert status.startswith("**Status:** ok:") and "child process died" in status, status
+        assert "error inside the simulation" not in status
+        assert wait(lambda: s.drawn >= s.runs.version)
+        if kind == "check":
+            assert not s.runs.checking()
+            assert "Accuracy check failed: RuntimeError" in s.results.table.content
+            assert "solving the continuous-time" not in s.results.table.content
+    finally:
+        s.close()
+        sched.close()
+        app.stop()
+
+
+def test_a_burst_of_changes_from_one_tab_costs_a_bounded_number_of_reads_and_submits(session):
+    """Issue 25 item 4: every change read the panel and submitted a run (≈ 8 ms of the web
+    server's CPU each, no limit), so one client sending hundreds of changes a second slowed every
+    tab. Now a tab's panel is read and submitted at most once per COALESCE s, the newest values,
+    the last change always. The clock is the test's: frozen during the burst, so the 500 changes
+    make one read and submit at once and one more when the period is over."""
+    now = [0.0]
+    if hasattr(session, "_changes"):  # the old code had none: each of its 500 callbacks read and submitted
+        session._changes.clock = lambda: now[0]
+    counts = {"read": 0, "submit": 0}
+
+    def counted(name, inner):
+        def call(*args, **kwargs):
+            counts[name] += 1
+            return inner(*args, **kwargs)
+        return call
+
+    session.controls.read = counted("read", session.controls.read)
+    session.runs.submit = counted("submit", session.runs.submit)
+    values = [round(5.0 + 0.001 * (i + 1), 6) for i in range(500)]
+    for v in values:
+        session.controls.k1[0].value = v
+    assert counts == {"read": 1, "submit": 1}, counts
+    now[0] += 1.0  # the period is over: the newest values go
+    assert session.wait_idle(DEADLINE)
+    assert counts == {"read": 2, "submit": 2}, counts
+    assert session.result.scenario.k1[0] == values[-1] == session.runs.wanted.k1[0]
