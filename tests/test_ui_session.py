@@ -110,8 +110,8 @@ def test_an_invalid_value_is_refused_at_once_and_its_box_left_to_the_typing_hand
 def test_a_nan_seed_is_refused_with_a_message(session):
     session.controls.seed.value = float("nan")
     assert "not run: Noise seed: nan is not a number" in session.results.status.content
-    session.controls.seed.value = 2.5
-    assert "not run: seed: must be a whole number, got 2.5" in session.results.status.content
+    session.controls.seed.value = 2.5  # within the coalescing period of the first: read when it is over
+    assert wait(lambda: "not run: seed: must be a whole number, got 2.5" in session.results.status.content)
 
 
 def test_a_value_typed_on_is_run(session):
