@@ -231,10 +231,10 @@ def test_live_mode_in_the_page(app_page):
     """Live on, a kick: the e plot scrolls and the arm moves (two screenshots differ); Live off."""
     app, page, session = app_page
     # at 1280x720 the 3D panel starts minimized to its title bar (it would cover the arm): open it, as a user does
-    wait_for(lambda: session.playback._narrow is not None, what="the first layout")
-    if not page.get_by_text("Replay", exact=True).is_visible():
-        bar = page.locator('[data-dock-bar="true"]', has=page.get_by_text("3D view", exact=True))
-        bar.get_by_role("button", name="Expand panel").click()
+    expand = page.locator('[data-dock-bar="true"]', has=page.get_by_text("3D view", exact=True)).get_by_role(
+        "button", name="Expand panel")
+    wait_for(lambda: expand.count() == 1 and expand.is_visible(), what="the 3D panel minimized at its first layout")
+    expand.click()
     wait_for(lambda: page.get_by_text("Live: the arm runs in real time", exact=True).is_visible(), what="the 3D panel open")
     page.get_by_text("Live: the arm runs in real time", exact=True).click()
     wait_for(lambda: session.live.on and "live · t =" in page.inner_text("body"), what="live mode")
