@@ -315,6 +315,8 @@ def test_compare_at_equal_peak_torque(session):
     match = session.runs.match_b  # the target and the effort reached, said in the compare table
     assert match is not None and match.met and match.measure == "continuous-time"
     assert wait(lambda: "**Effort**: equal peak |τ| (continuous-time)" in session.results.table.content)
+    from app.ui.table import describe  # the panel's summary of B is what B ran (it said the gains as set)
+    assert wait(lambda: session.controls.b_summary.content.startswith(f"**B**: {describe(session.result_b.scenario)} — its gains"))
 
 
 def test_a_lesson_sets_up_its_case_its_b_and_its_highlight(session):
@@ -614,3 +616,22 @@ def test_a_burst_of_changes_from_one_tab_costs_a_bounded_number_of_reads_and_sub
     assert session.wait_idle(DEADLINE)
     assert counts == {"read": 2, "submit": 2}, counts
     assert session.result.scenario.k1[0] == values[-1] == session.runs.wanted.k1[0]
+
+
+def test_notifications_do_not_pile_up(session, monkeypatch):
+    """Nine errors in a row stacked nine notifications over the results (issue 24); a tab keeps
+    the newest two, the older ones are removed."""
+    shown = []
+
+    class Note:
+        def __init__(self, title):
+            self.title, self.removed = title, False
+            shown.append(self)
+
+        def remove(self):
+            self.removed = True
+
+    monkeypatch.setattr(session, "target", type("Client", (), {"add_notification": lambda self, t, *a, **k: Note(t)})())
+    for i in range(9):
+        session.on_error(f"Error {i}", "text")
+    assert [n.title for n in shown if not n.removed] == ["Error 7", "Error 8"]

@@ -56,6 +56,7 @@ from .table import describe, status_line
 from .uploads import limit_uploads
 
 EFFORTS = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}
+NOTES = 2  # notifications a tab keeps on screen at once
 EARLY = 4.0  # s after a page's first canvas report during which its reports are taken at their narrowest
 COALESCE = 0.1  # s: a tab's panel is read and submitted at most once per this, whatever its rate of changes
 
@@ -240,6 +241,7 @@ class Session:
         self._later = Later("tab")  # one thread for the tab's waiting calls (changes within COALESCE s), however many come
         self._changes = Coalesce(COALESCE, "changes", self._later)  # the panel read and submitted at most once per COALESCE s
         self._notice = ""  # said with the status until the next run is shown
+        self._notes: list[Any] = []  # the notifications on screen, oldest first (at most NOTES)
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
         self.controls = Controls(self.gui)
@@ -505,12 +507,24 @@ class Session:
                           r.checking(), compare=compare, match=r.match_b, check_failed=r.failed.get("check"))
         if compare:
             self.playback.show(res, r.result_b, restart=False)
+            if r.result_b is not None and r.match_b is not None:  # what B ran, not what was set (issue 24)
+                self.controls.b_summary.content = (f"**B**: {describe(r.result_b.scenario)} — its gains × {r.match_b.c:.3g} "
+                                                   f"for A's effort (as set: {describe(r.b_side)})")
         self.drawn = max(self.drawn, version)
 
     def on_error(self, title: str, text: str) -> None:
+        """A notification in the tab; at most NOTES stay on screen (the oldest go: nine stacked over
+        the results column hid it)."""
         notify = getattr(self.target, "add_notification", None)
-        if notify is not None:
-            notify(title, text, color="red" if "rror" in title or "Invalid" in title else "yellow", auto_close_seconds=8.0)
+        if notify is None:
+            return
+        note = notify(title, text, color="red" if "rror" in title or "Invalid" in title else "yellow", auto_close_seconds=8.0)
+        with self._edit_lock:
+            self._notes.append(note)
+            old, self._notes = self._notes[:-NOTES], self._notes[-NOTES:]
+        for gone in old:
+            with contextlib.suppress(Exception):  # closed already (its 8 s are over, or by the user)
+                gone.remove()
 
     # ---- display settings ---------------------------------------------------------------------
     def _rebuild(self) -> None:
