@@ -145,26 +145,21 @@ def matched(b: Scenario, a: Scenario, kind: str = "peak", tol: float = 0.02, ste
     target, measure = run_effort(a, kind)
     if not target > 0.0:
         raise ValueError(f"A uses no torque ({kind} effort {target!r}): nothing to match")
-    first, _ = match_effort(b, target, kind, tol=tol)
-    c0 = _factor(b, first)
-    tried: list[tuple[float, float]] = []  # (c, B's effort at b scaled by c)
-    c = c0
+    first, reached = match_effort(b, target, kind, tol=tol)
+    c = _factor(b, first)
+    if measure != "continuous-time":  # the fixed step measured B too: nothing to correct
+        return EffortMatch(first, kind, target, reached, measure, c, tol)
+    tried: list[tuple[float, float]] = []  # (c, B's continuous-time effort at b scaled by c)
     for _ in range(max(1, steps)):
-        value = run_effort(scaled(b, c), kind)[0] if measure == "continuous-time" else effort_of(scaled(b, c), kind)
+        value = run_effort(scaled(b, c), kind)[0]
         tried.append((c, value))
-        if not math.isfinite(value) or abs(value - target) <= tol * target or measure != "continuous-time":
+        if not math.isfinite(value) or abs(value - target) <= tol * target:
             break
         c = _next_factor(tried, target)
         if c is None:
             break
     c_best, reached = min(tried, key=lambda p: abs(p[1] - target) if math.isfinite(p[1]) else math.inf)
     return EffortMatch(scaled(b, c_best), kind, target, reached, measure, c_best, tol)
-
-
-def effort_of(sc: Scenario, kind: str) -> float:
-    """The fixed-step ``kind`` effort of ``sc``'s run (NaN if it did not finish)."""
-    m = _runner(sc)([sc])[0]
-    return effort(m, sc.duration, kind) if m is not None else math.nan
 
 
 def _factor(b: Scenario, s: Scenario) -> float:
