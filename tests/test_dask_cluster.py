@@ -187,3 +187,30 @@ def test_the_apps_compose_command_serves_from_the_cluster(cluster):
     finally:
         code = served.stop(signal.SIGTERM)
     assert code == 0 and "Traceback" not in served.stderr, served.stderr
+
+
+@pytest.mark.slow
+def test_a_tuning_on_the_cluster_splits_its_generations_and_gives_the_embedded_answer(cluster):
+    """Tune for me through the cluster (each generation's population split across both workers)
+    = through an embedded child process, for the same seed (issue 20)."""
+    import dataclasses
+
+    from app.core import Constraints, DaskExecutor, Objective, opening_scenario, tune
+    from app.core.studies.tune import evaluate_with
+
+    base = dataclasses.replace(opening_scenario("planar_rr"), duration=2.0)
+    cases = [{"uncertainty": 1.0, "seed": 0}, {"uncertainty": 1.0, "seed": 1}]
+    x = DaskExecutor(cluster.client, reserve=0, own=False, warm=False)
+    embedded = IsolatedSimulator()
+    try:
+        kwargs = dict(objective=Objective("iae"), constraints=Constraints(peak=150.0), cases=cases, free=("k1", "k2", "beta"),
+                      budget=30, seed=5)
+        before, calls, on_cluster = x.counts["submitted"], [], evaluate_with(x.runner())
+        there = tune(base, evaluate=lambda *a: calls.append(1) or on_cluster(*a), **kwargs)
+        here = tune(base, evaluate=evaluate_with(embedded), **kwargs)
+    finally:
+        embedded.close()
+    generations = len(calls)  # the panel's gains, then DE's generations
+    assert generations >= 3 and x.counts["submitted"] - before >= 2 * generations  # each generation in parts, both workers
+    assert there.chosen.gains == here.chosen.gains and np.array_equal(there.history["fitness"], here.history["fitness"])
+    assert there.feasible and there.evaluations == 30

@@ -33,7 +33,7 @@ for _module, _names in {
     "model.kinematics": "ToolKinematics",
     "control.laws": "CONTROLLERS",
     "scenario.definition": "CONDITIONS MAX_WORK SURFACES SWITCHINGS Scenario",
-    "scenario.cases": "controller_label noise_level opening_scenario paper_scenario preset_noise switch_controller "
+    "scenario.cases": "CONTROLLER_FIELDS controller_label noise_level opening_scenario paper_scenario preset_noise switch_controller "
                       "with_noise_level",
     "scenario.presets": "MAX_JSON decode encode from_preset_json to_preset_json to_script",
     "sim.kernel": "build_kernel_in_background kernel_info",
@@ -51,10 +51,11 @@ for _module, _names in {
     "run.cluster": "local_client",
     "studies.theory": "predict",
     "studies.compare": "EffortMatch better effort match_effort matched same_conditions",
-    "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map",
+    "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map pareto_front",
     "studies.montecarlo": "Study check_study equal_effort study",
     "studies.lessons": "Lesson lessons",
     "studies.notes": "notes",
+    "studies.tune": "OBJECTIVES Constraints Objective TuneResult check_tune evaluate_with free_gains robust_cases tune",
 }.items():
     _EXPORTS.update(dict.fromkeys(_names.split(), _module))
 

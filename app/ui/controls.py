@@ -17,7 +17,7 @@ import dataclasses
 import math
 from typing import Any, Callable
 
-from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, noise_level, preset_noise, robot_spec
+from ..core import CONTROLLER_FIELDS, CONTROLLERS, ROBOT_NAMES, Scenario, noise_level, preset_noise, robot_spec
 
 MAX_DOF = 7
 LINKED_BY_DEFAULT = 3  # arms with more joints open with one set of gains for all joints
@@ -28,12 +28,6 @@ SURFACE_TITLES = {"inverse": "1/β: σ = e + β⁻¹·sig(ė)^γ", "printed": "a
 PLANT_TITLES = {"true": "the true arm (+ u)", "nominal": "the controller's model (exact)"}
 SWITCH_TITLES = {"sign": "sign(σ) (eq. 10)", "sat": "boundary layer sat(σ/Δ)"}
 PAPER_TITLE = "Finite Time Continuous Terminal Sliding Mode Control for Trajectory Tracking of Robotic Manipulator"
-USES = {  # which gains each controller reads (the others are hidden)
-    "tsm": ("beta", "k1", "k2", "gamma", "rho"),
-    "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "switching", "boundary"),
-    "smc": ("lam", "k1", "k2", "switching", "boundary"),
-    "ctc": ("kp", "kd"),
-}
 
 
 class Controls:
@@ -192,7 +186,7 @@ class Controls:
         sc = sc or self.base
         if sc is None:
             return
-        used, n = USES[sc.controller], sc.dof
+        used, n = CONTROLLER_FIELDS[sc.controller], sc.dof  # the fields the controller does not read are hidden
         linked = self.linked.value
         sampled = sc.control != "continuous"
         want = [(getattr(self, f"{name}_all"), name in used and linked) for name in ("beta", "k1", "k2")]
@@ -208,7 +202,7 @@ class Controls:
                 handle.visible = visible
 
     def show_notes(self, texts: list[str]) -> None:
-        """The "what to try" notes of the arm (the 2-link arm has lessons instead)."""
+        """The "what to try" notes of the arm (the 2-link arm: its lessons, and one note on the optimiser)."""
         self.notes_folder.visible = bool(texts)
         self.notes.content = "\n\n".join(f"**{i + 1}.** {t}" for i, t in enumerate(texts))
         for i, button in enumerate(self.note_buttons):

@@ -11,6 +11,13 @@ from ..model.robots import check_robot_name, robot_spec
 from .definition import Scenario
 from .rules import Vector, choice, nonneg
 
+CONTROLLER_FIELDS: dict[str, tuple[str, ...]] = {  # the scenario fields each controller reads
+    "tsm": ("beta", "k1", "k2", "gamma", "rho"),
+    "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "switching", "boundary"),
+    "smc": ("lam", "k1", "k2", "switching", "boundary"),
+    "ctc": ("kp", "kd"),
+}
+
 
 def paper_scenario(robot: str) -> Scenario:
     """The preset of ``robot``. For the paper's robots, the paper's case (§4.1.1 or §4.2.1): its

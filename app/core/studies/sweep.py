@@ -94,15 +94,20 @@ class GainMap:
         """The cells no other cell beats on both ``x_key`` and ``y_key`` (lower is better; ∞ cells
         excluded), sorted by ``x_key``: the trade-off front between accuracy and effort."""
         a, b = self.maps[x_key], self.maps[y_key]
-        cells = [(float(a[i, j]), float(b[i, j]), i, j) for i in range(a.shape[0]) for j in range(a.shape[1])
-                 if math.isfinite(a[i, j]) and math.isfinite(b[i, j])]
-        cells.sort()
-        front, best_b = [], math.inf
-        for _, vb, i, j in cells:
-            if vb < best_b:
-                front.append((i, j))
-                best_b = vb
-        return front
+        front = pareto_front(a.ravel(), b.ravel())
+        return [divmod(int(k), a.shape[1]) for k in front]
+
+
+def pareto_front(a: np.ndarray, b: np.ndarray) -> list[int]:
+    """Indices of the points no other point beats on both ``a`` and ``b`` (lower is better;
+    points with a value not finite excluded), sorted by ``a`` (ties: by ``b``, then index)."""
+    points = sorted((float(x), float(y), k) for k, (x, y) in enumerate(zip(a, b)) if math.isfinite(x) and math.isfinite(y))
+    front, best_b = [], math.inf
+    for _, y, k in points:
+        if y < best_b:
+            front.append(k)
+            best_b = y
+    return front
 
 
 def check_axes(x_field: str, y_field: str) -> None:
