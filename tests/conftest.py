@@ -4,6 +4,8 @@ fallback instead. A build that fails is said, and the compiled kernel's own test
 import os
 import sys
 
+import pytest
+
 
 def pytest_sessionstart(session):
     if os.environ.get("TSMC_LAB_KERNEL", "").strip().lower() == "python":
@@ -14,3 +16,19 @@ def pytest_sessionstart(session):
         build(quiet=False)
     except Unavailable as exc:
         print(f"\nthe compiled kernel could not be built, the Python kernel serves: {exc}", file=sys.stderr)
+
+
+@pytest.fixture()
+def session():
+    """A browserless tab: a Session on an App's own GUI and scene, its first run done."""
+    from deadlines import DEADLINE
+
+    from app.ui.server import App
+    from app.ui.session import Session
+
+    app = App(port=0)
+    s = Session(app.server)
+    assert s.wait_idle(DEADLINE)
+    yield s
+    s.close()
+    app.stop()

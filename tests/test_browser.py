@@ -471,3 +471,20 @@ def test_robustness_tab_runs_a_study_through_dask(app_page):
     run_background_tab(page, session, "Study", "Cases", session.longjobs.robust.count, 10, "Run study", "controllers done", 180, "the study")
     assert "settled" in page.inner_text("body") and app._dask is not None
     shot(page, "app_robustness.png", settle=0.5)
+
+
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_tune_tab_runs_a_small_tuning_and_its_gains_load(app_page):
+    """Issue 20: tens of evaluations from the Tune tab, its plots drawn, "Load the tuned gains"."""
+    app, page, session = app_page
+    view = session.longjobs.tuner
+    run_background_tab(page, session, "Tune", "Evaluations", view.budget, 20, "Run tuning", "evaluations × 4 cases", 300,
+                       "the tuning")
+    r = view.result
+    assert r is not None and r.evaluations == 20 and r.feasible
+    wait_for(lambda: plot(page, "Convergence").count() == 1 and plot(page, "Every evaluation").count() == 1,
+             what="the convergence and population plots")
+    assert page.locator(".tsmc-metrics table", has=page.get_by_text("Σ TV", exact=True)).locator("tr").count() == 1 + 4  # the check: a row per case
+    page.get_by_text("Load the tuned gains (A)", exact=True).click()
+    wait_for(lambda: session.result is not None and session.result.scenario == r.best, what="the tuned gains' run")
+    shot(page, "app_tune.png", settle=0.5)

@@ -73,3 +73,32 @@ def test_a_page_that_reports_late_still_gets_its_layout_from_the_docked_canvas(m
         s.close()
         app.stop()
 
+
+
+def test_the_column_width_is_sent_again_after_a_layout_change_whether_the_page_reports_or_not(session):
+    """Issue 22: the results column was left at the ~240 px share it had beside a second column
+    removed at the tab's start (the page reported its canvas before it applied the width, and
+    had nothing more to report). After a layout change the width is sent again at 1, 3 and 6 s
+    (module.results.RESENDS), with no canvas report at all."""
+    from deadlines import wait
+
+    from app.ui import results as results_module
+
+    sent = []
+    panel = session.results.panel
+    real = panel.set_width
+    panel.set_width = lambda w: (sent.append(w), real(w))
+    with session.results.lock:
+        session.results.set_wide(True)
+        session.results.set_wide(False)
+    start = len(sent)
+    assert wait(lambda: len(sent) >= start + len(results_module.RESENDS))
+    assert sent[start:] == [SIZES["normal"][1]] * len(results_module.RESENDS)
+    # a newer change cancels the older one's resends (they would send a stale layout's width)
+    sent.clear()
+    with session.results.lock:
+        session.results.set_wide(True)
+    assert wait(lambda: len(sent) >= 1 + len(results_module.RESENDS))
+    assert set(sent[1:]) == {2 * SIZES["normal"][1]}
+    with session.results.lock:
+        session.results.set_wide(False)

@@ -8,9 +8,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from deadlines import DEADLINE
-from test_browser import app_page, box_of, browser, row, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
-from test_ui_session import session, wait  # noqa: F401 (a browserless tab on a server of its own)
+from deadlines import DEADLINE, wait  # (the browserless tab, `session`, is a fixture of conftest.py)
+from test_browser import app_page, box_of, browser, row, settled, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
 
 from app.core.sim.live import LiveRun
 from app.ui import live as live_view
@@ -18,6 +17,7 @@ from app.ui.controls import ROBOT_TITLES
 from app.ui.plots import Overlay, with_overlay
 from app.ui.server import App
 from app.ui.session import Session
+from app.ui.style import SIZES
 
 
 def live_threads():
@@ -260,11 +260,38 @@ def test_live_mode_in_the_page(app_page):
     assert before_canvas != after_canvas, "the 3D view did not change"
     kick = next(e for e in session.live.run.recent_events() if e.kind == "kick")
     assert session.live.plots.handles["e"].data[0][-1] > kick.t  # the plot has scrolled past the kick
+    view, run = session.live.view, session.live.run  # a drag of the tool handle, as the page's gizmo sends it
+    with session.live.lock:
+        tool = run.kinematics.position(run.q)
+    def send(phase, where):  # (Playwright's loop runs in this thread: the callback's coroutine runs in a thread of its own)
+        caller = threading.Thread(target=asyncio.run, args=(view._dragged(handle_event(view.drag, phase, where)),))
+        caller.start()
+        caller.join()
+
+    pulled = tool + np.array([0.2, 0.0, 0.0])
+    send("start", tool)
+    send("update", pulled)
+    wait_for(lambda: run.spring is not None, what="the drag's spring")
+    time.sleep(0.5)  # half a second of pulling
+    send("end", pulled)
+    wait_for(lambda: run.spring is None, what="the drag released")
     page.get_by_text("Live: the arm runs in real time", exact=True).click()
     wait_for(lambda: not session.live.on, what="live mode off")
     assert session.wait_idle(DEADLINE)
     wait_for(lambda: page.locator(".tsmc-metrics table").count() >= 1, what="the batch metric row")
+    # issue 22: the results column keeps its width through the mode changes (it was left at ~235 px:
+    # the metric row clipped, the plots thumbnails; the layout's width is sent again 1, 3 and 6 s after a change)
+    wide = lambda: results_width(page) >= 0.9 * SIZES["normal"][1] - 30  # noqa: E731 (the plot inside the column's padding)
+    settled(wide)
+    assert wide(), f"the results column is {results_width(page):.0f} px wide"
+    clipped = page.locator(".tsmc-metrics").first.evaluate("e => e.scrollWidth > e.clientWidth + 1")
+    assert not clipped, "the metric row is clipped"
     shot(page, "live_off.png", settle=1.0)
+
+
+def results_width(page) -> float:
+    """The widest plot of the results column (px): the column's usable width."""
+    return page.evaluate("() => Math.max(0, ...[...document.querySelectorAll('.uplot')].map(e => e.getBoundingClientRect().width))")
 
 
 def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budget_whole(session):

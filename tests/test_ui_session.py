@@ -7,32 +7,13 @@ import time
 
 import numpy as np
 import pytest
-from deadlines import DEADLINE
+from deadlines import DEADLINE, wait
 
 from app.core import from_preset_json, paper_scenario
 from app.core.scenario.cases import opening_scenario
 from app.ui.plots import thin
 from app.ui.server import App
 from app.ui.session import Session
-
-
-@pytest.fixture()
-def session():
-    app = App(port=0)
-    s = Session(app.server)
-    assert s.wait_idle(DEADLINE)
-    yield s
-    s.close()
-    app.stop()
-
-
-def wait(cond, timeout=DEADLINE):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_first_run_is_the_opening_case_with_a_line_on_why(session):

@@ -24,7 +24,8 @@ class BackgroundView:
         self.progress.visible, self.progress.value = True, 0.0
         self.status.content = text
 
-    def progressed(self, fraction: float) -> None:
+    def progressed(self, fraction: float, snapshot: Any = None) -> None:
+        """The job's progress (``snapshot``: its partial result, for views that draw one)."""
         self.progress.value = 100.0 * fraction
         self.status.content = f"running: {100 * fraction:.0f} %"
 

@@ -1,10 +1,11 @@
-"""Long jobs of a tab: the gain map and the robustness study, in the results column's tabs.
+"""Long jobs of a tab: the gain map, the robustness study and the tuning, in the results column's tabs.
 
 At most one runs per tab (a new one replaces it); they go to the shared scheduler as ``sweep``
 jobs, which run one at a time across the server and never take the last worker from
 interactive runs (:mod:`app.ui.scheduler`); while one waits, its status says its place in the
 queue. A gain map runs in a worker's child process (:func:`app.core.studies.sweep.gain_map`); a study
-drives dask from the worker thread (:func:`app.core.studies.montecarlo.study`).
+drives dask from the worker thread (:func:`app.core.studies.montecarlo.study`); a tuning drives the
+worker's runner from the worker thread, a generation per call (:func:`app.core.studies.tune.tune`).
 """
 from __future__ import annotations
 
@@ -15,16 +16,20 @@ from ..core import Scenario
 from .gainmap import GainMapView
 from .robustness import RobustnessView
 from .scheduler import Job, Scheduler
+from .tuning import TuneView
 
 
 class LongJobs:
-    def __init__(self, gui: Any, scene: Any, map_tab: Any, study_tab: Any, scheduler: Scheduler, key: Any,
-                 load: Callable[[Scenario], None], study_client: Callable[[], Any]):
+    def __init__(self, gui: Any, scene: Any, map_tab: Any, study_tab: Any, tune_tab: Any, scheduler: Scheduler, key: Any,
+                 load: Callable[[Scenario], None], study_client: Callable[[], Any],
+                 compare: Callable[[Scenario, Scenario], None]):
         self.scheduler, self.key, self.study_client = scheduler, key, study_client
         with map_tab:
             self.gainmap = GainMapView(gui, scene, load)
         with study_tab:
             self.robust = RobustnessView(gui)
+        with tune_tab:
+            self.tuner = TuneView(gui, load, compare)
         self.job: Job | None = None
         self.view: Any = None
         self.current: Callable[[], Scenario | None] = lambda: None  # the scenario the panel shows (set by the session)
@@ -32,6 +37,8 @@ class LongJobs:
         self.gainmap.cancel.on_click(lambda _e: self.cancel())
         self.robust.run.on_click(lambda _e: self.start_study())
         self.robust.cancel.on_click(lambda _e: self.cancel())
+        self.tuner.run.on_click(lambda _e: self.start_tune())
+        self.tuner.cancel.on_click(lambda _e: self.cancel())
 
     def start_map(self) -> None:
         """Sweep the gain map's two gains around the current scenario."""
@@ -45,8 +52,14 @@ class LongJobs:
         if base is not None:
             self._start(self.robust, lambda: {"run": self.robust.runner(base, self.study_client)}, base)
 
+    def start_tune(self) -> None:
+        """Tune the free gains of the current scenario (the Tune tab's settings)."""
+        base = self.current()
+        if base is not None:
+            self._start(self.tuner, lambda: {"drive": self.tuner.driver(base)}, base)
+
     def _start(self, view: Any, make_work: Callable[[], dict[str, Any]], base: Scenario) -> None:
-        """Queue a long job; ``make_work()`` gives its ``remote`` or ``run`` (see :class:`Job`)."""
+        """Queue a long job; ``make_work()`` gives its ``remote``, ``run`` or ``drive`` (see :class:`Job`)."""
         try:
             work = make_work()
         except ValueError as exc:
@@ -68,9 +81,9 @@ class LongJobs:
         if job is self.job and not job.started:
             self.view.status.content = f"queued: {ahead} long job{'s' * (ahead != 1)} ahead (one runs at a time on this server)"
 
-    def _progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
+    def _progress(self, job: Job, fraction: float, snapshot: Any) -> None:
         if job is self.job:
-            self.view.progressed(fraction)
+            self.view.progressed(fraction, snapshot)
 
     def _done(self, job: Job, result: Any) -> None:
         if job is self.job:
@@ -89,3 +102,4 @@ class LongJobs:
         """Another robot: its maps do not apply."""
         self.cancel()
         self.gainmap.clear()
+        self.tuner.clear()

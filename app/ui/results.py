@@ -29,6 +29,7 @@ ZOOM = 2.0  # s: what "first 2 s" shows of the time plots
 SETTLED = 1.0  # s a run must have been on show to become the ▼▲ baseline (not a keystroke's or a drag's step)
 LIVE_NOTE = "*These are the last batch run's numbers: live mode's own are in the Run column.*"
 RESEND = 10.0  # s after a layout change during which the columns' width is sent again on each canvas report
+RESENDS = (1.0, 3.0, 6.0)  # s after a layout change at which the columns' width is sent again, reports or not
 
 
 def wants_wide(canvas: int, wide: bool, size: str = "normal") -> bool:
@@ -55,6 +56,7 @@ class Results:
         self.run_tab = self.panel.add_tab("Run")
         self.map_tab = self.panel.add_tab("Gain map")
         self.study_tab = self.panel.add_tab("Study")
+        self.tune_tab = self.panel.add_tab("Tune")
         self.panel.dock_right()
         self.panel.set_width(SIZES["normal"][1])
         with self.run_tab:
@@ -72,6 +74,7 @@ class Results:
         self.wide = False
         self._table_box: Any = None
         self._changed_at = 0.0
+        self.closed = False
         self._live = False
         self.table: Any = None
         self._place_table()
@@ -104,7 +107,7 @@ class Results:
         if wide == self.wide:
             return False
         self.wide = wide
-        self._changed_at = time.monotonic()
+        self.settle()
         if wide and self.more is None:
             self.more = self.gui.add_panel()
             self.more_tab = self.more.add_tab("More: phase portraits, all numbers")
@@ -150,6 +153,23 @@ class Results:
     def set_size(self, size: str) -> None:
         """The column widths for ``size`` (the right region holds one or two columns)."""
         self.panel.set_width(SIZES[size][1] * (2 if self.more is not None else 1))
+
+    def settle(self) -> None:
+        """A layout was decided (the first, or a change): send the columns' width again on the
+        canvas reports of the next :data:`RESEND` s and, whether the page reports or not, at
+        :data:`RESENDS` after it (unless the layout changed again meanwhile). Without the
+        timed resends, seen in Chromium on a busy machine: the column left at the ~240 px share
+        it had beside a second column removed at the tab's start, for good — the page had
+        reported its canvas before it applied the width, and had no reason to report again."""
+        self._changed_at = when = time.monotonic()
+        for delay in RESENDS:
+            timer = threading.Timer(delay, lambda: self._changed_at == when and not self.closed and self.set_size(self.size))
+            timer.daemon = True
+            timer.start()
+
+    def close(self) -> None:
+        """The tab closed: no more widths (a pending resend would queue to a closed connection)."""
+        self.closed = True
 
     def confirm_width(self) -> None:
         """Send the columns' width again while the layout is new (:data:`RESEND` s). The page

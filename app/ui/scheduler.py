@@ -19,7 +19,9 @@
   once across all tabs (one per tab, as every kind), the others wait and are told their position
   (``on_queued``). A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
   module-level ``fn(*args, progress=, cancel=)``, or ``run(progress, cancel)``, a closure run in
-  the worker thread. Sessions are told their queue position ("queued (k ahead)").
+  the worker thread, or ``drive(runner, progress, cancel, priority)``, a closure run in the
+  worker thread that makes many calls of that worker's runner (a tuning: one call per
+  generation, :func:`app.core.studies.tune.evaluate_with`). Sessions are told their queue position ("queued (k ahead)").
 * Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 * Where the simulations run is the ``executor``'s business (:mod:`app.core.run.executors`): each
@@ -65,6 +67,7 @@ class Job:
     on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job
     run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
     remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
+    drive: Callable[[Runner, Callable, Callable[[], bool], int], Any] | None = None  # (runner, progress, cancel, priority)
     cancelled: bool = field(default=False)
     started: bool = field(default=False)
 
@@ -283,6 +286,8 @@ class Scheduler:
 
                 if job.run is not None:
                     result = job.run(progress, stale)
+                elif job.drive is not None:  # drives many calls of this worker's runner from this thread
+                    result = job.drive(runner, progress, stale, PRIORITY[job.kind])
                 else:
                     fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
                     report = progress if job.on_progress is not None else None  # no partial results for nobody

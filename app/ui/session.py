@@ -234,6 +234,7 @@ class Session:
         self.lesson: int | None = None
         self.drawn = -1  # the Runs.version the results column shows
         self._canvas = 0  # the 3D canvas's last reported width (px)
+        self._laid_out = False  # whether a layout has been decided from a canvas report yet
         self._first_report: float | None = None  # when the page first reported its canvas (monotonic s)
         self._layout_timer: threading.Timer | None = None
         self._invalid: tuple[Any, Any] | None = None  # (handle, value): a box left with a refused value
@@ -257,8 +258,8 @@ class Session:
         self.live = Live(self.gui, target, self.results, self.scene, self.playback, lambda: self.runs.wanted,
                          lambda sc: self._submit(lambda: sc), self.on_error)
         self.runs = Runs(self.scheduler, self, self)
-        self.longjobs = LongJobs(self.gui, target.scene, self.results.map_tab, self.results.study_tab, self.scheduler, self,
-                                 self.apply, study_client or (lambda: None))
+        self.longjobs = LongJobs(self.gui, target.scene, self.results.map_tab, self.results.study_tab, self.results.tune_tab,
+                                 self.scheduler, self, self.apply, study_client or (lambda: None), self.compare_tuned)
         self.longjobs.current = lambda: self.runs.wanted
         self._wire()
         camera = getattr(target, "camera", None)
@@ -313,6 +314,7 @@ class Session:
                                                else "Load this arm's preset")
             self.results.build(sc.dof, compare=self.runs.b_side is not None)
             self.scene.load(sc.robot)
+        self.longjobs.tuner.follow(sc.controller)
         self._submit(lambda: sc)
 
     def _case_line(self, sc: Scenario, case: str) -> str:
@@ -386,6 +388,7 @@ class Session:
                 sc = switch_controller(c.read(), CONTROLLER_TITLES[c.controller.value])
                 with self._silently():
                     c.show(sc)
+                self.longjobs.tuner.follow(sc.controller)
                 return sc
 
             self._changes.call(lambda: self._submit(read))
@@ -417,6 +420,13 @@ class Session:
         self.controls.compare_off.visible = True
         self.controls.b_summary.content = f"**B**: {describe(b)}"
         self.runs.set_compare(b, EFFORTS.get(self.controls.effort.value))
+
+    def compare_tuned(self, a: Scenario, b: Scenario) -> None:
+        """A = ``a`` in the panel, B = ``b``'s gains as they are (a tuning against what was there)."""
+        with self._silently():
+            self.controls.effort.value = "as set"
+        self.apply(a)
+        self.start_compare(b)
 
     def _restart_compare(self) -> None:
         if self.runs.b_side is not None:
@@ -565,8 +575,11 @@ class Session:
             return
         with self.results.lock:
             changed = self.results.set_wide(wants_wide(self._canvas, self.results.wide, self.results.size))
-            if not changed:
+            if not changed and not self._laid_out:  # the first layout decided is one column: make its width hold
+                self.results.settle()
+            elif not changed:
                 self.results.confirm_width()
+            self._laid_out = True
         self.playback.fit(self._canvas)
         if changed:
             self._rebuild()
@@ -672,7 +685,8 @@ class Session:
         if built.get("_layout_timer") is not None:
             steps.append(self._layout_timer.cancel)
         steps += [getattr(built[name], method) for name, method in
-                  (("_changes", "close"), ("_later", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel")) if name in built]
+                  (("_changes", "close"), ("_later", "close"), ("live", "close"), ("runs", "close"), ("longjobs", "cancel"),
+                                       ("results", "close")) if name in built]
         if built.get("_own_scheduler") and "scheduler" in built:
             steps.append(self.scheduler.close)
         if "playback" in built:

@@ -38,6 +38,7 @@ html {{ font-size: {root}px; }}
 .tsmc-metrics .hl {{ background: {HIGHLIGHT}33; outline: 2px solid {HIGHLIGHT}; }}
 .tsmc-metrics .flag {{ color: #b35900; }}
 .tsmc-metrics .bad {{ color: #b00020; }}
+.tsmc-metrics tr.bad td {{ font-weight: 600; }}
 .tsmc-metrics .delta-good {{ color: #1b7f3b; font-size: 0.8em; }}
 .tsmc-metrics .delta-bad {{ color: #b00020; font-size: 0.8em; }}
 .tsmc-note {{ font-size: 0.85em; color: #555; line-height: 1.3; }}

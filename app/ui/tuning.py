@@ -1,0 +1,270 @@
+"""The Tune tab: the optimiser finds the gains, under the arm's limits, over the uncertainty.
+
+Shows, top to bottom: what to minimise (Σ IAE, the slowest t_e, or Σ IAE + λ·Σ TV; the worst
+case or the mean), the cases (u values × noise seeds), the constraints (peak |τ| against the
+URDF's effort limits or a typed value, Σ TV, |q̇| against the velocity limits), the free gains
+(those the controller reads; linked across the joints or per joint) and their bounds, the
+budget and the seed; Run / Cancel with the progress and the time left. While it works and when
+done: the best objective against evaluations (convergence), the best gains so far with their
+worst case, every evaluation as a point of Σ IAE against peak |τ| with the Pareto front of those
+that meet the limits; when done, "Load the tuned gains" (A), "Compare with what you had" (A =
+tuned, B = the panel's gains before), and the check: the tuned gains in each case, the worst
+in red. The search is :func:`app.core.studies.tune.tune` (a long job of the shared scheduler
+that drives the worker's runner: a generation per call, split across a dask cluster's workers).
+"""
+from __future__ import annotations
+
+import html
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+import viser.uplot as uplot
+
+from ..core import (CONTROLLER_FIELDS, GAINS, OBJECTIVES, Constraints, Objective, Scenario, TuneResult, check_tune, evaluate_with,
+                    pareto_front, robust_cases, tune)
+from .background import BackgroundView, short
+from .gainmap import front_series, symbol
+
+FREE = ("beta", "k1", "k2", "gamma", "rho", "lam", "kp", "kd")  # the gains a tuning may free
+BOUNDS = {"the gain maps' ranges": None, "×/÷ 3 around the panel's": 3.0, "×/÷ 10 around the panel's": 10.0}
+PEAKS = ("the URDF effort limits", "a value (N·m)", "no limit")
+DRAW_EVERY = 0.5  # s between redraws of the plots while a tuning runs
+
+
+def parse_u(text: str) -> tuple[float, ...]:
+    """The cases' u values from "0, 1, 2" (ValueError naming the field)."""
+    try:
+        values = tuple(float(x) for x in text.replace(";", ",").split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"cases u: numbers separated by commas, e.g. 0, 1, 2; got {text!r}") from None
+    if not values or len(values) > 6 or not all(math.isfinite(u) and 0.0 <= u <= 10.0 for u in values):
+        raise ValueError(f"cases u: 1 to 6 values in [0, 10], got {text!r}")
+    return values
+
+
+def bounds_around(base: Scenario, free: list[str], factor: float | None) -> dict[str, tuple[float, float]] | None:
+    """Each free gain's range: the gain maps' (``factor`` None), or the panel's value ×/÷
+    ``factor`` (γ, ρ: ± a tenth of their range per factor step, within their open intervals)."""
+    if factor is None:
+        return None
+    out = {}
+    for name in free:
+        field = name.split("[")[0]
+        value = getattr(base, field)
+        joint = int(name[len(field) + 1:-1]) if "[" in name else 0
+        x = float(value[joint] if isinstance(value, tuple) else value)
+        low, high, log = GAINS[field]
+        if log:
+            x = x if x > 0 else low
+            out[name] = (x / factor, x * factor)
+        else:
+            half = 0.1 * (high - low) * factor / 3.0
+            out[name] = (max(low, x - half), min(high, x + half))
+    return out
+
+
+class TuneView(BackgroundView):
+    """The Tune tab's controls and displays; ``load(sc)`` puts a scenario in the panel,
+    ``compare(a, b)`` opens compare mode with A = ``a`` and B = ``b``."""
+
+    def __init__(self, gui: Any, load: Callable[[Scenario], None], compare: Callable[[Scenario, Scenario], None]):
+        self.gui, self.load, self.compare = gui, load, compare
+        self.result: TuneResult | None = None  # the finished tuning (set last: tests wait for it)
+        self.partial: TuneResult | None = None
+        self._drawn = 0.0
+        self._plots: list[Any] = []
+        self._controls(gui, "Run tuning",
+                       "Differential evolution (scipy) searches the free gains for the lowest objective: the same gains "
+                       "in every case, the limits held in every case. The panel's gains are one of the first population.")
+        self.summary = gui.add_markdown("")
+        self.load_best = gui.add_button("Load the tuned gains (A)", visible=False)
+        self.compare_best = gui.add_button("Compare with what you had (B)", visible=False,
+                                           hint="A = the tuned gains, B = the panel's gains before the tuning, same situation")
+        self.checks = gui.add_html("", visible=False)
+        self.box = gui.add_folder("Convergence and the population", visible=False)
+        with gui.add_folder("Settings"):  # below the results: the results come up where the eyes are
+            self.objective = gui.add_dropdown("Minimise", tuple(OBJECTIVES.values()), initial_value=OBJECTIVES["iae"])
+            self.weight = gui.add_number("λ (rad·s per N·m)", 1e-4, min=0.0, step=1e-5, visible=False,
+                                         hint="the price of chattering: Σ IAE + λ·Σ TV")
+            self.over = gui.add_dropdown("Over the cases", ("the worst case", "their mean"), initial_value="the worst case")
+            self.u = gui.add_text("Cases: u =", "0, 1", hint="the uncertainty factors, each run with every noise seed")
+            self.seeds = gui.add_slider("Noise seeds", 1, 5, 1, 2)
+            self.peak = gui.add_dropdown("Peak |τ| ≤", PEAKS, initial_value=PEAKS[0])
+            self.peak_value = gui.add_number("limit (N·m)", 150.0, min=0.0, step=1.0, visible=False)
+            self.tv = gui.add_number("Σ TV ≤ (N·m, 0 = none)", 0.0, min=0.0, step=10.0)
+            self.velocity = gui.add_checkbox("|q̇| ≤ the velocity limits", False)
+            with gui.add_folder("Free gains"):
+                self.free = {f: gui.add_checkbox(symbol(f), f in ("beta", "k1", "k2")) for f in FREE}
+                self.per_joint = gui.add_checkbox("per joint", False, hint="each joint's gain free on its own (else one value for every joint)")
+                self.bounds = gui.add_dropdown("Bounds", tuple(BOUNDS), initial_value=tuple(BOUNDS)[0])
+            self.budget = gui.add_slider("Evaluations", 20, 2000, 10, 200)
+            self.seconds = gui.add_number("Time limit (s, 0 = none)", 0.0, min=0.0, step=10.0,
+                                          hint="stop after the generation that ends past it (the best so far is the answer)")
+            self.seed = gui.add_number("Tuning seed", 0, min=0, max=2**31 - 1, step=1)
+        self.objective.on_update(lambda _e: setattr(self.weight, "visible", self.objective.value == OBJECTIVES["iae_tv"]))
+        self.peak.on_update(lambda _e: setattr(self.peak_value, "visible", self.peak.value == PEAKS[1]))
+        self.load_best.on_click(lambda _e: self.result and self.load(self.result.best))
+        self.compare_best.on_click(lambda _e: self.result and self.compare(self.result.best, self.result.base))
+
+    def follow(self, controller: str) -> None:
+        """Offer the gains ``controller`` reads (a tick on a hidden gain is dropped)."""
+        used = CONTROLLER_FIELDS[controller]
+        for field, box in self.free.items():
+            box.visible = field in used
+            if field not in used:
+                box.value = False
+
+    # ---- a tuning -----------------------------------------------------------------------------
+    def settings(self, base: Scenario) -> dict[str, Any]:
+        """:func:`tune`'s arguments from the controls (ValueError at once for what the core refuses)."""
+        metric = {v: k for k, v in OBJECTIVES.items()}[self.objective.value]
+        objective = Objective(metric, float(self.weight.value) if metric == "iae_tv" else 0.0,
+                              over="worst" if self.over.value == "the worst case" else "mean")
+        peak = {PEAKS[0]: "urdf", PEAKS[1]: float(self.peak_value.value), PEAKS[2]: None}[self.peak.value]
+        constraints = Constraints(peak, float(self.tv.value) or None, bool(self.velocity.value))
+        cases = robust_cases(base, parse_u(self.u.value), int(self.seeds.value))
+        fields = [f for f, box in self.free.items() if box.value and f in CONTROLLER_FIELDS[base.controller]]
+        per_joint = self.per_joint.value
+        free = [f"{f}[{j}]" if per_joint and isinstance(getattr(base, f), tuple) else f
+                for f in fields for j in (range(base.dof) if per_joint and isinstance(getattr(base, f), tuple) else (0,))]
+        bounds = bounds_around(base, free, BOUNDS[self.bounds.value])
+        budget = int(self.budget.value)
+        check_tune(base, objective, constraints, cases, free, bounds, budget)
+        seconds = float(self.seconds.value)
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"time limit: must be ≥ 0 s (0 = none), got {seconds!r}")
+        return dict(objective=objective, constraints=constraints, cases=cases, free=free, bounds=bounds, budget=budget,
+                    seed=int(self.seed.value), seconds=seconds or None)
+
+    def driver(self, base: Scenario) -> Callable[[Any, Callable, Callable[[], bool], int], TuneResult]:
+        """The long job: ``drive(runner, progress, cancel, priority)`` tunes around ``base``,
+        each generation one call of the worker's runner."""
+        kwargs = self.settings(base)
+
+        def drive(runner: Any, progress: Callable, cancel: Callable[[], bool], priority: int) -> TuneResult:
+            return tune(base, progress=progress, cancel=cancel, evaluate=evaluate_with(runner, priority), **kwargs)
+
+        return drive
+
+    def started(self, text: str = "queued…") -> None:
+        super().started(text)
+        self.result = self.partial = None
+        self.load_best.visible = self.compare_best.visible = self.checks.visible = False
+        self.summary.content = ""
+        self._started = time.monotonic()
+
+    def progressed(self, fraction: float, snapshot: Callable[[], TuneResult] | None = None) -> None:
+        """Progress, the time left and, at most every :data:`DRAW_EVERY` s, the plots so far."""
+        self.progress.value = 100.0 * fraction
+        ran = time.monotonic() - getattr(self, "_started", time.monotonic())
+        left = f", about {ran * (1 - fraction) / fraction:.0f} s left" if fraction > 0.02 else ""
+        part = snapshot() if snapshot is not None else self.partial
+        best = ""
+        if part is not None and part.evaluations:
+            self.partial = part
+            best = f"; best so far {part.objective.label().split(',')[0]} {short(part.chosen.objective)}" + (
+                "" if part.feasible else " (breaks a limit)")
+            now = time.monotonic()
+            if now - self._drawn >= DRAW_EVERY:
+                self._drawn = now
+                self.draw(part)
+        n = part.evaluations if part is not None else 0
+        self.status.content = f"running: {100 * fraction:.0f} % ({n} of {self.budget.value} evaluations{left}){best}"
+
+    def show(self, r: TuneResult) -> None:
+        """The finished tuning: summary, buttons, checks and plots; ``self.result`` last."""
+        self.draw(r)
+        self.summary.content = self._summary(r)
+        self.checks.content = checks_html(r)
+        self.checks.visible = True
+        self.load_best.visible = True
+        self.compare_best.visible = r.feasible
+        ended = {"done": "budget spent", "converged": "converged", "time": "time up", "cancelled": "cancelled"}[r.status]
+        self.stopped(f"{r.evaluations} evaluations × {len(r.cases)} cases in {r.elapsed:.1f} s ({ended}). "
+                     + ("" if r.feasible else "**" + html.escape(r.message) + "**"))
+        self.result = r
+
+    def _summary(self, r: TuneResult) -> str:
+        gains = ", ".join(f"{symbol(f.field)}{'' if f.joint is None else f'[{f.joint + 1}]'} = {r.chosen.gains[f.name]:.4g}"
+                          for f in r.free)
+        was = ", ".join(f"{r.baseline.gains[f.name]:.4g}" for f in r.free)
+        return f"**Tuned**: {gains} (was {was}). {r.message}."
+
+    # ---- drawing ------------------------------------------------------------------------------
+    def draw(self, r: TuneResult) -> None:
+        """The convergence plot and the population's cloud with its front (replaced)."""
+        h = r.history
+        if len(h["fitness"]) < 2:
+            return
+        for p in self._plots:
+            p.remove()
+        self._plots = []
+        evals = np.arange(1, len(h["fitness"]) + 1, dtype=float)
+        feasible = h["violation"] == 0.0
+        best = np.where(np.minimum.accumulate(np.where(feasible, h["objective"], np.inf)) < np.inf,
+                        np.minimum.accumulate(np.where(feasible, h["objective"], np.inf)), np.nan)
+        name = r.objective.label().split(",")[0]
+        with self.box:  # a worker thread: say where the plots go
+            self._plots.append(self.gui.add_uplot(
+                (evals, best), (uplot.Series(label="evaluations"), uplot.Series(label=f"best {name} meeting the limits",
+                                                                              stroke="#1f77b4", width=2)),
+                title=f"Convergence: best {name} so far", scales={"x": uplot.Scale(time=False)},
+                axes=(uplot.Axis(label="evaluations"), uplot.Axis(label=name, size=60)), aspect=1.8,
+                legend=uplot.Legend(live=False)))
+            self._plots.append(self._cloud(h, feasible))
+        self.box.visible = True
+
+    def _cloud(self, h: dict[str, np.ndarray], feasible: np.ndarray) -> Any:
+        """Σ IAE (worst case) against peak |τ| for every evaluation; the front of those that meet the limits."""
+        iae, peak = h["iae"], h["peak"]
+        ok = np.isfinite(iae) & np.isfinite(peak) & (iae > 0) & (peak > 0)
+        order = np.argsort(np.where(ok, iae, np.inf), kind="stable")[: int(ok.sum())]
+        x, y, meets = iae[order], peak[order], feasible[order]
+        front = set(pareto_front(np.where(meets, x, np.inf), y))
+        on_front = np.array([k in front for k in range(len(x))])
+        if on_front.any():
+            _, _, line, front_points = front_series(x, y, on_front)
+        else:
+            line = front_points = np.full(len(x), np.nan)
+        dots = {"show": True, "size": 5, "fill": "#fff"}
+        series = (uplot.Series(label="Σ IAE (rad·s)"),
+                  uplot.Series(label="meets the limits", stroke="#1f77b4", width=0, points={**dots, "stroke": "#1f77b4"}),
+                  uplot.Series(label="breaks a limit", stroke="#bbb", width=0, points={**dots, "stroke": "#bbb"}),
+                  uplot.Series(label="front", stroke="#e4572e", width=2, points={"show": False}),
+                  uplot.Series(label="front points", stroke="#e4572e", width=0, points={**dots, "size": 7, "stroke": "#e4572e"}))
+        data = (x, np.where(meets, y, np.nan), np.where(meets, np.nan, y), line, front_points)
+        return self.gui.add_uplot(
+            data, series, title="Every evaluation (worst case, log scales)",
+            scales={"x": uplot.Scale(time=False, distr=3, log=10), "y": uplot.Scale(distr=3, log=10)},
+            axes=(uplot.Axis(label="Σ IAE (rad·s)"), uplot.Axis(label="peak |τ| (N·m)", size=60)), aspect=1.3,
+            legend=uplot.Legend(live=False))
+
+    def clear(self) -> None:
+        """Another robot: a tuning of the last one does not apply."""
+        for p in self._plots:
+            p.remove()
+        self._plots = []
+        self.result = self.partial = None
+        self.box.visible = self.checks.visible = self.load_best.visible = self.compare_best.visible = False
+        self.summary.content = ""
+
+
+def checks_html(r: TuneResult) -> str:
+    """The tuned gains in each case: u, seed, Σ IAE, peak |τ|, Σ TV, slowest t_e, the limits;
+    the worst case's row in red."""
+    worst = r.worst_case()
+    rows = []
+    for k, c in enumerate(r.chosen.cases):
+        ms = c["metrics"]
+        ok = c["status"] == "ok"
+        cells = [f"{c['case'].get('uncertainty', r.base.uncertainty):g}", str(c["case"].get("seed", r.base.seed)),
+                 short(sum(m["iae"] for m in ms)) if ok else c["status"], short(max(m["max_tau"] for m in ms)) if ok else "—",
+                 short(sum(m["tv"] for m in ms)) if ok else "—", short(max(m["t_e"] for m in ms)) if ok else "—",
+                 "✓" if c["violation"] == 0.0 else f"✗ +{100 * c['violation']:.3g} %"]
+        mark = ' class="bad"' if k == worst else ""
+        rows.append(f"<tr{mark}>" + "".join(f"<td>{html.escape(x)}</td>" for x in cells) + "</tr>")
+    head = "".join(f"<th>{h}</th>" for h in ("u", "seed", "Σ IAE", "peak |τ|", "Σ TV", "t_e", "limits"))
+    return (f'<div class="tsmc-note">The tuned gains in every case (worst in red; {html.escape(r.constraints.label())}):</div>'
+            f'<div class="tsmc-metrics"><table><tr>{head}</tr>{"".join(rows)}</table></div>')

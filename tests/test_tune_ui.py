@@ -1,0 +1,91 @@
+"""The Tune tab without a browser: a Session on the server's own GUI runs a small tuning through
+its scheduler (each generation a call of a worker's child process), shows it, loads its gains and
+compares them with what was there."""
+import math
+
+import numpy as np
+import pytest
+from deadlines import DEADLINE, wait
+
+from app.core import Constraints, Objective, robust_cases, tune
+from app.ui.tuning import bounds_around, parse_u
+
+
+def test_a_tuning_from_the_tab_runs_shows_its_checks_and_loads_and_compares(session):
+    view = session.longjobs.tuner
+    session.controls.duration.value = 1.5
+    assert session.wait_idle(DEADLINE)
+    base = session.runs.wanted
+    view.budget.value = 30
+    view.peak.value = "a value (N·m)"
+    view.peak_value.value = 150.0
+    seen = []
+    real = view.progressed
+    view.progressed = lambda f, snap=None: (seen.append(f), real(f, snap))
+    view.run.value = True  # a click
+    assert wait(lambda: view.result is not None)
+    r = view.result
+    # the same tuning in this process: the tab ran the core's function with the tab's settings
+    here = tune(base, Objective("iae"), Constraints(peak=150.0), robust_cases(base, (0.0, 1.0), 2), ("beta", "k1", "k2"),
+                budget=30, seed=0)
+    assert r.chosen.gains == here.chosen.gains and np.array_equal(r.history["fitness"], here.history["fitness"])
+    assert r.feasible and r.evaluations == 30 and len(r.cases) == 4
+    assert seen and seen == sorted(seen)
+    assert "Tuned" in view.summary.content and "beats the panel's" in view.summary.content
+    table = view.checks.content
+    assert table.count("<tr") == 1 + 4 and table.count('class="bad"') == 1  # a row per case, the worst in red
+    assert view.box.visible and len(view._plots) == 2
+    conv, cloud = (p.data for p in view._plots)
+    best = conv[1][np.isfinite(conv[1])]
+    assert np.all(np.diff(best) <= 0) and best[-1] == pytest.approx(r.chosen.objective)
+    assert len(cloud[0]) == np.isfinite(r.history["iae"]).sum()
+    view.load_best.value = True  # "Load the tuned gains"
+    assert session.wait_idle(DEADLINE) and session.result.scenario == r.best
+    view.compare_best.value = True  # A tuned, B what was there
+    assert wait(lambda: session.runs.b_side is not None and session.runs.result_b is not None
+                and session.runs.result_b.scenario.k1 == base.k1)
+    assert session.result.scenario == r.best and session.controls.effort.value == "as set"
+
+
+def test_the_tab_refuses_bad_settings_before_anything_is_queued(session):
+    view = session.longjobs.tuner
+    for field in view.free.values():
+        field.value = False
+    view.run.value = True
+    assert "not run: free: choose at least one gain" in view.status.content and view.run.visible
+    view.free["k1"].value = True
+    view.u.value = "0, one"
+    view.run.value = True
+    assert "not run: cases u" in view.status.content
+    assert not session.scheduler.busy(session, "sweep")
+
+
+def test_the_free_gains_follow_the_controller(session):
+    view = session.longjobs.tuner
+    assert view.free["gamma"].visible and not view.free["kp"].visible
+    session.controls.controller.value = "computed torque PD"
+    assert wait(lambda: view.free["kp"].visible and not view.free["beta"].visible and not view.free["beta"].value)
+
+
+def test_a_tuning_can_be_cancelled(session):
+    view = session.longjobs.tuner
+    view.budget.value = 2000
+    view.run.value = True
+    assert wait(lambda: session.scheduler.busy(session, "sweep") and view.partial is not None)
+    view.cancel.value = True
+    assert "cancelled" in view.status.content and view.run.visible
+    assert wait(lambda: not session.scheduler.busy(session, "sweep"))
+
+
+def test_parse_u_and_bounds_around_the_panel():
+    assert parse_u("0, 1; 2") == (0.0, 1.0, 2.0)
+    for bad in ("", "a", "-1", "0,1,2,3,4,5,6", "inf"):
+        with pytest.raises(ValueError, match="cases u"):
+            parse_u(bad)
+    from app.core import opening_scenario
+
+    sc = opening_scenario("planar_rr")
+    b = bounds_around(sc, ["k1", "beta[1]", "gamma"], 10.0)
+    assert b["k1"] == (0.5, 50.0) and b["beta[1]"] == (1.5, 150.0)
+    assert 1.05 <= b["gamma"][0] < sc.gamma < b["gamma"][1] <= 1.95 and not math.isnan(b["gamma"][0])
+    assert bounds_around(sc, ["k1"], None) is None
