@@ -1,5 +1,6 @@
 """Every "what to try" note shows what it says (notes live in robots/*/robot.json; the 2-link
-arm's teaching material is its lessons, tests/test_lessons.py)."""
+arm's teaching material is its lessons, tests/test_lessons.py, and one note: what the optimiser
+trades away, whose gains tests/test_tune.py re-derives with the tuning)."""
 import pytest
 
 from app.core import ROBOT_NAMES
@@ -10,7 +11,7 @@ CASES = [(robot, i) for robot in ROBOT_NAMES for i in range(len(notes(robot)))]
 
 def test_every_other_arm_has_notes():
     assert all(len(notes(robot)) >= 3 for robot in ROBOT_NAMES if robot != "planar_rr")
-    assert notes("planar_rr") == []
+    assert [n.text.split("**")[1] for n in notes("planar_rr")] == ["What does the optimiser trade away?"]
 
 
 @pytest.mark.parametrize("robot, index", CASES)

@@ -266,5 +266,7 @@ def checks_html(r: TuneResult) -> str:
         mark = ' class="bad"' if k == worst else ""
         rows.append(f"<tr{mark}>" + "".join(f"<td>{html.escape(x)}</td>" for x in cells) + "</tr>")
     head = "".join(f"<th>{h}</th>" for h in ("u", "seed", "Σ IAE", "peak |τ|", "Σ TV", "t_e", "limits"))
-    return (f'<div class="tsmc-note">The tuned gains in every case (worst in red; {html.escape(r.constraints.label())}):</div>'
+    tv = " Σ TV is the fixed step's (in continuous mode an overestimate near σ = 0: load the gains for the ≈ value)." \
+        if r.base.control == "continuous" else ""
+    return (f'<div class="tsmc-note">The tuned gains in every case (worst in red; {html.escape(r.constraints.label())}).{tv}</div>'
             f'<div class="tsmc-metrics"><table><tr>{head}</tr>{"".join(rows)}</table></div>')

@@ -30,6 +30,12 @@ executor may split across workers (:func:`split_generation`; a dask cluster's wo
 gain map's rows) with the same floats as one batch. The panel's own gains (when inside the
 bounds) are a member of the first population, so the tuned gains are never worse than them.
 
+Every run is the app's fixed-step run (RK4 at the scenario's dt, the batch engine), so a tuning
+costs what a gain map costs per cell; in continuous mode its TV near σ = 0 is the fixed step's
+(an overestimate, docs/paper-notes.md "Numerics"), so an ``"iae_tv"`` objective or a TV limit
+prices the fixed step's chattering — the page's accuracy check gives the continuous-time value of
+the tuned gains once they are loaded.
+
 ``evaluate(groups, progress, cancel)`` runs a generation: one list of scenarios per case, the
 population in the same order in each; it returns ``[(metrics, status), …]`` per group (per run:
 the per-joint metrics dicts, and "ok" / "diverged" / "cancelled"). The default runs
