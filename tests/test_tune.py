@@ -209,3 +209,10 @@ def test_a_time_limit_ends_the_search_after_the_generation_that_passed_it():
     r = tune(BASE, Objective("iae"), Constraints(), NOISY[:1], ("k1", "k2"), budget=100, seed=0, seconds=1e-9)
     assert r.status == "time" and 0 < r.evaluations < 100  # the first generation, then no more
     assert r.evaluations == len(r.history["fitness"]) and r.chosen.fitness <= r.baseline.fitness
+
+
+def test_a_tuned_gain_at_the_end_of_its_range_is_named():
+    r = tune(BASE, Objective("iae"), Constraints(peak=None), NOISY[:1], ("k1", "k2"), {"k2": (1.0, 100.0)}, budget=10, seed=0)
+    for k2, edge in ((100.0, ["k2"]), (1.0, ["k2"]), (99.5, ["k2"]), (10.0, []), (95.0, [])):  # 1 % of the log axis: ×1.047
+        r.chosen.gains["k2"] = k2
+        assert r.at_bounds() == edge, k2

@@ -190,7 +190,9 @@ class TuneView(BackgroundView):
         gains = ", ".join(f"{symbol(f.field)}{'' if f.joint is None else f'[{f.joint + 1}]'} = {r.chosen.gains[f.name]:.4g}"
                           for f in r.free)
         was = ", ".join(f"{r.baseline.gains[f.name]:.4g}" for f in r.free)
-        return f"**Tuned**: {gains} (was {was}). {r.message}."
+        edge = r.at_bounds()
+        warn = f" **{', '.join(edge)} at the end of {'its' if len(edge) == 1 else 'their'} range: widen the bounds.**" if edge else ""
+        return f"**Tuned**: {gains} (was {was}). {r.message}.{warn}"
 
     # ---- drawing ------------------------------------------------------------------------------
     def draw(self, r: TuneResult) -> None:

@@ -185,6 +185,11 @@ class TuneResult:
         return (f"{self.objective.label()}: {self.chosen.objective:.4g} ({gain} the panel's {self.baseline.objective:.4g}), "
                 f"{self.constraints.label()} in every case")
 
+    def at_bounds(self, margin: float = 0.01) -> list[str]:
+        """The free gains whose tuned value lies within ``margin`` of an end of its range (in the
+        search's unit axis): the optimum may lie outside; widen the range."""
+        return [g.name for g in self.free if not margin < g.unit(self.chosen.gains[g.name]) < 1.0 - margin]
+
     def worst_case(self) -> int:
         """Index of the case with the highest objective for the chosen gains."""
         return int(np.argmax([c["objective"] for c in self.chosen.cases]))
