@@ -28,8 +28,8 @@ def test_apt_get_update_comes_before_installing_chromium():
 def test_dependencies_are_declared():
     text = (ROOT / "pyproject.toml").read_text()  # no tomllib: it needs Python 3.11
     deps = re.search(r"^dependencies = \[\n(.*?)\n\]", text, re.S | re.M).group(1)
-    for name in ("viser[urdf]", "numpy", "scipy", '"pin', "example-robot-data", "dask[distributed]"):
+    for name in ("viser[urdf]", "numpy", "scipy", '"pin', "example-robot-data", "dask[distributed]", "matplotlib", "nbformat"):
         assert name in deps, name
     assert 'requires-python = ">=3.10"' in text
     test = re.search(r"^test = \[(.*?)\]", text, re.M).group(1)
-    assert all(name in test for name in ("pytest", "hypothesis", "playwright"))
+    assert all(name in test for name in ("pytest", "hypothesis", "playwright", "nbclient", "ipykernel"))

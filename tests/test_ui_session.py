@@ -186,6 +186,16 @@ def test_downloads_are_the_run_on_show(session):
     assert "continuous TSM" in script.splitlines()[0] and "from app.core import" in script
     preset = script.split('PRESET = r"""', 1)[1].split('"""', 1)[0]
     assert from_preset_json(preset) == session.result.scenario
+    session.download(Event(), "ipynb")  # the case as a notebook: the same cells, the same preset
+    notebook = json.loads(sent["tsmc_planar_rr_tsm.ipynb"])
+    assert "".join(notebook["cells"][0]["source"]).startswith("# tsmc-lab case: 2-link planar")
+    code = ["".join(c["source"]) for c in notebook["cells"] if c["cell_type"] == "code"]
+    assert code[0] in script and from_preset_json(code[0].split('PRESET = r"""', 1)[1].split('"""', 1)[0]) == session.result.scenario
+    kinds = []
+    session.download = lambda _event, kind: kinds.append(kind)  # the buttons' wiring
+    for label in session.controls.download_code.options:
+        session.controls.download_code.value = label  # a click on that button
+    assert kinds == ["py", "ipynb"]
 
 
 def test_the_accuracy_check_replaces_integrator_artefacts_by_the_accurate_value(session):

@@ -112,8 +112,9 @@ class Controls:
             self.apply_code = gui.add_button("Apply preset code")
             self.download_csv = gui.add_button("Download CSV (time series)")
             self.download_json = gui.add_button("Download JSON (scenario + metrics)")
-            self.download_py = gui.add_button("Download Python (the case as code)",
-                                              hint="a script (and notebook: # %% cells) that runs this case with app.core")
+            self.download_code = gui.add_button_group("Case as code", ("Python", "notebook"),
+                                                      hint="download the case as a Python script (# %% cells) or a Jupyter "
+                                                           "notebook: it runs this case with app.core and plots it")
         self.notes_folder = gui.add_folder("What to try", expand_by_default=False, visible=False)
         with self.notes_folder:
             self.notes = gui.add_markdown("")

@@ -26,7 +26,6 @@ from ..core import (
     MAX_JSON,
     Result,
     Scenario,
-    controller_label,
     decode,
     encode,
     from_preset_json,
@@ -38,6 +37,7 @@ from ..core import (
     switch_controller,
     to_csv,
     to_json,
+    to_notebook,
     to_preset_json,
     to_script,
 )
@@ -281,7 +281,7 @@ class Session:
         c.paper_gains.on_click(lambda _e: self.apply(paper_scenario(c.robot_name()), "paper"))
         c.download_csv.on_click(lambda event: self.download(event, "csv"))
         c.download_json.on_click(lambda event: self.download(event, "json"))
-        c.download_py.on_click(lambda event: self.download(event, "py"))
+        c.download_code.on_click(lambda event: self.download(event, "py" if event.target.value == "Python" else "ipynb"))
         c.save_preset.on_click(lambda event: self._save_preset(event))
         c.load_preset.on_upload(lambda event: self._load(from_preset_json, event.target.value.content))
         c.share.on_click(lambda _e: self._share())
@@ -597,7 +597,7 @@ class Session:
     def download(self, event: Any, kind: str) -> None:
         """The run on show as CSV or JSON (what the panel shows: the same Result object, and in
         the JSON its accuracy check, as the table shows it: the ≈ values and the artefacts), or
-        its case as a Python script (``py``)."""
+        its case as a Python script (``py``) or a notebook (``ipynb``)."""
         r = self.runs
         with r.lock:  # the check and the predictions of this very result
             res, predicted, flags = r.result, r.predicted, r.flags
@@ -609,8 +609,9 @@ class Session:
         if kind == "csv":
             client.send_file_download(name + ".csv", to_csv(res).encode())
         elif kind == "py":
-            title = f"tsmc-lab case: {robot_spec(res.scenario.robot).title}, {controller_label(res.scenario)}"
-            client.send_file_download(name + ".py", to_script(res.scenario, name + ".py", title).encode())
+            client.send_file_download(name + ".py", to_script(res.scenario, name + ".py").encode())
+        elif kind == "ipynb":
+            client.send_file_download(name + ".ipynb", to_notebook(res.scenario, name + ".ipynb").encode())
         else:
             client.send_file_download(name + ".json", to_json(res, predicted, accurate, flags).encode())
 
