@@ -129,6 +129,22 @@ def test_the_drag_torque_is_the_jacobian_transpose_of_the_force():
     assert np.allclose(kin.external_torque(q, force), fd.T @ force, atol=1e-7)
 
 
+@pytest.mark.parametrize("robot", ["planar_rr", "puma560", "panda"])
+def test_a_joints_axis_and_origin_move_the_tool_as_its_jacobian_column_says(robot):
+    """Where a kick's mark goes (app.ui.live): joint j turns the tool about its axis through its
+    origin, so ∂p/∂q_j = axis × (p − origin), the Jacobian column (itself checked by finite
+    differences above); a unit axis, and a joint that is not the arm's refused."""
+    kin = ToolKinematics(load_arm(robot))
+    q = np.random.default_rng(1).uniform(np.maximum(kin.lower, -np.pi), np.minimum(kin.upper, np.pi))
+    tool, jacobian = kin.position(q), kin.jacobian(q)
+    for j in range(len(q)):
+        origin, axis = kin.joint_axis(q, j)
+        assert np.linalg.norm(axis) == pytest.approx(1.0)
+        assert np.allclose(np.cross(axis, tool - origin), jacobian[:, j], atol=1e-9)
+    with pytest.raises(ValueError, match="joint: must be 1 to"):
+        kin.joint_axis(q, len(q))
+
+
 def test_dragging_applies_k_times_the_stretch_through_the_jacobian_and_release_stops_it():
     sc = dataclasses.replace(opening_scenario("puma560"), noise_power=0.0)
     live = LiveRun(sc)

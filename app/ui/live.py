@@ -5,7 +5,9 @@ controls and their legend hide), the speed (0.1–1× real time), one kick butto
 target-handle switch, Restart and, folded, the settings: kick size (N·m) and duration (s), the
 drag spring's stiffness K (N/m).
 In the 3D view: a handle on the tool — drag it and the spring pulls the tool with
-F = K·(handle − tool) (the red arrow, from the tool to the handle: F/K); let go and F = 0 — and,
+F = K·(handle − tool) (the red arrow, from the tool to the handle: F/K); let go and F = 0 — a
+kick's mark (a red ¾-circle arrow about the kicked joint's axis, turning the way the kick turns
+it) while the kick acts and at least :data:`KICK_SHOWN` s, and,
 when switched on, a target handle: the reference follows it (inverse kinematics, then the
 prefilter). In the results column, in place of the run's metric row and plots: the live status,
 a rolling metric row (IAE and TV over the last 10 s, |e| and |σ| now, the recovery after the
@@ -32,9 +34,11 @@ import contextlib
 import html
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+import viser.transforms as tf
 import viser.uplot as uplot
 
 from ..core import (
@@ -52,7 +56,7 @@ from ..core import (
     load_arm,
 )
 from .plots import TITLES, Overlay, line_series, time_axes, with_overlay
-from .scene import ArmScene
+from .scene import ArmScene, _segments
 from .style import BAND, COLORS, MARK, PREDICTED, plot_font, swatch
 
 FPS = 30.0
@@ -62,6 +66,9 @@ PLOT_POINTS = 400
 NOTICE = 6.0  # s a notice stays in the live status
 GRIP = 0.6  # the target handle's grip from the target, × the arm's reach: clear of the drag handle's gizmo (0.25 × reach)
 PUSH = "#c62828"  # kicks and drags on the plots, the force arrow
+PUSH_RGB = (198, 40, 40)  # the same red in the 3D view: the force arrow, a kick's mark
+KICK_SHOWN = 0.6  # s (wall clock): a kick's mark stays at least this long, however short the kick (50 ms: 1½ frames)
+KICK_ARC = 1.5 * np.pi  # rad: the mark's arc about the joint's axis
 MARKERS = (("change", MARK), ("push", PUSH), ("target", PREDICTED))  # marker series: event kinds
 MARKER_LABELS = {label for label, _ in MARKERS}
 KIND_OF = {"change": "change", "kick": "push", "drag": "push", "target": "target"}  # event kind -> its marker
@@ -153,8 +160,29 @@ class LiveControls:
         self.kick_size.value = size
 
 
+@dataclass(frozen=True)
+class KickMark:
+    """A kick to mark in the 3D view: on ``joint`` (0-based), the sign of its torque, shown until
+    the run's time ``end`` (s, when the kick stops acting) and at least until ``until``
+    (``time.monotonic()``, :data:`KICK_SHOWN` after the click)."""
+
+    joint: int
+    sign: float
+    end: float
+    until: float
+
+
+@dataclass(frozen=True)
+class _KickNodes:
+    sign: float
+    frame: Any  # at the joint, its z along the joint's axis, its x towards the tool: the others are its children
+    arc: Any
+    head: Any
+
+
 class LiveScene:
-    """The drag handle on the tool, the force arrow and the target handle (3D nodes of one tab)."""
+    """The drag handle on the tool, the force arrow, the kicks' marks and the target handle (3D
+    nodes of one tab)."""
 
     def __init__(self, target: Any, kinematics: ToolKinematics, q: np.ndarray):
         scene = target.scene
@@ -170,8 +198,11 @@ class LiveScene:
         self.dot = scene.add_icosphere("/live/target/dot", radius=0.02 * reach, color=(119, 104, 174), position=-self.grip)
         self.stem = scene.add_line_segments("/live/target/stem", np.array([[np.zeros(3), -self.grip]]), (119, 104, 174),
                                             thickness=2.0, thickness_units="screen")
-        self.arrow = scene.add_arrows("/live/force", np.zeros((1, 2, 3)), colors=(198, 40, 40), shaft_radius=0.008 * reach,
+        self.arrow = scene.add_arrows("/live/force", np.zeros((1, 2, 3)), colors=PUSH_RGB, shaft_radius=0.008 * reach,
                                       head_radius=0.02 * reach, head_length=0.05 * reach, visible=False)
+        self.scene, self.reach = scene, reach
+        self.kicks: dict[int, KickMark] = {}  # the kicks to mark, per joint (a new kick replaces its joint's): the tab's lock
+        self.kick_nodes: dict[int, _KickNodes] = {}  # their nodes: the loop's thread only
         self.dragging = False
         self.handle: np.ndarray | None = None  # where the drag handle is while dragged
         self.goal: np.ndarray | None = None  # a new target position, not yet taken
@@ -198,11 +229,65 @@ class LiveScene:
             self.arrow.points = np.array([[tool, tool + force / stiffness]])
             self.arrow.visible = True
 
+    def mark_kick(self, mark: KickMark) -> None:
+        """Mark ``mark``'s kick (under the tab's lock), in place of an earlier one on its joint."""
+        self.kicks[mark.joint] = mark
+
+    def kicks_due(self, t: float, now: float) -> list[KickMark]:
+        """The marks to show at the run's time ``t`` and the wall time ``now`` (under the tab's
+        lock): a kick's mark stays while the kick acts and until its ``until``; the others go."""
+        self.kicks = {j: m for j, m in self.kicks.items() if t < m.end or now < m.until}
+        return list(self.kicks.values())
+
+    def show_kicks(self, marks: list[tuple[KickMark, np.ndarray, np.ndarray, np.ndarray]]) -> None:
+        """Draw each (mark, joint origin, joint axis, tool position): the arc arrow about the
+        axis, from the side of the tool, turning as the torque turns the arm; remove the rest."""
+        due = {mark.joint for mark, *_ in marks}
+        for joint in [j for j in self.kick_nodes if j not in due]:
+            self._remove_kick(joint)
+        for mark, origin, axis, tool in marks:
+            nodes = self.kick_nodes.get(mark.joint)
+            if nodes is None or nodes.sign != mark.sign:
+                self._remove_kick(mark.joint)
+                nodes = self.kick_nodes[mark.joint] = self._kick_nodes(mark.joint, mark.sign)
+            nodes.frame.position, nodes.frame.wxyz = origin, _joint_frame(axis, tool - origin)
+
+    def _kick_nodes(self, joint: int, sign: float) -> _KickNodes:
+        """A kick's mark in the joint's frame (z: its axis, x: towards the tool)."""
+        r, name = 0.18 * self.reach, f"/live/kick/{joint}"
+        angle = sign * np.linspace(0.0, KICK_ARC, 33)
+        arc = r * np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=1)
+        tangent = sign * np.array([-np.sin(angle[-1]), np.cos(angle[-1]), 0.0])
+        frame = self.scene.add_frame(name, show_axes=False)
+        return _KickNodes(
+            sign, frame,
+            self.scene.add_line_segments(f"{name}/arc", _segments(arc), PUSH_RGB, thickness=4.0, thickness_units="screen"),
+            self.scene.add_arrows(f"{name}/head", np.array([[arc[-1], arc[-1] + 0.5 * r * tangent]]), colors=PUSH_RGB,
+                                  shaft_radius=0.1 * r, head_radius=0.3 * r, head_length=0.45 * r))
+
+    def _remove_kick(self, joint: int) -> None:
+        nodes = self.kick_nodes.pop(joint, None)
+        if nodes is not None and not nodes.frame._impl.removed:
+            with contextlib.suppress(Exception):
+                nodes.frame.remove()  # and its children
+
     def remove(self) -> None:
+        for joint in list(self.kick_nodes):
+            self._remove_kick(joint)
         for node in (self.dot, self.stem, self.target, self.drag, self.arrow):
             if not node._impl.removed:  # (scenes sharing one scene API replace each other's nodes)
                 with contextlib.suppress(Exception):
                     node.remove()
+
+
+def _joint_frame(axis: np.ndarray, towards: np.ndarray) -> np.ndarray:
+    """The wxyz of a frame whose z is ``axis`` (unit) and whose x points along ``towards``
+    (projected off the axis; any perpendicular if it lies on the axis)."""
+    x = towards - axis * float(axis @ towards)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))])
+    x /= np.linalg.norm(x)
+    return tf.SO3.from_matrix(np.stack([x, np.cross(axis, x), axis], axis=1)).wxyz
 
 
 def _grip_offset(axes: tuple[bool, bool, bool], length: float) -> np.ndarray:
@@ -412,6 +497,7 @@ class Live:
                 self.plots.build(sc.dof, self._size, visible=True)
             self.controls.target.value = False
             self.target_status = ""
+            self.view.kicks = {}  # the last run's (their times are that run's)
         self.plots.show(True)
         self._stop.clear()
         self.cpu, self.frames, self._started = {"sim": 0.0, "draw": 0.0}, 0, time.perf_counter()
@@ -493,9 +579,14 @@ class Live:
         self.results.set_status(text)
 
     def kick(self, joint: int) -> None:
+        """Kick ``joint`` (0-based) with the settings' size and duration, and mark it on the arm."""
         with self.lock:
-            if self.run is not None and self.run.running:
-                self.run.kick(joint, float(self.controls.kick_size.value), float(self.controls.kick_time.value))
+            run, view = self.run, self.view
+            if run is not None and run.running:
+                size = float(self.controls.kick_size.value)
+                run.kick(joint, size, float(self.controls.kick_time.value))
+                if view is not None and size != 0.0:
+                    view.mark_kick(KickMark(joint, float(np.sign(size)), run.kicks[-1].end * run.h, time.monotonic() + KICK_SHOWN))
 
     def _speed(self) -> None:
         with self.lock:
@@ -528,6 +619,7 @@ class Live:
                     pacer.mark(time.perf_counter(), run.t)
                 q, qd = run.q, run.last_ref[0].copy()
                 tool, force = run.kinematics.position(q), run.drag_force()
+                kicks = [(m, *run.kinematics.joint_axis(q, m.joint), tool) for m in view.kicks_due(run.t, time.monotonic())]
                 stiffness = float(self.controls.stiffness.value)
                 plot = run.window(points=PLOT_POINTS) if frame % PLOT_EVERY == 0 else None
                 events = run.recent_events() if plot is not None else []
@@ -537,6 +629,7 @@ class Live:
             try:
                 self.scene.pose(q, qd)
                 view.follow(tool, force, stiffness)
+                view.show_kicks(kicks)
                 if plot is not None:
                     self.plots.update(plot, events)
                 if text is not None:

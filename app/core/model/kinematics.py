@@ -67,6 +67,21 @@ class ToolKinematics:
         q = np.asarray(q, dtype=float)
         return pin.computeFrameJacobian(self.model, self.data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)[:3].copy()
 
+    def joint_axis(self, q: np.ndarray, joint: int) -> tuple[np.ndarray, np.ndarray]:
+        """(origin, axis) of joint ``joint`` (0-based, in q's order) at q: the world position of
+        its origin (m) and its unit rotation axis (world axes; a positive torque turns the arm
+        beyond it about this axis, right-handed). ``ValueError`` for a joint that does not rotate."""
+        q = np.asarray(q, dtype=float)
+        ids = [i for i in range(1, self.model.njoints) if self.model.joints[i].idx_v == joint]
+        if not ids:
+            raise ValueError(f"joint: must be 1 to {self.model.nv}, got {joint + 1}")
+        pin.computeJointJacobians(self.model, self.data, q)  # also the joints' placements (oMi)
+        axis = pin.getJointJacobian(self.model, self.data, ids[0], pin.WORLD)[3:, joint]  # ω per unit q̇_j
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-9:
+            raise ValueError(f"joint {joint + 1}: does not rotate (no axis)")
+        return self.data.oMi[ids[0]].translation.copy(), axis / norm
+
     def external_torque(self, q: np.ndarray, force: np.ndarray) -> np.ndarray:
         """τ_ext = J(q)ᵀ·F, N·m, of a force F (N, world axes) on the tool at configuration q."""
         return self.jacobian(q).T @ np.asarray(force, dtype=float)
