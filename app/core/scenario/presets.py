@@ -140,8 +140,9 @@ SCRIPT_HEAD = '''"""{title}
 {words}
 
 The case as it was set in tsmc-lab, as code: run it in the project's environment
-(`python {name}`), or open it in Jupyter or VS Code, where each `# %%` is a cell. Every name
-comes from `app.core` (README, "Python API").
+(`python {name}`), or open it in VS Code, where each `# %%` is a cell (the app's "notebook"
+button gives the same cells as a Jupyter notebook). Every name comes from `app.core` (README,
+"Python API").
 """
 '''
 
@@ -193,7 +194,7 @@ def to_notebook(sc: Scenario, name: str = "case.ipynb", title: str = "") -> str:
 
     cells = [nbf.new_markdown_cell(NOTEBOOK_HEAD.format(title=title or case_title(sc), words=case_words(sc), name=name))]
     for what, code in _cells(sc):
-        cells += [nbf.new_markdown_cell(what), nbf.new_code_cell(code)]
+        cells += [nbf.new_markdown_cell(f"### {what}"), nbf.new_code_cell(code)]
     nb = nbf.new_notebook(cells=cells, metadata={
         "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
         "language_info": {"name": "python"},
