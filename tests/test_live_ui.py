@@ -109,6 +109,7 @@ def test_a_kick_is_marked_on_the_kicked_joint_the_way_it_turns_and_the_mark_goes
     turn_on(s)
     assert wait(lambda: s.live.run.t > 1.0)
     view, run = s.live.view, s.live.run
+    s.live.controls.speed.value = 0.1  # slow motion: the joint hardly moves between a frame and this test's look
     for size, joint in ((200.0, 2), (-200.0, 1)):
         s.live.controls.kick_size.value = size
         clicked = time.monotonic()
