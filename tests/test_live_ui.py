@@ -101,15 +101,15 @@ def test_kick_buttons_push_the_joint_and_the_row_says_when_it_is_back(session):
     assert wait(lambda: "back within ±band" in s.live.plots.text.content, 2)
 
 
-def test_a_kick_is_marked_on_the_kicked_joint_the_way_it_turns_and_the_mark_goes(session):
-    """The mark: a frame at the kicked joint (z: its axis), an arc arrow about z turning with the
-    torque's sign, removed once the kick is over and KICK_SHOWN has passed; a kick the other way
-    turns the other way."""
+def test_a_kick_is_marked_from_the_tool_along_its_circle_about_the_joint_and_the_mark_goes(session):
+    """The mark: a frame on the kicked joint's axis (z: the axis), an arc arrow from the tool
+    about z, turning with the torque's sign, removed once the kick is over and KICK_SHOWN has
+    passed; a kick the other way turns the other way."""
     s = session
     turn_on(s)
     assert wait(lambda: s.live.run.t > 1.0)
     view, run = s.live.view, s.live.run
-    s.live.controls.speed.value = 0.1  # slow motion: the joint hardly moves between a frame and this test's look
+    s.live.controls.speed.value = 0.1  # slow motion: the arm hardly moves between a frame and this test's look
     for size, joint in ((200.0, 2), (-200.0, 1)):
         s.live.controls.kick_size.value = size
         clicked = time.monotonic()
@@ -118,13 +118,16 @@ def test_a_kick_is_marked_on_the_kicked_joint_the_way_it_turns_and_the_mark_goes
         nodes = view.kick_nodes[joint - 1]
         with s.live.lock:
             origin, axis = run.kinematics.joint_axis(run.q, joint - 1)
+            tool = run.kinematics.position(run.q)
             kick_end = run.kicks[-1].end * run.h
         assert nodes.sign == np.sign(size) and nodes.frame.visible
-        assert np.linalg.norm(np.asarray(nodes.frame.position) - origin) < 0.05  # at the joint (it moves between frames)
-        z = live_view.tf.SO3(np.asarray(nodes.frame.wxyz)).as_matrix()[:, 2]
-        assert abs(float(z @ axis)) == pytest.approx(1.0, abs=0.02)  # about the joint's axis
-        start, end = nodes.head._impl.props.points[0]  # the arrow's head, at the arc's end, tangent to it
-        assert np.sign(np.cross(start, end - start)[2]) == np.sign(size)  # counter-clockwise about z for a positive torque
+        rotation = live_view.tf.SO3(np.asarray(nodes.frame.wxyz)).as_matrix()
+        assert abs(float(rotation[:, 2] @ axis)) == pytest.approx(1.0, abs=0.02)  # about the joint's axis
+        assert np.linalg.norm(np.cross(np.asarray(nodes.frame.position) - origin, axis)) < 0.02  # on it
+        start = rotation @ nodes.arc._impl.props.points[0][0] + np.asarray(nodes.frame.position)
+        assert np.linalg.norm(start - tool) < 0.05  # the arc starts at the tool (it moves a little between frames)
+        tail, tip = nodes.head._impl.props.points[0]  # the arrow's head, at the arc's end, tangent to it
+        assert np.sign(np.cross(tail, tip - tail)[2]) == np.sign(size)  # counter-clockwise about z for a positive torque
         assert wait(lambda: joint - 1 not in view.kick_nodes)
         assert time.monotonic() - clicked >= live_view.KICK_SHOWN and run.t >= kick_end
         assert nodes.frame._impl.removed and nodes.arc._impl.removed and nodes.head._impl.removed  # gone from the scene

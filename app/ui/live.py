@@ -6,8 +6,8 @@ target-handle switch, Restart and, folded, the settings: kick size (N·m) and du
 drag spring's stiffness K (N/m).
 In the 3D view: a handle on the tool — drag it and the spring pulls the tool with
 F = K·(handle − tool) (the red arrow, from the tool to the handle: F/K); let go and F = 0 — a
-kick's mark (a red ¾-circle arrow about the kicked joint's axis, turning the way the kick turns
-it) while the kick acts and at least :data:`KICK_SHOWN` s, and,
+kick's mark (a red arc arrow from the tool along the circle the kicked joint turns it on, the
+way the kick turns it) while the kick acts and at least :data:`KICK_SHOWN` s, and,
 when switched on, a target handle: the reference follows it (inverse kinematics, then the
 prefilter). In the results column, in place of the run's metric row and plots: the live status,
 a rolling metric row (IAE and TV over the last 10 s, |e| and |σ| now, the recovery after the
@@ -68,7 +68,7 @@ GRIP = 0.6  # the target handle's grip from the target, × the arm's reach: clea
 PUSH = "#c62828"  # kicks and drags on the plots, the force arrow
 PUSH_RGB = (198, 40, 40)  # the same red in the 3D view: the force arrow, a kick's mark
 KICK_SHOWN = 0.6  # s (wall clock): a kick's mark stays at least this long, however short the kick (50 ms: 1½ frames)
-KICK_ARC = 1.5 * np.pi  # rad: the mark's arc about the joint's axis
+KICK_ARC = 0.35  # × the arm's reach: the length of a kick's mark (at most a quarter circle)
 MARKERS = (("change", MARK), ("push", PUSH), ("target", PREDICTED))  # marker series: event kinds
 MARKER_LABELS = {label for label, _ in MARKERS}
 KIND_OF = {"change": "change", "kick": "push", "drag": "push", "target": "target"}  # event kind -> its marker
@@ -175,7 +175,8 @@ class KickMark:
 @dataclass(frozen=True)
 class _KickNodes:
     sign: float
-    frame: Any  # at the joint, its z along the joint's axis, its x towards the tool: the others are its children
+    radius: float  # m: the arc's, the tool's distance from the joint's axis when the mark appeared
+    frame: Any  # on the joint's axis, its z along it, its x towards the tool: the others are its children
     arc: Any
     head: Any
 
@@ -240,30 +241,37 @@ class LiveScene:
         return list(self.kicks.values())
 
     def show_kicks(self, marks: list[tuple[KickMark, np.ndarray, np.ndarray, np.ndarray]]) -> None:
-        """Draw each (mark, joint origin, joint axis, tool position): the arc arrow about the
-        axis, from the side of the tool, turning as the torque turns the arm; remove the rest."""
+        """Draw each (mark, joint origin, joint axis, tool position): an arc arrow from the tool
+        along its circle about the joint's axis, the way the torque turns the arm (on the
+        outside of the arm, where a mark at the joint would hide in its links); a tool on the
+        axis gets a small circle about the joint. Remove the marks no longer due."""
         due = {mark.joint for mark, *_ in marks}
         for joint in [j for j in self.kick_nodes if j not in due]:
             self._remove_kick(joint)
         for mark, origin, axis, tool in marks:
+            center = origin + axis * float(axis @ (tool - origin))  # the point of the axis nearest the tool
+            radius = float(np.linalg.norm(tool - center))
+            if radius < 0.05 * self.reach:
+                center, radius = origin, 0.15 * self.reach
             nodes = self.kick_nodes.get(mark.joint)
             if nodes is None or nodes.sign != mark.sign:
                 self._remove_kick(mark.joint)
-                nodes = self.kick_nodes[mark.joint] = self._kick_nodes(mark.joint, mark.sign)
-            nodes.frame.position, nodes.frame.wxyz = origin, _joint_frame(axis, tool - origin)
+                nodes = self.kick_nodes[mark.joint] = self._kick_nodes(mark.joint, mark.sign, radius)
+            nodes.frame.position, nodes.frame.wxyz = center, _joint_frame(axis, tool - center)
 
-    def _kick_nodes(self, joint: int, sign: float) -> _KickNodes:
-        """A kick's mark in the joint's frame (z: its axis, x: towards the tool)."""
-        r, name = 0.18 * self.reach, f"/live/kick/{joint}"
-        angle = sign * np.linspace(0.0, KICK_ARC, 33)
+    def _kick_nodes(self, joint: int, sign: float, r: float) -> _KickNodes:
+        """A kick's mark of radius ``r`` in its frame (z: the joint's axis, x: towards the tool)."""
+        name = f"/live/kick/{joint}"
+        angle = sign * np.linspace(0.0, min(0.5 * np.pi, KICK_ARC * self.reach / r), 17)
         arc = r * np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=1)
         tangent = sign * np.array([-np.sin(angle[-1]), np.cos(angle[-1]), 0.0])
+        h = 0.08 * self.reach  # the head's length
         frame = self.scene.add_frame(name, show_axes=False)
         return _KickNodes(
-            sign, frame,
+            sign, r, frame,
             self.scene.add_line_segments(f"{name}/arc", _segments(arc), PUSH_RGB, thickness=4.0, thickness_units="screen"),
-            self.scene.add_arrows(f"{name}/head", np.array([[arc[-1], arc[-1] + 0.5 * r * tangent]]), colors=PUSH_RGB,
-                                  shaft_radius=0.1 * r, head_radius=0.3 * r, head_length=0.45 * r))
+            self.scene.add_arrows(f"{name}/head", np.array([[arc[-1], arc[-1] + h * tangent]]), colors=PUSH_RGB,
+                                  shaft_radius=0.1 * h, head_radius=0.4 * h, head_length=0.8 * h))
 
     def _remove_kick(self, joint: int) -> None:
         nodes = self.kick_nodes.pop(joint, None)
