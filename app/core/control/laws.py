@@ -14,6 +14,10 @@ All laws are inverse-dynamics laws on the *nominal* model: the simulator applies
 * :class:`ConventionalSMC` — linear surface s = ė + λe, ṡ = −k1·s − k2·sat(s/Δ) (or sign):
   a_cmd = q̈_d − λė − k1·s − k2·sw(s). Its sliding phase is exponential (no finite time).
 * :class:`ComputedTorquePD` — a_cmd = q̈_d − kd·ė − kp·e; its "σ" is recorded as ė + (kp/kd)·e.
+* :class:`SuperTwisting` — Levant's super-twisting algorithm (STA) on the SMC surface s = ė + λe:
+  a_cmd = q̈_d − λė + v, v = −α·sig(s)^½ + z, ż = −β·sign(s) (:func:`sta_accel`). The only law
+  with a state of its own, the integrator z per joint (rad/s²), which the kernels carry beside
+  (q, q̇) (``stateful``). Its σ is s.
 
 ``b`` is β for the ``printed`` convention σ = e + β·sig(ė)^γ and β⁻¹ for the ``inverse`` one,
 σ = e + β⁻¹·sig(ė)^γ (Feng, Yu & Man 2002; docs/paper-notes.md, print error 3).
@@ -86,14 +90,19 @@ class Inline:
     code: str
     joint: dict[str, Sequence[Any]] = field(default_factory=dict)
     shared: dict[str, Any] = field(default_factory=dict)
+    # a law with an integrator state (the STA): ``code`` also reads ``Z_{j}`` = z and sets ``g_{j}`` = ż
+    stateful: bool = False
+
+
+GAIN_ARRAYS = ("b", "c", "k1", "k2", "lam", "kp", "kd", "sta_alpha", "sta_beta")  # LawParameters' per-joint tuples
 
 
 @dataclass(frozen=True)
 class LawParameters:
     """A law as numbers, for the compiled kernel (closed_loop.cpp's ``Law``, the same formulas as the
-    ``*_accel`` functions below): ``kind`` ``tsm`` (12-13), ``tsm_switching`` (10-11), ``smc`` or
-    ``ctc``; ``eps`` > 0 for the regularised powers of :func:`soft_sig` (0: exact); per-joint
-    gains as tuples (zeros where a law has no such gain)."""
+    ``*_accel`` functions below): ``kind`` ``tsm`` (12-13), ``tsm_switching`` (10-11), ``smc``,
+    ``ctc`` or ``sta`` (whose ``rho`` is the ½ of sig(s)^½); ``eps`` > 0 for the regularised powers
+    of :func:`soft_sig` (0: exact); per-joint gains as tuples (zeros where a law has no such gain)."""
 
     kind: str
     n: int
@@ -109,9 +118,11 @@ class LawParameters:
     lam: tuple[float, ...] = ()
     kp: tuple[float, ...] = ()
     kd: tuple[float, ...] = ()
+    sta_alpha: tuple[float, ...] = ()
+    sta_beta: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("b", "c", "k1", "k2", "lam", "kp", "kd"):
+        for name in GAIN_ARRAYS:
             if not getattr(self, name):
                 object.__setattr__(self, name, (0.0,) * self.n)
 
@@ -129,8 +140,11 @@ def _calls(accel, *gains: Sequence[Any]) -> Inline:
 
 
 class Controller(Protocol):
-    def law(self, q: Vec, v: Vec, qd: Vec, vd: Vec, ad: Vec) -> tuple[list[float], list[float]]:
-        """(a_cmd in rad/s², σ) per joint for state (q, q̇) and reference (q_d, q̇_d, q̈_d)."""
+    stateful: bool  # the law has an integrator state z per joint (the STA), see :class:`SuperTwisting`
+
+    def law(self, q: Vec, v: Vec, qd: Vec, vd: Vec, ad: Vec, z: Vec | None = None) -> tuple[list[float], list[float]]:
+        """(a_cmd in rad/s², σ) per joint for state (q, q̇), reference (q_d, q̇_d, q̈_d) and, for a
+        stateful law, its integrator z (None: 0; the stateless laws ignore it)."""
         ...
 
     def inline(self) -> Inline:
@@ -173,6 +187,16 @@ def ctc_accel(e, ed, add, kp, kd):
     return add - kd * ed - kp * e, ed + (kp / kd) * e
 
 
+STA_POWER = 0.5  # the ½ of the super-twisting term sig(s)^½
+
+
+def sta_accel(e, ed, add, z, lam, alpha, beta, sig=sig, w=sign):
+    """Super-twisting on s = ė + λe: a = q̈d − λė − α·sig(s)^½ + z, ż = −β·w(s), w = sign (or a
+    regularised sign). Returns (a, s, ż): a in rad/s², s in rad/s, ż in rad/s³."""
+    s = ed + lam * e
+    return add - lam * ed - alpha * sig(s, STA_POWER) + z, s, -beta * w(s)
+
+
 def _per_joint(accel, q, v, qd, vd, ad, *gains):
     """Evaluate ``accel`` joint by joint on floats: ([a_i], [σ_i])."""
     acc, sigma = [], []
@@ -203,7 +227,9 @@ class ContinuousTSM:
         self.c = tuple(1.0 / (bi * gamma) for bi in b)  # β⁻¹γ⁻¹ of (13) for the printed convention
         self.power = power
 
-    def law(self, q, v, qd, vd, ad):
+    stateful = False
+
+    def law(self, q, v, qd, vd, ad, z=None):
         n = len(self.b)
         return _per_joint(tsm_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.rho,) * n,
                           (self.power,) * n)
@@ -238,7 +264,9 @@ class DiscontinuousTSM:
         self.w = switch(switching, boundary, power)
         self.power = power
 
-    def law(self, q, v, qd, vd, ad):
+    stateful = False
+
+    def law(self, q, v, qd, vd, ad, z=None):
         n = len(self.b)
         return _per_joint(tsm_switching_accel, q, v, qd, vd, ad, self.b, self.c, self.k1, self.k2, (self.gamma,) * n, (self.w,) * n,
                           (self.power,) * n)
@@ -262,7 +290,9 @@ class ConventionalSMC:
         self.switching, self.boundary, self.power = switching, boundary, power
         self.w = switch(switching, boundary, power)
 
-    def law(self, q, v, qd, vd, ad):
+    stateful = False
+
+    def law(self, q, v, qd, vd, ad, z=None):
         return _per_joint(smc_accel, q, v, qd, vd, ad, self.lam, self.k1, self.k2, (self.w,) * len(self.lam))
 
     def inline(self) -> Inline:
@@ -280,7 +310,9 @@ class ComputedTorquePD:
     def __init__(self, kp: Vec, kd: Vec):
         self.kp, self.kd = tuple(kp), tuple(kd)
 
-    def law(self, q, v, qd, vd, ad):
+    stateful = False
+
+    def law(self, q, v, qd, vd, ad, z=None):
         return _per_joint(ctc_accel, q, v, qd, vd, ad, self.kp, self.kd)
 
     def inline(self) -> Inline:
@@ -290,9 +322,74 @@ class ComputedTorquePD:
         return LawParameters("ctc", len(self.kp), kp=self.kp, kd=self.kd)
 
 
+class SuperTwisting:
+    """Levant's super-twisting algorithm (STA) on the linear surface s = ė + λe, per joint:
+
+        a_cmd = q̈_d − λė + v,   v = −α·sig(s)^½ + z,   ż = −β·sign(s)
+
+    so that τ = M̂(q̈_d − λė + v) + Ĉq̇ + Ĝ. With the plant unlike the model (and noise), ë = a_cmd −
+    q̈_d + d and, since ṡ = ë + λė, the surface obeys the perturbed STA
+
+        ṡ = −α·sig(s)^½ + z + d(t),   ż = −β·sign(s).
+
+    **Gains and units**: λ (``lam``, 1/s) the slope of the surface, on which e decays as e^(−λt);
+    α (``sta_alpha``, rad^½/s^(3/2)) the proportional (continuous) term's gain; β (``sta_beta``,
+    rad/s³) the integrator's gain: z (rad/s²) integrates −β·sign(s) and so builds up the torque
+    that cancels the disturbance (the control v is continuous, its derivative switches).
+
+    **A sufficient condition** for s = ṡ = 0 in finite time (Levant 1998, "Robust exact
+    differentiation via sliding mode technique", Automatica 34(3): the convergence condition of
+    his differentiator, whose error obeys this same system): with ξ = z + d, ṡ = −α·sig(s)^½ + ξ and
+    ξ̇ = −β·sign(s) + ḋ, so if the disturbance is Lipschitz, |ḋ| ≤ L (rad/s³),
+
+        β > L   and   α² ≥ 4L·(β + L)/(β − L)
+
+    bring (s, ṡ) to (0, 0) in finite time, and then d is cancelled exactly (z = −d). Levant's
+    recommended choice is α = 1.5·√L, β = 1.1·L. It is finite time *of s*: on s = 0 the error
+    slides as ė = −λe, exponentially — unlike the TSM, whose surface makes e itself reach 0 in
+    finite time. The condition is sufficient, not necessary.
+
+    ``power`` is the sig(x)^p of the law (exact; :func:`soft_sig` in the accurate integrator, which
+    then regularises the sign of ż as the discontinuous TSM's: power(s, 0)).
+    """
+
+    stateful = True
+
+    def __init__(self, lam: Vec, alpha: Vec, beta: Vec, power: Callable[[float, float], float] = sig):
+        self.lam, self.alpha, self.beta = tuple(lam), tuple(alpha), tuple(beta)
+        self.power = power
+        self.w = switch("sign", 1.0, power)
+
+    def law_z(self, q: Vec, v: Vec, qd: Vec, vd: Vec, ad: Vec, z: Vec) -> tuple[list[float], list[float], list[float]]:
+        """([a_cmd], [s], [ż]) per joint for the state (q, q̇), the reference and the integrator z."""
+        acc, sigma, rate = [], [], []
+        for qi, vi, qdi, vdi, adi, zi, lam, alpha, beta in zip(q, v, qd, vd, ad, z, self.lam, self.alpha, self.beta):
+            a, s, g = sta_accel(qi - qdi, vi - vdi, adi, zi, lam, alpha, beta, self.power, self.w)
+            acc.append(a)
+            sigma.append(s)
+            rate.append(g)
+        return acc, sigma, rate
+
+    def law(self, q, v, qd, vd, ad, z=None):
+        return self.law_z(q, v, qd, vd, ad, [0.0] * len(self.lam) if z is None else z)[:2]
+
+    def inline(self) -> Inline:
+        n = len(self.lam)
+        return Inline("a_{j}, s_{j}, g_{j} = accel(e_{j}, d_{j}, A_{j}, Z_{j}, *G_{j})\n",
+                      {"G": list(zip(self.lam, self.alpha, self.beta, (self.power,) * n, (self.w,) * n))}, {"accel": sta_accel},
+                      stateful=True)
+
+    def parameters(self) -> LawParameters | None:
+        eps = power_eps(self.power)
+        return None if eps is None else LawParameters("sta", len(self.lam), "sign", rho=STA_POWER, eps=eps, lam=self.lam,
+                                                      sta_alpha=self.alpha, sta_beta=self.beta)
+
+
 CONTROLLERS: dict[str, str] = {
     "tsm": "continuous TSM (eq. 12-13)",
     "tsm_discontinuous": "discontinuous TSM (eq. 10-11)",
     "smc": "conventional SMC (linear surface)",
     "ctc": "computed torque PD",
+    "sta": "super-twisting (STA, s = ė + λe)",
 }
+STATEFUL = ("sta",)  # the CONTROLLERS whose law has an integrator state of its own (``stateful``)

@@ -6,7 +6,10 @@ length ``dof``; ``None`` takes the robot's default. Every rule below raises ``Va
 whose message starts with the field's name and states the allowed range.
 
 Units: β per the surface convention (σ = e + β·sig(ė)^γ for ``printed``, e + β⁻¹·sig(ė)^γ for
-``inverse``), k1 in 1/s, k2 in rad^(1−ρ)/s, λ in 1/s, kp in 1/s², kd in 1/s, boundary Δ in the
+``inverse``), k1 in 1/s, k2 in rad^(1−ρ)/s, λ in 1/s, kp in 1/s², kd in 1/s, the super-twisting
+gains α (``sta_alpha``) in rad^½/s^(3/2) and β (``sta_beta``) in rad/s³ (the STA of
+:class:`~app.core.control.laws.SuperTwisting` reads ``lam``, ``sta_alpha``, ``sta_beta`` and
+nothing else of the gains; its sufficient condition is there), boundary Δ in the
 units of σ, noise power P in N²·m²·s (per joint: the other arms' presets scale it to each
 joint's torques), ``q_noise`` in rad, times in s, ``control`` and
 ``velocity_cutoff`` in Hz.
@@ -38,6 +41,9 @@ VELOCITIES = ("exact", "filtered")
 MAX_WORK = 1_000_000  # joint-steps of one run (duration/dt × dof)
 MAX_DURATION = 600.0
 MAX_SEED = 2**63  # seeds are in [0, MAX_SEED)
+# the super-twisting gains unless told otherwise: Levant's choice α = 1.5·√L, β = 1.1·L for a
+# disturbance rate L = 100 rad/s³ (α = 15, β = 110), which settles the 2-link paper case
+STA_ALPHA, STA_BETA = 15.0, 110.0
 # the switching function each controller uses unless told otherwise (see :func:`switch_controller`)
 DEFAULT_SWITCHING = {"tsm_discontinuous": "sign", "smc": "sat"}
 
@@ -55,7 +61,9 @@ class Scenario:
     surface: str = "printed"
     switching: str | None = None  # sign(σ) or sat(σ/Δ); default: DEFAULT_SWITCHING of the controller
     boundary: float = 0.05  # Δ of sat(σ/Δ)
-    lam: Vector | float | None = 5.0  # SMC surface slope λ
+    lam: Vector | float | None = 5.0  # the slope λ of the linear surface s = ė + λe (SMC, STA)
+    sta_alpha: Vector | float | None = STA_ALPHA  # super-twisting α, rad^½/s^(3/2)
+    sta_beta: Vector | float | None = STA_BETA  # super-twisting β, rad/s³
     kp: Vector | float | None = 100.0  # computed torque
     kd: Vector | float | None = 20.0
     uncertainty: float = 1.0  # u: 0 = true parameters, 1 = the paper's bounds (17)/(19)
@@ -93,6 +101,8 @@ class Scenario:
         set_("k1", vector("k1", paper["k1"] if self.k1 is None else self.k1, n, low=0.0))
         set_("k2", vector("k2", paper["k2"] if self.k2 is None else self.k2, n, low=0.0))
         set_("lam", vector("lam", 5.0 if self.lam is None else self.lam, n, low=0.0))
+        set_("sta_alpha", vector("sta_alpha", STA_ALPHA if self.sta_alpha is None else self.sta_alpha, n, low=0.0))
+        set_("sta_beta", vector("sta_beta", STA_BETA if self.sta_beta is None else self.sta_beta, n, low=0.0))
         set_("kp", vector("kp", 100.0 if self.kp is None else self.kp, n, low=0.0))
         set_("kd", vector("kd", 20.0 if self.kd is None else self.kd, n, low=0.0, strict=True))
         set_("gamma", open_interval("gamma", paper["gamma"] if self.gamma is None else self.gamma, 1.0, 2.0))

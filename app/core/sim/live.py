@@ -314,6 +314,8 @@ class LiveRun:
         self.measurement.set(sc, self.k)
         if self.setup.measured and not was_measured:  # the filter starts at the true state
             self.state.est[:] = self.state.x
+        if sc.controller != self.sc.controller:  # a stateful law (the STA) starts with an empty integrator
+            self.state.z[:] = 0.0
         self.sc = sc
         self.segments.append((self.k, sc))
         self.events.append(Event(self.t, "change", ", ".join(changed)))

@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..control.laws import ComputedTorquePD, ContinuousTSM, Controller, ConventionalSMC, DiscontinuousTSM, sig
+from ..control.laws import ComputedTorquePD, ContinuousTSM, Controller, ConventionalSMC, DiscontinuousTSM, SuperTwisting, sig
 from ..model.actuators import Actuation
 from ..model.dynamics import Arm, ArmDynamics, Limits, load_arm
 from ..model.noise import band_limited_noise, measurement_noise
@@ -24,13 +24,16 @@ from ..scenario.definition import Scenario
 
 def make_controller(sc: Scenario, power: Callable[[float, float], float] = sig) -> Controller:
     """The controller object of ``sc.controller`` with the scenario's gains; ``power`` is the
-    sig(x)^p of the TSM and switching laws (exact; regularised in :mod:`app.core.sim.accurate`)."""
+    sig(x)^p of the TSM, switching and super-twisting laws (exact; regularised in
+    :mod:`app.core.sim.accurate`)."""
     if sc.controller == "tsm":
         return ContinuousTSM(sc.b, sc.gamma, sc.k1, sc.k2, sc.rho, power)  # type: ignore[arg-type]
     if sc.controller == "tsm_discontinuous":
         return DiscontinuousTSM(sc.b, sc.gamma, sc.k1, sc.k2, sc.switching, sc.boundary, power)  # type: ignore[arg-type]
     if sc.controller == "smc":
         return ConventionalSMC(sc.lam, sc.k1, sc.k2, sc.switching, sc.boundary, power)  # type: ignore[arg-type]
+    if sc.controller == "sta":
+        return SuperTwisting(sc.lam, sc.sta_alpha, sc.sta_beta, power)  # type: ignore[arg-type]
     return ComputedTorquePD(sc.kp, sc.kd)  # type: ignore[arg-type]
 
 

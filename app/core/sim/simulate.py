@@ -145,12 +145,13 @@ def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[
 
 def _final_sample(setup: Setup, state: State) -> dict[str, Any]:
     """The record at t = T: the state, the controller's σ there and τ_cmd, a fresh sample
-    (continuous, or sampled with T on the sampling grid) or the held one."""
+    (continuous, or sampled with T on the sampling grid; a stateful law's at its integrator z
+    there) or the held one."""
     sc, nominal = setup.scenario, setup.nominal
     n, h, steps, hold = sc.dof, sc.dt, setup.steps, sc.hold_steps
-    q, v = state.x[:n].tolist(), state.x[n:].tolist()
+    q, v, z = state.x[:n].tolist(), state.x[n:].tolist(), state.z.tolist()
     qd, vd, ad = (r[0].tolist() for r in setup.reference(np.array([steps * h])))
-    _, sigma = setup.controller.law(q, v, qd, vd, ad)
+    _, sigma = setup.controller.law(q, v, qd, vd, ad, z)
     tau = state.tau.tolist()
     if sc.control == "continuous" or steps % hold == 0:
         qc, vc = q, v  # what the controller sees at T
@@ -160,7 +161,7 @@ def _final_sample(setup: Setup, state: State) -> dict[str, Any]:
                 al, bl = setup.filter_gains
                 est = state.est.tolist()
                 vc = [al * vh + bl * (z - zp) for z, zp, vh in zip(qc, est[:n], est[n:])]
-        a_cmd, _ = setup.controller.law(qc, vc, qd, vd, ad)
+        a_cmd, _ = setup.controller.law(qc, vc, qd, vd, ad, z)
         raw = pin.rnea(nominal.model, nominal.data, np.array(qc), np.array(vc), np.array(a_cmd)).tolist()
         tau = [setup.actuation.saturated(t, j) for j, t in enumerate(raw)]
     return dict(q=q, v=v, sigma=sigma, tau=tau, w=setup.noise[step_sample(steps, sc.noise_sample_time / h)])

@@ -12,6 +12,13 @@ t_k + dt/2, t_k + dt); ``sampled`` control evaluates σ at t_k on every step and
 steps, held (zero-order hold) through the stages, from the true state or from measured angles
 and an exact or filtered velocity. Each step records q, q̇, σ, τ_act and w (:class:`Records`).
 
+A stateful law (the super-twisting algorithm, :class:`~app.core.control.laws.SuperTwisting`) has
+an integrator z per joint, ż = g(s) (= −β·sign(s)), carried in :class:`State`: in continuous
+control z is part of the RK4 state (each stage's law reads its stage's z, and z advances with
+the stage rates like q and q̇); in sampled control z is what a digital controller keeps, updated
+at each sample by forward Euler over the sample period, z ← z + T_s·g(s_m) (after the sample's
+torque), and held in between.
+
 The two kernels:
 
 * **compiled** (:mod:`~app.core.sim.kernel.compiled`, ``closed_loop.cpp``): the whole loop in
@@ -49,12 +56,13 @@ class State:
     x: np.ndarray  # (q, q̇): rad, rad/s (2·dof)
     tau: np.ndarray  # the held τ_act of sampled control, N·m (dof)
     est: np.ndarray  # the velocity filter's (z_prev, v̂): rad, rad/s (2·dof)
+    z: np.ndarray  # a stateful law's integrator (the STA's z, rad/s²; 0 for the other laws) (dof)
 
     @classmethod
     def initial(cls, q0: Sequence[float], v0: Sequence[float]) -> "State":
-        """At rest on (q0, v0), τ = 0; the filter starts at the true state."""
+        """At rest on (q0, v0), τ = 0, z = 0; the filter starts at the true state."""
         x = np.array(tuple(q0) + tuple(v0), dtype=float)
-        return cls(x, np.zeros(len(q0)), x.copy())
+        return cls(x, np.zeros(len(q0)), x.copy(), np.zeros(len(q0)))
 
 
 class Records:

@@ -83,7 +83,7 @@ struct Arm
 };
 
 // ---- the control laws (app/core/control/laws.py, each written there once for Python) -----------
-enum LawKind { TSM = 0, TSM_SWITCHING = 1, SMC = 2, CTC = 3 };
+enum LawKind { TSM = 0, TSM_SWITCHING = 1, SMC = 2, CTC = 3, STA = 4 };
 enum Switching { SIGN = 0, SAT = 1 };
 
 struct Law
@@ -92,6 +92,10 @@ struct Law
   double gamma, g2, rho, inv_boundary;
   double eps2;  // > 0: the regularised powers of the accurate integrator, sig_ε(x)^p
   double b[MAXJ], c[MAXJ], k1[MAXJ], k2[MAXJ], lam[MAXJ], kp[MAXJ], kd[MAXJ];
+  double sta_alpha[MAXJ], sta_beta[MAXJ];  // the super-twisting α, β (``rho`` is its ½)
+
+  // a law with an integrator state z per joint (the STA): ż = g of eval
+  bool stateful() const { return kind == STA; }
 
   // sig(x)^p = |x|^p·sign(x); regularised: x·(x² + ε²)^((p−1)/2) (laws.soft_sig)
   double sig(double x, double p) const
@@ -149,17 +153,38 @@ struct Law
       da_dd = -lam[j] + da_ds;
       return;
     }
+    case STA:  // a's part in (e, ė) at a fixed z (RODAS4 does not integrate the STA: compiled.py)
+    {
+      const double s = d + lam[j] * e;
+      const double da_ds = -sta_alpha[j] * dsig(s, rho);
+      da_de = da_ds * lam[j];
+      da_dd = -lam[j] + da_ds;
+      return;
+    }
     default:
       da_de = -kp[j];
       da_dd = -kd[j];
     }
   }
 
-  // a_cmd (rad/s²) and σ of joint j for e, ė, q̈_d
+  // a_cmd (rad/s²) and σ of joint j for e, ė, q̈_d, at the integrator z = 0 of a stateful law
   void eval(int j, double e, double d, double A, double & a, double & s) const
+  {
+    double g;
+    eval(j, e, d, A, 0.0, a, s, g);
+  }
+
+  // a_cmd (rad/s²), σ and a stateful law's ż = g (rad/s³; untouched by the others) of joint j for
+  // e, ė, q̈_d and the law's integrator z (rad/s²)
+  void eval(int j, double e, double d, double A, double z, double & a, double & s, double & g) const
   {
     switch (kind)
     {
+    case STA:  // super-twisting on s = ė + λe: a = q̈d − λė − α·sig(s)^½ + z, ż = −β·sign(s)
+      s = d + lam[j] * e;
+      a = A - lam[j] * d - sta_alpha[j] * sig(s, rho) + z;
+      g = -sta_beta[j] * w(s);
+      return;
     case TSM:  // (8), (12)-(13) corrected: a = q̈d − k1σ − k2·sig(σ)^ρ − c·sig(ė)^(2−γ), c = 1/(bγ)
       s = e + b[j] * sig(d, gamma);
       a = A - k1[j] * s - k2[j] * sig(s, rho) - c[j] * sig(d, g2);
@@ -273,14 +298,15 @@ struct Loop
 
   // One RK4 stage at (q, q̇): with the law (continuous control) τ at this stage from the
   // reference row (rq, rv, ra); else the held τ, whose τ_net changes with q̇ only through friction.
-  void stage(const double * q, const double * v, const double * rq, const double * rv, const double * ra,
-             const double * w, double * t, double * s, double * acc)
+  // A stateful law reads its integrator at this stage, z, and leaves its rate in g (continuous control).
+  void stage(const double * q, const double * v, const double * z, const double * rq, const double * rv, const double * ra,
+             const double * w, double * t, double * s, double * g, double * acc)
   {
     if (!sampled)
     {
       double a[MAXJ];
       for (int j = 0; j < n; ++j)
-        law.eval(j, q[j] - rq[j], v[j] - rv[j], ra[j], a[j], s[j]);
+        law.eval(j, q[j] - rq[j], v[j] - rv[j], ra[j], z[j], a[j], s[j], g[j]);
       torque(q, v, a, t);
       for (int j = 0; j < n; ++j)
         ta[j] = act.net(t[j], w[j], v[j], j);
@@ -294,20 +320,27 @@ struct Loop
   }
 
   // ``steps`` RK4 steps from step index k0 (python.py's ``run``, operation for operation): x =
-  // (q, q̇) and tau (the held τ_cmd) in/out, est = (z_prev, v̂) in/out; ref/mid: rows (q_d, q̇_d, q̈_d)
+  // (q, q̇) and tau (the held τ_cmd) in/out, est = (z_prev, v̂) in/out, zs = a stateful law's
+  // integrator in/out (continuous: along the RK4 stages; sampled: z += T_s·ż at each sample, after
+  // its torque; see app/core/sim/kernel/__init__.py); ref/mid: rows (q_d, q̇_d, q̈_d)
   // at t_k (steps + 1 rows each) and t_k + h/2 (steps rows); noise row of step k:
   // noise[floor(k / spn + 1e-9)]; records one row per step into Q, V, S, T, W. Returns 0, or
   // 1 when a noise or measurement row is out of range.
   int run(long k0, long steps, double * x, double * tau, double * est, const double * ref_q, const double * ref_v,
           const double * ref_a, const double * mid_q, const double * mid_v, const double * mid_a, const double * noise,
           long noise_rows, double spn, long hold, const double * mrows, long mrows_count, double * Q, double * V,
-          double * S, double * T, double * W)
+          double * S, double * T, double * W, double * zs)
   {
     double y[MAXJ], p[MAXJ], u[MAXJ], pp[MAXJ], uu[MAXJ], ppp[MAXJ], uuu[MAXJ];
     double acc1[MAXJ], acc2[MAXJ], acc3[MAXJ], acc4[MAXJ], s[MAXJ], t[MAXJ], zp[MAXJ], vh[MAXJ];
+    double z[MAXJ], z2[MAXJ], z3[MAXJ], z4[MAXJ], g[MAXJ], g1[MAXJ], g2[MAXJ], g3[MAXJ], g4[MAXJ];
+    const bool stateful = law.stateful(), rk_z = stateful && !sampled;
+    const double hs = hold * h;  // the sample period T_s
     double * q = x;
     for (int j = 0; j < n; ++j)
     {
+      z[j] = stateful ? zs[j] : 0.0;
+      z2[j] = z3[j] = z4[j] = g[j] = g1[j] = g2[j] = g3[j] = g4[j] = 0.0;
       y[j] = x[n + j];
       t[j] = tau[j];
       s[j] = 0.0;
@@ -351,18 +384,26 @@ struct Loop
                 vh[j] = y[j];
             }
             for (int j = 0; j < n; ++j)
-              law.eval(j, zq[j] - Pq[j], vh[j] - Pv[j], Pa[j], a[j], dummy[j]);
+              law.eval(j, zq[j] - Pq[j], vh[j] - Pv[j], Pa[j], z[j], a[j], dummy[j], g[j]);
             torque(zq, vh, a, t);
+            if (stateful)
+              for (int j = 0; j < n; ++j)
+                z[j] = z[j] + hs * g[j];
           }
           for (int j = 0; j < n; ++j)  // the true σ, for the record
-            law.eval(j, q[j] - Pq[j], y[j] - Pv[j], Pa[j], a[j], s[j]);
+            law.eval(j, q[j] - Pq[j], y[j] - Pv[j], Pa[j], z[j], a[j], s[j], g[j]);
         }
         else
         {  // σ at t_k on every step; τ only every ``hold`` steps, then held
           for (int j = 0; j < n; ++j)
-            law.eval(j, q[j] - Pq[j], y[j] - Pv[j], Pa[j], a[j], s[j]);
+            law.eval(j, q[j] - Pq[j], y[j] - Pv[j], Pa[j], z[j], a[j], s[j], g[j]);
           if (k % hold == 0)
+          {
             torque(q, y, a, t);
+            if (stateful)
+              for (int j = 0; j < n; ++j)
+                z[j] = z[j] + hs * g[j];
+          }
         }
         for (int j = 0; j < n; ++j)
         {
@@ -373,7 +414,7 @@ struct Loop
           for (int j = 0; j < n; ++j)
             ta[j] = act.net(t[j], w[j], 0.0, j);
       }
-      stage(q, y, Pq, Pv, Pa, w, t, s, acc1);
+      stage(q, y, z, Pq, Pv, Pa, w, t, s, g1, acc1);
       if (!sampled)
         for (int j = 0; j < n; ++j)
         {
@@ -386,25 +427,40 @@ struct Loop
         p[j] = q[j] + h2 * y[j];
         u[j] = y[j] + h2 * acc1[j];
       }
-      stage(p, u, Mq, Mv, Ma, w, t, s, acc2);
+      if (rk_z)
+        for (int j = 0; j < n; ++j)
+          z2[j] = z[j] + h2 * g1[j];
+      stage(p, u, z2, Mq, Mv, Ma, w, t, s, g2, acc2);
       for (int j = 0; j < n; ++j)
       {
         pp[j] = q[j] + h2 * u[j];
         uu[j] = y[j] + h2 * acc2[j];
       }
-      stage(pp, uu, Mq, Mv, Ma, w, t, s, acc3);
+      if (rk_z)
+        for (int j = 0; j < n; ++j)
+          z3[j] = z[j] + h2 * g2[j];
+      stage(pp, uu, z3, Mq, Mv, Ma, w, t, s, g3, acc3);
       const double *Nq = ref_q + (i + 1) * n, *Nv = ref_v + (i + 1) * n, *Na = ref_a + (i + 1) * n;
       for (int j = 0; j < n; ++j)
       {
         ppp[j] = q[j] + h * uu[j];
         uuu[j] = y[j] + h * acc3[j];
       }
-      stage(ppp, uuu, Nq, Nv, Na, w, t, s, acc4);
+      if (rk_z)
+        for (int j = 0; j < n; ++j)
+          z4[j] = z[j] + h * g3[j];
+      stage(ppp, uuu, z4, Nq, Nv, Na, w, t, s, g4, acc4);
       for (int j = 0; j < n; ++j)
         q[j] = q[j] + h6 * (y[j] + 2.0 * u[j] + 2.0 * uu[j] + uuu[j]);
       for (int j = 0; j < n; ++j)
         y[j] = y[j] + h6 * (acc1[j] + 2.0 * acc2[j] + 2.0 * acc3[j] + acc4[j]);
+      if (rk_z)
+        for (int j = 0; j < n; ++j)
+          z[j] = z[j] + h6 * (g1[j] + 2.0 * g2[j] + 2.0 * g3[j] + g4[j]);
     }
+    if (stateful)
+      for (int j = 0; j < n; ++j)
+        zs[j] = z[j];
     for (int j = 0; j < n; ++j)
     {
       x[n + j] = y[j];
@@ -855,12 +911,13 @@ void tsmc_loop_free(void * loop) { delete static_cast<tsmc::Loop *>(loop); }
 int tsmc_loop_run(void * loop, long k0, long steps, double * x, double * tau, double * est, const double * ref_q,
                   const double * ref_v, const double * ref_a, const double * mid_q, const double * mid_v,
                   const double * mid_a, const double * noise, long noise_rows, double spn, long hold,
-                  const double * mrows, long mrows_count, double * Q, double * V, double * S, double * T, double * W)
+                  const double * mrows, long mrows_count, double * Q, double * V, double * S, double * T, double * W,
+                  double * z)
 {
   try
   {
     return static_cast<tsmc::Loop *>(loop)->run(k0, steps, x, tau, est, ref_q, ref_v, ref_a, mid_q, mid_v, mid_a, noise,
-                                                  noise_rows, spn, hold, mrows, mrows_count, Q, V, S, T, W);
+                                                  noise_rows, spn, hold, mrows, mrows_count, Q, V, S, T, W, z);
   }
   catch (const std::exception & exc)
   {

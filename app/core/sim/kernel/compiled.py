@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ...control.laws import LawParameters
+from ...control.laws import GAIN_ARRAYS, LawParameters
 from ...model.actuators import Actuation
 from ...model.dynamics import ArmDynamics
 from ...model.trajectory import ExpTrajectory
@@ -29,7 +29,7 @@ from .build import Unavailable, library_path
 
 MAXJ = 16  # joints at most (closed_loop.cpp's MAXJ)
 KINDS = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelRevoluteUnaligned": 3}
-LAWS = {"tsm": 0, "tsm_switching": 1, "smc": 2, "ctc": 3}
+LAWS = {"tsm": 0, "tsm_switching": 1, "smc": 2, "ctc": 3, "sta": 4}
 MEASURED = {"": 0, "exact": 1, "filtered": 2}
 ERRORS = {1: "a noise or measurement row is out of range", 2: "the step size collapsed below 1e-12 s",
           3: "the C++ code raised", 4: "the state left the limits"}
@@ -43,7 +43,7 @@ _Row = ctypes.c_double * MAXJ
 class _Law(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int), ("switching", ctypes.c_int), ("gamma", ctypes.c_double), ("g2", ctypes.c_double),
                 ("rho", ctypes.c_double), ("inv_boundary", ctypes.c_double), ("eps2", ctypes.c_double),
-                ("b", _Row), ("c", _Row), ("k1", _Row), ("k2", _Row), ("lam", _Row), ("kp", _Row), ("kd", _Row)]
+                *((name, _Row) for name in GAIN_ARRAYS)]
 
 
 class _Actuators(ctypes.Structure):
@@ -74,7 +74,7 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "tsmc_loop_new": (ctypes.c_void_p, [ctypes.POINTER(Spec), ctypes.c_void_p, ctypes.c_void_p]),
     "tsmc_loop_free": (None, [ctypes.c_void_p]),
     "tsmc_loop_run": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, _D, _D, _D, _D, _D, _D, _D, _D, _D, _D,
-                                     ctypes.c_long, ctypes.c_double, ctypes.c_long, _D, ctypes.c_long, _D, _D, _D, _D, _D]),
+                                     ctypes.c_long, ctypes.c_double, ctypes.c_long, _D, ctypes.c_long, _D, _D, _D, _D, _D, _D]),
     "tsmc_loop_law": (None, [ctypes.c_void_p, ctypes.c_double, _D, _D, _D, _D]),
     "tsmc_accurate_new": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                             ctypes.c_double, ctypes.c_double]),
@@ -196,7 +196,7 @@ def make_spec(n: int, h: float, sampled: bool, measured: str, filter_gains: tupl
     L.kind, L.switching = LAWS[law.kind], 0 if law.switching == "sign" else 1
     L.gamma, L.g2, L.rho = law.gamma, 2.0 - law.gamma, law.rho
     L.inv_boundary, L.eps2 = 1.0 / law.boundary, law.eps * law.eps
-    for name in ("b", "c", "k1", "k2", "lam", "kp", "kd"):
+    for name in GAIN_ARRAYS:
         getattr(L, name)[:n] = getattr(law, name)
     A = spec.act
     A.saturate, A.friction = int(actuation.limit is not None), int(actuation.viscous is not None)
@@ -274,7 +274,7 @@ class CompiledLoop:
         m = 0 if mrows is None else len(mrows)
         code = self.lib.tsmc_loop_run(self._loop.handle, k0, steps, _p(state.x), _p(state.tau), _p(state.est),
                                       _p(ref[0]), _p(ref[1]), _p(ref[2]), _p(mid[0]), _p(mid[1]), _p(mid[2]), _p(noise),
-                                      len(noise), spn, hold, _p(mrows), m, *(_p(r) for r in rows))
+                                      len(noise), spn, hold, _p(mrows), m, *(_p(r) for r in rows), _p(state.z))
         if code == 1:
             raise IndexError(ERRORS[1])
         if code:
@@ -305,6 +305,9 @@ class Rodas4:
     row and the held torque (or the law) fixed, recording the state, σ and τ at each."""
 
     def __init__(self, loop: CompiledLoop, rtol: float, atol: float, h0: float, q_limit: float, v_limit: float):
+        if loop.spec.law.kind == LAWS["sta"]:
+            raise Unavailable("RODAS4 here integrates (q, q̇) only, not a law's integrator state (the super-twisting z): "
+                              "scipy's Radau serves (app.core.sim.accurate)")
         self.loop, self.lib, self.n = loop, loop.lib, loop.n
         handle = self.lib.tsmc_accurate_new(loop._loop.handle, rtol, atol, h0, q_limit, v_limit)
         self._acc = _AccurateHandle(self.lib, handle, loop)

@@ -29,6 +29,12 @@ carried between calls in ``est``. The recorded σ is always that of the true sta
 
 Records are appended to the caller's lists, one tuple per step: q, q̇, σ, τ_cmd (stage 1, or
 the held τ; after saturation) and the noise row w.
+
+A stateful law (:attr:`Inline.stateful`, the super-twisting algorithm) reads its integrator
+``Z_{j}`` and sets its rate ``g_{j}`` = ż: in continuous control z rides along the RK4 stages
+(z, z + h/2·g1, z + h/2·g2, z + h·g3, then z + h/6·(g1 + 2g2 + 2g3 + g4)); in sampled control it
+is updated at each sample, z ← z + T_s·g, T_s = hold·h, after the sample's torque (see
+:mod:`app.core.sim.kernel`).
 """
 from __future__ import annotations
 
@@ -46,10 +52,10 @@ from ...model.actuators import Actuation
 # constants (bound as name_{j}) the per-joint prefixes
 _BOUND = ("rnea", "aba", "nm", "nd", "pm", "pd", "qa", "va", "aa", "ta", "hook", "h", "h2", "h6", "tanh", "al", "bl")  # set by make_loop
 _RESERVED = set(_BOUND) | {"consts", "run", "make", "k0", "steps", "x", "ref", "mid", "noise", "spn", "hold", "tau", "Q", "V", "S", "T", "W",
-             "est", "mrows", "qd", "vd", "ad", "qm", "vm", "am", "i", "w", "fs"}
+             "est", "mrows", "qd", "vd", "ad", "qm", "vm", "am", "i", "w", "fs", "zs", "hs"}
 _PREFIXES = {"x", "y", "t", "w", "r", "e", "d", "A", "a", "s", "p", "u", "pp", "uu", "ppp", "uuu",
              "acc1", "acc2", "acc3", "acc4", "Pq", "Pv", "Pa", "Mq", "Mv", "Ma", "Nq", "Nv", "Na",
-             "lim", "fb", "fp", "fn", "fv", "mz", "zq", "zp", "vh"}
+             "lim", "fb", "fp", "fn", "fv", "mz", "zq", "zp", "vh", "z", "Z", "g", "g1", "g2", "g3", "g4", "z2", "z3", "z4"}
 
 
 def _tup(prefix: str, n: int) -> str:
@@ -67,14 +73,18 @@ def _per(code: str, n: int, indent: str, **names: str) -> list[str]:
 
 
 def _stage(code: str, n: int, pos: str, vel: str, ref: str, out: str, hooked: bool, indent: str, law: bool,
-           sat: str, net: str) -> list[str]:
+           sat: str, net: str, zin: str = "", gout: str = "") -> list[str]:
     """One RK4 stage at (pos, vel): out = ABA(pos, vel, τ_net). With ``law`` (continuous mode) τ =
     RNEA(a_cmd) of the controller at that stage, reference ``ref``, then ``sat`` and ``net`` (the
     actuators); else ``ta`` holds the held τ_net, recomputed here only if it depends on the
-    velocity (friction)."""
+    velocity (friction). A stateful law reads its integrator at ``zin`` and leaves its rate in ``gout``."""
     if law:
         lines = [f"{indent}e_{j} = {pos}_{j} - {ref}q_{j}; d_{j} = {vel}_{j} - {ref}v_{j}; A_{j} = {ref}a_{j}" for j in range(n)]
+        if zin:
+            lines += [f"{indent}Z_{j} = {zin}_{j}" for j in range(n)]
         lines += _law(code, n, indent)
+        if gout:
+            lines += [f"{indent}{gout}_{j} = g_{j}" for j in range(n)]
         lines += [f"{indent}qa[{j}] = {pos}_{j}; va[{j}] = {vel}_{j}; aa[{j}] = a_{j}" for j in range(n)]
         lines.append(f"{indent}{_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
         lines += _per(sat + net, n, indent, vel=vel)
@@ -92,10 +102,10 @@ NET = "ta[{j}] = t_{j} + w_{j}\n"  # τ_net without friction (see app.core.model
 
 
 def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, sampled: bool, hooked: bool,
-            sat: str = "", net: str = NET, measured: str = "") -> str:
+            sat: str = "", net: str = NET, measured: str = "", stateful: bool = False) -> str:
     """Text of ``make(consts) -> run``: ``run(k0, steps, x, ref, mid, noise, spn, hold, tau, Q, V, S, T, W, est,
-    mrows)`` advances ``steps`` RK4 steps from step index k0 and returns (x, tau), x = (q…, q̇…) in
-    rad and rad/s, tau the last τ_cmd (N·m). ``ref``/``mid`` hold (q_d, q̇_d, q̈_d) rows at t_k (k0 …
+    mrows, zs)`` advances ``steps`` RK4 steps from step index k0 and returns (x, tau, zs), x = (q…, q̇…) in
+    rad and rad/s, tau the last τ_cmd (N·m), zs a ``stateful`` law's integrator (see the module docstring). ``ref``/``mid`` hold (q_d, q̇_d, q̈_d) rows at t_k (k0 …
     k0 + steps) and t_k + dt/2; ``noise[int(k / spn)]`` is the noise row of step k; ``law``
     statements ``code`` use the constants ``shared`` and ``joint``_{j}; the plant ``hook`` runs
     before each ABA; ``sat``/``net`` are the actuator statements (:meth:`Actuation.inline`).
@@ -106,9 +116,12 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
     names = sorted(consts | set(_BOUND) | _actuator_names(sat + net, n))
     L = ["def make(consts):"]
     L += [f"    {name} = consts[{name!r}]" for name in names]
-    L.append("    def run(k0, steps, x, ref, mid, noise, spn, hold, tau, Q, V, S, T, W, est, mrows):")
+    L.append("    def run(k0, steps, x, ref, mid, noise, spn, hold, tau, Q, V, S, T, W, est, mrows, zs):")
     I = " " * 8
     L.append(f"{I}{_tup('x', n)}{_tup('y', n)}= x")
+    if stateful:
+        L.append(f"{I}{_tup('z', n)}= zs")
+        L.append(f"{I}hs = hold * h")  # the sample period T_s of sampled control
     if sampled:
         L.append(f"{I}{_tup('t', n)}= tau")
     if measured:
@@ -121,7 +134,11 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
     L.append(f"{I}{_tup('w', n)}= w")
     L.append(f"{I}{_tup('Pq', n)}= qd[i]; {_tup('Pv', n)}= vd[i]; {_tup('Pa', n)}= ad[i]")  # at t_k
     L.append(f"{I}Q.append(({_tup('x', n)})); V.append(({_tup('y', n)})); W.append(w)")
-    stage = lambda pos, vel, ref, out: _stage(code, n, pos, vel, ref, out, hooked, I, not sampled, sat, net)  # noqa: E731
+    zin = lambda name: name if stateful and not sampled else ""  # noqa: E731 (continuous: z in the stages)
+    stage = lambda pos, vel, ref, out, z="": _stage(code, n, pos, vel, ref, out, hooked, I, not sampled, sat, net,  # noqa: E731
+                                                    zin(z), zin(z) and "g" + out[-1])
+    zupdate = [f"z_{j} = z_{j} + hs * g_{j}" for j in range(n)] if stateful else []  # sampled: at the sample
+    zcur = [f"Z_{j} = z_{j}" for j in range(n)] if stateful else []
     if sampled and measured:  # the controller's τ from measured q and the exact or filtered q̇
         L.append(f"{I}if (k0 + i) % hold == 0:")
         J = I + "    "
@@ -132,43 +149,57 @@ def _source(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, 
         else:
             L += [f"{J}vh_{j} = y_{j}" for j in range(n)]
         L += [f"{J}e_{j} = zq_{j} - Pq_{j}; d_{j} = vh_{j} - Pv_{j}; A_{j} = Pa_{j}" for j in range(n)]
+        L += [J + line for line in zcur]
         L += _law(code, n, J)
         L += [f"{J}qa[{j}] = zq_{j}; va[{j}] = vh_{j}; aa[{j}] = a_{j}" for j in range(n)]
         L.append(f"{J}{_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
         L += _per(sat, n, J)
+        L += [J + line for line in zupdate]
         L += [f"{I}e_{j} = x_{j} - Pq_{j}; d_{j} = y_{j} - Pv_{j}; A_{j} = Pa_{j}" for j in range(n)]
+        L += [I + line for line in zcur]
         L += _law(code, n, I)  # the true σ, for the record
         L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
         if "{vel}" not in net:  # else each stage sets τ_net at its own velocity
             L += _per(net, n, I)
     elif sampled:  # σ at t_k on every step; τ only every ``hold`` steps, then held
         L += [f"{I}e_{j} = x_{j} - Pq_{j}; d_{j} = y_{j} - Pv_{j}; A_{j} = Pa_{j}" for j in range(n)]
+        L += [I + line for line in zcur]
         L += _law(code, n, I)
         L.append(f"{I}if (k0 + i) % hold == 0:")
         L += [f"{I}    qa[{j}] = x_{j}; va[{j}] = y_{j}; aa[{j}] = a_{j}" for j in range(n)]
         L.append(f"{I}    {_tup('t', n)}= rnea(nm, nd, qa, va, aa).tolist()")
         L += _per(sat, n, I + "    ")
+        L += [I + "    " + line for line in zupdate]
         L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
         if "{vel}" not in net:  # else each stage sets τ_net at its own velocity
             L += _per(net, n, I)
-    L += stage("x", "y", "P", "acc1")
+    rk_z = stateful and not sampled  # z rides along the stages
+    L += stage("x", "y", "P", "acc1", "z")
     if not sampled:
         L.append(f"{I}S.append(({_tup('s', n)})); T.append(({_tup('t', n)}))")
         L.append(f"{I}{_tup('Mq', n)}= qm[i]; {_tup('Mv', n)}= vm[i]; {_tup('Ma', n)}= am[i]")  # at t_k + h/2
     L += [f"{I}p_{j} = x_{j} + h2 * y_{j}; u_{j} = y_{j} + h2 * acc1_{j}" for j in range(n)]
-    L += stage("p", "u", "M", "acc2")
+    if rk_z:
+        L += [f"{I}z2_{j} = z_{j} + h2 * g1_{j}" for j in range(n)]
+    L += stage("p", "u", "M", "acc2", "z2")
     L += [f"{I}pp_{j} = x_{j} + h2 * u_{j}; uu_{j} = y_{j} + h2 * acc2_{j}" for j in range(n)]
-    L += stage("pp", "uu", "M", "acc3")
+    if rk_z:
+        L += [f"{I}z3_{j} = z_{j} + h2 * g2_{j}" for j in range(n)]
+    L += stage("pp", "uu", "M", "acc3", "z3")
     if not sampled:
         L.append(f"{I}{_tup('Nq', n)}= qd[i + 1]; {_tup('Nv', n)}= vd[i + 1]; {_tup('Na', n)}= ad[i + 1]")  # t_k + h
     L += [f"{I}ppp_{j} = x_{j} + h * uu_{j}; uuu_{j} = y_{j} + h * acc3_{j}" for j in range(n)]
-    L += stage("ppp", "uuu", "N", "acc4")
+    if rk_z:
+        L += [f"{I}z4_{j} = z_{j} + h * g3_{j}" for j in range(n)]
+    L += stage("ppp", "uuu", "N", "acc4", "z4")
     L += [f"{I}x_{j} = x_{j} + h6 * (y_{j} + 2.0 * u_{j} + 2.0 * uu_{j} + uuu_{j})" for j in range(n)]
     L += [f"{I}y_{j} = y_{j} + h6 * (acc1_{j} + 2.0 * acc2_{j} + 2.0 * acc3_{j} + acc4_{j})" for j in range(n)]
+    if rk_z:
+        L += [f"{I}z_{j} = z_{j} + h6 * (g1_{j} + 2.0 * g2_{j} + 2.0 * g3_{j} + g4_{j})" for j in range(n)]
     I = " " * 8
     if measured:
         L.append(f"{I}est[:] = ({_tup('zp', n)}{_tup('vh', n)})")
-    L.append(f"{I}return ({_tup('x', n)}{_tup('y', n)}), ({_tup('t', n)})")
+    L.append(f"{I}return ({_tup('x', n)}{_tup('y', n)}), ({_tup('t', n)}), ({_tup('z', n) if stateful else ''})")
     L.append("    return run")
     return "\n".join(L) + "\n"
 
@@ -181,10 +212,10 @@ def _actuator_names(code: str, n: int) -> set[str]:
 
 @lru_cache(maxsize=64)
 def _compiled(code: str, shared: tuple[str, ...], joint: tuple[str, ...], n: int, sampled: bool, hooked: bool,
-              sat: str, net: str, measured: str) -> Callable:
+              sat: str, net: str, measured: str, stateful: bool = False) -> Callable:
     """``make`` of :func:`_source`, compiled once per law text, constant names, dof, mode and extras."""
     scope: dict[str, Any] = {}
-    source = _source(code, shared, joint, n, sampled, hooked, sat, net, measured)
+    source = _source(code, shared, joint, n, sampled, hooked, sat, net, measured, stateful)
     exec(compile(source, f"<tsmc-lab kernel dof={n} {'sampled' if sampled else 'continuous'}>", "exec"), scope)
     return scope["make"]
 
@@ -208,7 +239,7 @@ def make_loop(law: Inline, n: int, sampled: bool, nominal: Any, plant: Any, h: f
     sat, net, act_consts = (actuation or Actuation()).inline()
     hook = plant.state_hook
     make = _compiled(law.code, tuple(sorted(law.shared)), tuple(sorted(law.joint)), n, sampled, hook is not None,
-                     sat, net, measured)
+                     sat, net, measured, law.stateful)
     consts: dict[str, Any] = dict(law.shared)
     for name, values in law.joint.items():
         consts.update({f"{name}_{j}": values[j] for j in range(n)})
@@ -247,9 +278,10 @@ class PythonLoop:
         rows: dict[str, list] = {name: [] for name in out.data}
         est = state.est.tolist()
         try:
-            x, tau = self._run(k0, steps, tuple(state.x.tolist()), tuple(r.tolist() for r in ref),
-                               tuple(r.tolist() for r in mid), self._rows("noise", noise), spn, hold, tuple(state.tau.tolist()),
-                               rows["q"], rows["v"], rows["sigma"], rows["tau"], rows["w"], est, self._rows("mrows", mrows))
+            x, tau, z = self._run(k0, steps, tuple(state.x.tolist()), tuple(r.tolist() for r in ref),
+                                  tuple(r.tolist() for r in mid), self._rows("noise", noise), spn, hold, tuple(state.tau.tolist()),
+                                  rows["q"], rows["v"], rows["sigma"], rows["tau"], rows["w"], est, self._rows("mrows", mrows),
+                                  tuple(state.z.tolist()))
         finally:  # the rows of whole steps, also when the arithmetic raised in the middle of one
             done = min(len(r) for r in rows.values())
             if done:
@@ -257,3 +289,5 @@ class PythonLoop:
                     out.data[name][out.count:out.count + done] = r[:done]
                 out.count += done
         state.x[:], state.tau[:], state.est[:] = x, tau, est
+        if z:
+            state.z[:] = z
