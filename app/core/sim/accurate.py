@@ -42,6 +42,13 @@ Method (:func:`simulate_accurate`), two implementations of one problem:
   (explicit, order 8, rtol = ``rtol``) integrates from sample to sample with the exact law.
 * The noise is held over [k·Ts, (k+1)·Ts): every Ts (and every sample) is a segment boundary, and
   segments are at most ``SEGMENT`` long, for progress and ``cancel``.
+* **A stateful law** (the super-twisting algorithm, :class:`~app.core.control.laws.SuperTwisting`):
+  its integrator z joins the state, x = (q, q̇, z) with ż = −β·sign(s), and the sign is regularised
+  at ε as the discontinuous TSM's (sign → soft_sig(s, 0), sig(s)^½ → soft_sig(s, ½)), so the
+  solution is the ε → 0 one to the same ≈ 0.5 % (tests/test_sta.py measures it on the 2-link arm).
+  In sampled control z is updated at each sample as the fixed-step kernels do (z ← z + T_s·ż) and
+  held in between. Only the scipy implementation integrates z: the compiled RODAS4 integrates
+  (q, q̇) alone and raises ``Unavailable`` for such a law, so ``auto`` picks scipy for it.
 
 The result is recorded on the fixed-step grid t_k = k·dt (dense output), with τ evaluated by the
 same law at the recorded state, so :mod:`app.core.sim.metrics` applies unchanged: TV is then the
@@ -57,7 +64,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from ..control.laws import soft_sig
+from ..control.laws import STATEFUL, soft_sig
 from ..model.noise import step_sample
 from ..scenario.definition import Scenario
 from .kernel import choice, compiled_available, loop_for
@@ -84,15 +91,25 @@ class _Closed:
     def law(self, t: float, q: np.ndarray, v: np.ndarray, qm: np.ndarray | None = None,
             vm: np.ndarray | None = None) -> tuple[list[float], list[float]]:
         """(τ_act, σ): the law's torque after saturation at (t, q, q̇), and σ of that state; the
-        controller sees (qm, vm) if given (measured state, sampled mode)."""
+        controller sees (qm, vm) if given (measured state, sampled mode). A stateful law at z = 0."""
+        return self.law_z(t, q, v, None, qm, vm)[:2]
+
+    def law_z(self, t: float, q: np.ndarray, v: np.ndarray, z: np.ndarray | None = None, qm: np.ndarray | None = None,
+              vm: np.ndarray | None = None) -> tuple[list[float], list[float], list[float]]:
+        """(τ_act, σ, ż) of :meth:`law` with a stateful law's integrator z (ż: its rate; zeros for
+        the stateless laws)."""
         qd, vd, ad = self.s.reference.at(t)
         qc, vc = (q, v) if qm is None else (qm, vm)
-        a, sigma = self.s.controller.law(qc.tolist(), vc.tolist(), qd, vd, ad)
+        ctrl = self.s.controller
+        if ctrl.stateful:
+            a, sigma, rate = ctrl.law_z(qc.tolist(), vc.tolist(), qd, vd, ad, [0.0] * self.n if z is None else z.tolist())  # type: ignore[attr-defined]
+        else:
+            (a, sigma), rate = ctrl.law(qc.tolist(), vc.tolist(), qd, vd, ad), [0.0] * self.n
         raw = pin.rnea(self.nm, self.nd, qc, vc, np.array(a))
         act = self.s.actuation
         if qm is not None:
-            sigma = self.s.controller.law(q.tolist(), v.tolist(), qd, vd, ad)[1]
-        return [act.saturated(float(x), j) for j, x in enumerate(raw)], sigma
+            sigma = ctrl.law(q.tolist(), v.tolist(), qd, vd, ad)[1]
+        return [act.saturated(float(x), j) for j, x in enumerate(raw)], sigma, rate
 
     def accel(self, q: np.ndarray, v: np.ndarray, tau: list[float], w: np.ndarray) -> np.ndarray:
         """q̈ of the plant for the actuators' torque ``tau`` and the noise ``w``."""
@@ -112,13 +129,14 @@ def _breakpoints(sc: Scenario, steps: int, sample_steps: int | None) -> list[int
     return sorted(marks)
 
 
-def resolved(method: str = "auto") -> tuple[str, float]:
+def resolved(method: str = "auto", stateful: bool = False) -> tuple[str, float]:
     """(implementation, its default rtol) for ``method`` = auto | compiled | scipy: auto is the
-    compiled RODAS4 where the compiled kernel is built (and not forced off), else scipy."""
+    compiled RODAS4 where the compiled kernel is built (and not forced off) and the law has no
+    state of its own (``stateful``: the STA, which only scipy integrates), else scipy."""
     if method not in ("auto", "compiled", "scipy"):
         raise ValueError(f"method: must be auto, compiled or scipy, got {method!r}")
     if method == "auto":
-        method = "compiled" if choice() != "python" and compiled_available() else "scipy"
+        method = "compiled" if choice() != "python" and compiled_available() and not stateful else "scipy"
     return method, RTOL_COMPILED if method == "compiled" else RTOL
 
 
@@ -136,7 +154,7 @@ def simulate_accurate(
     (compiled RODAS4 where the compiled kernel is built, else scipy), ``compiled`` or ``scipy``
     (``stiff`` is then scipy's method for continuous control). ``rtol``: the relative tolerance,
     by default ``RTOL_COMPILED`` for RODAS4 and ``RTOL`` for scipy."""
-    method, default = resolved(method)
+    method, default = resolved(method, sc.controller in STATEFUL)
     rtol = default if rtol is None else rtol
     if not (0.0 < rtol < 1e-2) or not (0.0 < eps < 1e-2):
         raise ValueError(f"rtol, eps: must be in (0, 0.01), got {rtol!r}, {eps!r}")
@@ -205,31 +223,41 @@ def _accurate_scipy(setup: Setup, rtol: float, progress: Callable | None, cancel
     hold = sc.hold_steps if sampled else None
     x = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)
     est = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)  # velocity filter state (z, v̂), as the kernel
+    stateful = setup.controller.stateful
+    z = np.zeros(n) if stateful else None  # a stateful law's integrator (the STA's z)
     status, message, k = "ok", "", 0
     held = np.zeros(n)
-    atol = np.full(2 * n, 1e-3 * rtol)
     law = loop.law
     try:
         for stop in _breakpoints(sc, steps, hold):
             w = setup.noise[k // per_noise]
             if sampled and k % hold == 0:  # type: ignore[operator]
-                held = _sample(law, setup, grid[k], x, est, k // hold)  # type: ignore[operator]
+                held = _sample(loop.law_z, setup, grid[k], x, est, k // hold, z)  # type: ignore[operator]
             if sampled:
                 tau_seg = held
                 fun = lambda t, y, tau=tau_seg, w=w: np.concatenate([y[n:], loop.accel(y[:n], y[n:], tau, w)])  # noqa: E731
-                method = "DOP853"
+                method, y0 = "DOP853", x
+            elif stateful:  # x = (q, q̇, z), ż the law's rate
+                def fun(t: float, y: np.ndarray, w: np.ndarray = w) -> np.ndarray:
+                    q, v = y[:n], y[n:2 * n]
+                    tau, _, rate = loop.law_z(t, q, v, y[2 * n:])
+                    return np.concatenate([v, loop.accel(q, v, tau, w), rate])
+                method, y0 = stiff, np.concatenate([x, z])  # type: ignore[list-item]
             else:
                 def fun(t: float, y: np.ndarray, w: np.ndarray = w) -> np.ndarray:
                     q, v = y[:n], y[n:]
                     tau, _ = loop.law(t, q, v)
                     return np.concatenate([v, loop.accel(q, v, tau, w)])
-                method = stiff
-            sol = solve_ivp(fun, (grid[k], grid[stop]), x, method=method, rtol=rtol, atol=atol, t_eval=grid[k:stop + 1])
+                method, y0 = stiff, x
+            sol = solve_ivp(fun, (grid[k], grid[stop]), y0, method=method, rtol=rtol, atol=np.full(len(y0), 1e-3 * rtol),
+                            t_eval=grid[k:stop + 1])
             if not sol.success:
                 status, message = "error", f"the accurate integrator failed at t = {sol.t[-1]:.4f} s: {sol.message}"
                 break
             _record(loop, setup, rec, sol.y.T, k, stop, grid, w, held if sampled else None)
-            x = sol.y[:, -1]
+            x = sol.y[:2 * n, -1]
+            if stateful and not sampled:
+                z = sol.y[2 * n:, -1]
             k = stop
             stopped = _between_segments(x, n, k, h, steps, cancel, progress)
             if stopped:
@@ -237,7 +265,7 @@ def _accurate_scipy(setup: Setup, rtol: float, progress: Callable | None, cancel
                 break
     except (OverflowError, ZeroDivisionError, FloatingPointError, RuntimeError, ValueError) as exc:
         status, message = "error", f"{type(exc).__name__}: {exc}"
-    return _finish(setup, rec, status, message, k, x, est, law, start)
+    return _finish(setup, rec, status, message, k, x, est, loop.law_z, start, z)
 
 
 def _between_segments(x: np.ndarray, n: int, k: int, h: float, steps: int, cancel: Callable[[], bool] | None,
@@ -250,13 +278,13 @@ def _between_segments(x: np.ndarray, n: int, k: int, h: float, steps: int, cance
 
 
 def _finish(setup: Setup, rec: dict[str, np.ndarray], status: str, message: str, k: int, x: np.ndarray, est: np.ndarray,
-            law: Callable, start: float) -> Result:
+            law: Callable, start: float, z: np.ndarray | None = None) -> Result:
     """The result from the records: a sampled run's fresh torque at T when T is a sample, the rows
     up to the last good one."""
     sc = setup.scenario
     steps = setup.steps
     if sc.control != "continuous" and status == "ok" and steps % sc.hold_steps == 0:
-        rec["tau"][steps] = _sample(law, setup, steps * sc.dt, x, est, steps // sc.hold_steps)
+        rec["tau"][steps] = _sample(law, setup, steps * sc.dt, x, est, steps // sc.hold_steps, z)
     if status == "ok":  # the final row's noise: the sample held at T (as the fixed-step record)
         rec["w"][steps] = setup.noise[step_sample(steps, round(sc.noise_sample_time / sc.dt))]
     count = steps + 1 if status == "ok" else k
@@ -265,23 +293,27 @@ def _finish(setup: Setup, rec: dict[str, np.ndarray], status: str, message: str,
                         "accurate")
 
 
-def _sample(law: Callable, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int) -> np.ndarray:
+def _sample(law: Callable, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int,
+            z: np.ndarray | None = None) -> np.ndarray:
     """The torque a sampled controller computes at ``t`` from the state ``x`` (measured, and the
     velocity filter ``est`` updated in place, as the fixed-step kernels do); ``law(t, q, q̇)`` gives
-    (τ_act, σ) for the controller's view."""
+    (τ_act, σ) for the controller's view, or, with a stateful law's integrator ``z``, ``law(t, q,
+    q̇, z)`` gives (τ_act, σ, ż) and z moves on by the sample period, z ← z + T_s·ż, in place."""
     n = setup.scenario.dof
-    q, v = x[:n], x[n:]
-    if setup.measurement is None:
-        return np.array(law(t, q, v)[0], dtype=float)
-    qm = q + setup.measurement[index]
-    if setup.measured == "filtered":
-        alpha, gain = setup.filter_gains
-        est[n:] = alpha * est[n:] + gain * (qm - est[:n])
-        est[:n] = qm
-        vm = est[n:].copy()
-    else:
-        vm = v
-    return np.array(law(t, qm, vm)[0], dtype=float)
+    q, v = x[:n], x[n:2 * n]
+    qm, vm = q, v
+    if setup.measurement is not None:
+        qm = q + setup.measurement[index]
+        if setup.measured == "filtered":
+            alpha, gain = setup.filter_gains
+            est[n:] = alpha * est[n:] + gain * (qm - est[:n])
+            est[:n] = qm
+            vm = est[n:].copy()
+    if z is None:
+        return np.array(law(t, qm, vm)[0], dtype=float)
+    tau, _, rate = law(t, qm, vm, z)
+    z += setup.scenario.hold_steps * setup.scenario.dt * np.array(rate)
+    return np.array(tau, dtype=float)
 
 
 def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.ndarray, k: int, stop: int,
@@ -291,9 +323,9 @@ def _record(loop: _Closed, setup: Setup, rec: dict[str, np.ndarray], states: np.
     n = setup.scenario.dof
     last = stop + 1 if stop == len(grid) - 1 else stop
     for i, kk in enumerate(range(k, last)):
-        q, v = states[i, :n], states[i, n:]
+        q, v, z = states[i, :n], states[i, n:2 * n], states[i, 2 * n:]  # z: a stateful law's integrator
         if held is None:
-            tau, sigma = loop.law(grid[kk], q, v)
+            tau, sigma, _ = loop.law_z(grid[kk], q, v, z if len(z) else None)
         else:
             qd, vd, ad = setup.reference.at(grid[kk])
             tau, sigma = held, setup.controller.law(q.tolist(), v.tolist(), qd, vd, ad)[1]

@@ -18,6 +18,10 @@ no time series: its memory is O(runs × joints) whatever the horizon.
 Every run must share robot, plant, uncertainty, noise, seed, horizon, dt, q0 and v0 (the
 "situation", :data:`app.core.studies.compare.CONDITIONS`) and the controller type; gains may differ.
 A run that diverges is frozen at its last good state and reported ``diverged`` with its time.
+
+A law with a state of its own (the super-twisting algorithm's integrator z) has no NumPy form
+here: without the compiled kernel its batch goes run after run through the Python kernel
+(:func:`_batch_runs`, ``simulate``'s numbers exactly, slower).
 """
 from __future__ import annotations
 
@@ -29,7 +33,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from ..control.laws import ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
+from ..control.laws import STATEFUL, ctc_accel, sig_array, smc_accel, tsm_accel, tsm_switching_accel
 from ..model.dynamics import ArmDynamics
 from ..model.noise import step_sample
 from ..scenario.definition import CONDITIONS, Scenario
@@ -104,11 +108,13 @@ def simulate_batch(
     check_batch(scenarios)
     if choice() != "python" and compiled_available():
         try:
-            return _batch_compiled(scenarios, progress, cancel, threads, start)
+            return _batch_runs(scenarios, progress, cancel, threads, start)
         except Unavailable:  # an arm or a law the compiled kernel does not model
             if choice() == "compiled":
                 raise
     sc0 = scenarios[0]
+    if sc0.controller in STATEFUL:  # no NumPy form of the integrator state: run by run, Python kernel
+        return _batch_runs(scenarios, progress, cancel, 1, start, kernel="python")
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
     setup = prepare(sc0)
     nominal, plant, traj = setup.nominal, setup.plant, setup.reference
@@ -209,18 +215,20 @@ def simulate_batch(
     return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start)
 
 
-def _batch_compiled(scenarios: list[Scenario], progress: Callable[[float], None] | None, cancel: Callable[[], bool] | None,
-                    threads: int, start: float) -> BatchResult:
-    """The batch through the compiled kernel: run after run, each :func:`~app.core.sim.simulate.run_setup`
-    of the situation prepared once (the arm, the plant, the noise and the reference rows are
-    shared; each run gets its controller), on ``threads`` threads (ctypes releases the GIL for the
-    C++ loop, so they use as many cores), each with C++ models of its own."""
+def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | None, cancel: Callable[[], bool] | None,
+                threads: int, start: float, kernel: str = "compiled") -> BatchResult:
+    """The batch run after run through one kernel (``compiled``, or ``python`` for a law the NumPy
+    engine has no form of): each :func:`~app.core.sim.simulate.run_setup` of the situation
+    prepared once (the arm, the plant, the noise and the reference rows are shared; each run gets
+    its controller), on ``threads`` threads (ctypes releases the GIL for the C++ loop, so they use
+    as many cores), each with C++ models of its own."""
     from .kernel.compiled import CArm, supported
 
     sc0 = scenarios[0]
     base = prepare(sc0)
+    compiled = kernel == "compiled"
     why = supported(base.nominal) or supported(base.plant) or ("" if base.controller.parameters() else "this law's power")
-    if why:
+    if compiled and why:
         raise Unavailable(f"the compiled kernel does not model {why}")
     rows = ReferenceRows(base.reference, sc0.dt, keep=True)
     runs = len(scenarios)
@@ -240,14 +248,14 @@ def _batch_compiled(scenarios: list[Scenario], progress: Callable[[float], None]
 
     def work(indices: range) -> None:
         arm = dataclasses.replace(base.arm, nominal=ArmDynamics(base.nominal.model))  # a Data of this thread's own
-        arms = (CArm(base.nominal), CArm(base.plant))
+        arms = (CArm(base.nominal), CArm(base.plant)) if compiled else None
         for i in indices:
             if stopped.is_set():
                 break
             sc = scenarios[i]
             setup = dataclasses.replace(base, scenario=sc, arm=arm, controller=make_controller(sc))
             results[i] = run_setup(setup, lambda f, _snapshot, i=i: report(i, f), stop,
-                                   loop_for(setup, kernel="compiled", arms=arms), rows)
+                                   loop_for(setup, kernel=kernel, arms=arms), rows)
             report(i, 1.0)
 
     threads = max(1, min(threads, runs))
