@@ -56,7 +56,8 @@ def switch_controller(sc: Scenario, controller: str) -> Scenario:
       user turns on afterwards;
     * ``tsm``: eq. (12) needs k1 > 0, so joints with k1 = 0 get the preset's k1;
     * ``smc``: the boundary layer sat(s/Δ) (a textbook SMC with sign chatters);
-    * ``ctc``: nothing to set.
+    * ``sta``, ``ctc``: nothing to set (the super-twisting law is continuous as it stands: its
+      sign acts on ż only, and it reads λ, α, β alone).
     """
     choice("controller", controller, tuple(CONTROLLERS))
     if controller == "tsm_discontinuous":
@@ -81,6 +82,8 @@ def controller_label(sc: Scenario) -> str:
             return f"TSM with {layer} (eq. 11, sign → sat)"
         extra = "" if all(k == 0.0 for k in sc.k1) else " + k1σ"  # type: ignore[union-attr]
         return f"discontinuous TSM (eq. 10-11{extra})"
+    if sc.controller == "sta":
+        return "super-twisting (STA) on s = ė + λe"
     if sc.controller == "smc":
         return "conventional SMC, " + ("sign" if sc.switching == "sign" else layer.replace("σ", "s"))
     return "computed torque PD"

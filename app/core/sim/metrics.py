@@ -182,9 +182,9 @@ def manifold_velocity(e: np.ndarray, b: float, gamma: float) -> np.ndarray:
 
 def manifold_for(scenario, joint: int, e: np.ndarray) -> np.ndarray:
     """ė on the controller's surface σ = 0 for joint ``joint`` (the line a phase portrait shows):
-    TSM: −sig(e/b)^(1/γ); SMC: −λe; computed torque: −(kp/kd)e."""
+    TSM: −sig(e/b)^(1/γ); SMC and super-twisting: −λe; computed torque: −(kp/kd)e."""
     if scenario.controller in ("tsm", "tsm_discontinuous"):
         return manifold_velocity(e, scenario.b[joint], scenario.gamma)
-    if scenario.controller == "smc":
+    if scenario.controller in ("smc", "sta"):
         return -scenario.lam[joint] * np.asarray(e, dtype=float)
     return -(scenario.kp[joint] / scenario.kd[joint]) * np.asarray(e, dtype=float)

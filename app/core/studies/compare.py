@@ -10,7 +10,10 @@ better one (:func:`better`).
 harder. :func:`match_effort` scales B's gains by one factor c until B uses the same torque as A
 (peak max|τ| over the joints, or RMS sqrt(Σ_j ∫τ_j² dt / T)), so that the comparison is at
 equal effort: k1, k2 × c for the sliding-mode laws (their reaching speed), kp × c², kd × c for
-computed torque (its natural frequency × c, the same damping ratio).
+computed torque (its natural frequency × c, the same damping ratio), α × c, β × c² for the
+super-twisting algorithm (its homogeneity: with (cα, c²β) the surface's transient s(t) from a
+given s(0) runs c times faster, s_c(t) = s(c·t), z_c = c·z; λ, the surface, is kept as the
+sliding-mode laws keep theirs).
 
 The effort is measured where it is true (:func:`matched`): for continuous control the
 fixed-step RK4 misstates the torque near σ = 0 (its TV and 2-norm measure the integrator: with
@@ -67,6 +70,8 @@ def scaled(sc: Scenario, c: float) -> Scenario:
     mul = lambda v, f: tuple(x * f for x in v)  # noqa: E731
     if sc.controller == "ctc":
         return dataclasses.replace(sc, kp=mul(sc.kp, c * c), kd=mul(sc.kd, c))
+    if sc.controller == "sta":
+        return dataclasses.replace(sc, sta_alpha=mul(sc.sta_alpha, c), sta_beta=mul(sc.sta_beta, c * c))
     return dataclasses.replace(sc, k1=mul(sc.k1, c), k2=mul(sc.k2, c))
 
 
@@ -164,7 +169,8 @@ def matched(b: Scenario, a: Scenario, kind: str = "peak", tol: float = 0.02, ste
 
 def _factor(b: Scenario, s: Scenario) -> float:
     """The factor c with ``scaled(b, c) == s`` (from the first gain that is not 0)."""
-    pairs = [(x, y) for x, y in zip(b.kd, s.kd)] if b.controller == "ctc" else [(x, y) for x, y in zip(b.k1 + b.k2, s.k1 + s.k2)]
+    linear = {"ctc": ("kd",), "sta": ("sta_alpha",)}.get(b.controller, ("k1", "k2"))  # the gains scaled by c itself
+    pairs = [(x, y) for name in linear for x, y in zip(getattr(b, name), getattr(s, name))]
     return next((y / x for x, y in pairs if x != 0.0), 1.0)
 
 

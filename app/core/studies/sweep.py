@@ -40,6 +40,8 @@ GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default 
     "kp": (1.0, 1000.0, True),
     "kd": (1.0, 100.0, True),
     "boundary": (0.001, 1.0, True),
+    "sta_alpha": (1.0, 100.0, True),
+    "sta_beta": (1.0, 1000.0, True),
 }
 MAP_SUMMARY = ("iae", "tv", "t_e")
 MAX_CELLS = 16  # per axis

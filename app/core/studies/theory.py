@@ -41,6 +41,17 @@ slowly instead, so a run sits inside this bound). A law whose
 v(·, 0) is bounded below |v_eq| (sat or sign with k1 = 0) cannot hold the arm: bound ∞; sign
 switching with k2 > |v_eq| holds e* = 0 exactly (in continuous time).
 
+**The super-twisting algorithm** (:class:`~app.core.control.laws.SuperTwisting`) has a state of
+its own, so its joint system is (e, ė, z): ë = −λė − α·sig(s)^½ + z, ż = −β·sign(s), s = ė + λe.
+Its s does not shrink monotonically (it twists around s = ṡ = 0, crossing zero), so part 1 is
+integrated (LSODA, the sign and the power regularised at ε = 1e-9) until the STA is at its origin
+(|s| + z²/α² ≤ 10⁻⁴·band), t_σ being s's last entry into the band; on s = 0 the error then decays
+as e^(−λt), as for the SMC (t_slide = ∞). Part 2: its
+integrator z supplies any constant v_eq with s = 0, hence e = 0: ``offset`` = 0 (β > 0); its
+``bound`` is not predicted (NaN): the STA cancels a Lipschitz disturbance exactly (β > L), but
+the band-limited noise jumps at every Ts, and how far each jump throws e depends on the transient,
+not on a static balance.
+
 Both are continuous-time results. With sampled control (a torque held over each sample) the
 hold adds an error of its own (the discontinuous TSM at 200 Hz: |e| up to 2·10⁻³ rad after 5 s
 where the continuous-time bound is 10⁻²³), which the bound does not cover: :func:`predict` gives no bound
@@ -54,7 +65,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..control.laws import soft_sig
+from ..control.laws import soft_sig, sta_accel
 from ..model.trajectory import ExpTrajectory
 from ..scenario.definition import Scenario
 from ..sim.metrics import settle_time, sliding_time
@@ -88,6 +99,8 @@ def _settling(sc: Scenario, j: int, horizon: float, reference: ExpTrajectory) ->
     rhs = lambda _t, y: (y[1], law(y[0], y[1])[0])  # noqa: E731
     sig = lambda _t, y: law(y[0], y[1])[1]  # noqa: E731
     grid = np.arange(0.0, horizon + 0.5 * sc.dt, sc.dt)
+    if sc.controller == "sta":  # (e, ė, z), twisting around s = 0: integrate throughout
+        return _settling_sta(sc, j, y0, horizon, grid)
     if sc.controller == "ctc":  # linear: integrate throughout
         sol = solve_ivp(rhs, (0.0, horizon), y0, method="DOP853", rtol=1e-9, atol=1e-12, t_eval=grid)
         e, s = sol.y[0], np.array([sig(0, y) for y in sol.y.T])
@@ -117,6 +130,44 @@ def _settling(sc: Scenario, j: int, horizon: float, reference: ExpTrajectory) ->
         return {"t_sigma": t_sigma, "t_e": t_h + math.log(abs(e_h) / band) / lam if lam > 0 else math.inf, "t_slide": math.inf}
     b, g = sc.b[j], sc.gamma  # type: ignore[index]
     return {"t_sigma": t_sigma, "t_e": t_h + t_slide - sliding_time(band, b, g), "t_slide": t_slide}
+
+
+def _settling_sta(sc: Scenario, j: int, y0: list[float], horizon: float, grid: np.ndarray) -> dict[str, float]:
+    """Predicted t_σ, t_e (s) of joint ``j`` under the super-twisting law on the nominal plant, z(0) = 0:
+    (e, ė, z) integrated until the STA is at its origin, |s| + z²/α² ≤ HANDOFF·band (s and z both
+    ≈ 0, so it stays there), then e = e_h·exp(−λ(t − t_h)) on s = 0."""
+    ctrl = make_controller(sc, soft_sig(EPS))
+    lam, alpha, beta, band = sc.lam[j], sc.sta_alpha[j], sc.sta_beta[j], sc.band  # type: ignore[index]
+    inv_a2 = 1.0 / (alpha * alpha) if alpha > 0.0 else math.inf
+
+    def rhs(_t: float, y: np.ndarray) -> tuple[float, float, float]:
+        a, _s, g = sta_accel(y[0], y[1], 0.0, y[2], lam, alpha, beta, ctrl.power, ctrl.w)  # type: ignore[attr-defined]
+        return y[1], a, g
+
+    s_of = lambda y: y[1] + lam * y[0]  # noqa: E731
+    enter = lambda _t, y: abs(s_of(y)) - band  # noqa: E731 (every entry into the band: the last one counts)
+    enter.direction = -1  # type: ignore[attr-defined]
+    origin = lambda _t, y: abs(s_of(y)) + y[2] * y[2] * inv_a2 - HANDOFF * band  # noqa: E731
+    origin.terminal = True  # type: ignore[attr-defined]
+    y_start = [*y0, 0.0]
+    sol = solve_ivp(rhs, (0.0, horizon), y_start, method="LSODA", rtol=1e-9, atol=1e-12, events=(enter, origin),
+                    dense_output=True)
+    entries = sol.t_events[0]
+    inside0 = abs(s_of(y_start)) <= band
+    if not len(sol.t_events[1]):  # not at the origin within the horizon
+        e, s = sol.sol(grid[grid <= sol.t[-1]])[:2]
+        return {"t_sigma": settle_time(grid[:len(e)], s + lam * e, band, 0.0) if len(e) else math.inf,
+                "t_e": math.inf, "t_slide": math.inf}
+    t_h, e_h = float(sol.t_events[1][0]), float(sol.y_events[1][0][0])
+    t_sigma = float(entries[-1]) if len(entries) else (0.0 if inside0 else math.inf)
+    if abs(e_h) <= band:  # e settled during the transient: its last exit from the band
+        inside = grid[grid <= t_h]
+        e_path = sol.sol(inside)[0] if len(inside) else np.zeros(0)
+        out = np.flatnonzero(np.abs(e_path) > band)
+        t_e = float(inside[out[-1] + 1]) if out.size and out[-1] + 1 < len(inside) else (t_h if out.size else 0.0)
+    else:
+        t_e = t_h + math.log(abs(e_h) / band) / lam if lam > 0 else math.inf
+    return {"t_sigma": t_sigma, "t_e": t_e, "t_slide": math.inf}
 
 
 def _equivalent_accel(setup: Setup, t: float, noise: np.ndarray, e: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -166,6 +217,9 @@ def predict(sc: Scenario) -> list[dict[str, float]]:
         v_eq, v_noise = _equivalent_accel(setup, sc.duration, noise, offset)
         offset = steady_offset(sc, v_eq)
     worst = np.maximum(np.abs(steady_offset(sc, np.abs(v_eq) + v_noise)), np.abs(steady_offset(sc, -np.abs(v_eq) - v_noise)))
+    if sc.controller == "sta":  # the integrator supplies v_eq at e = 0; no static bound (module docstring)
+        offset = np.where(np.array(sc.sta_beta) > 0.0, 0.0, offset)
+        worst = np.full(sc.dof, math.nan)
     out = []
     for j in range(sc.dof):
         row = _settling(sc, j, horizon, setup.reference)
