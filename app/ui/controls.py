@@ -33,6 +33,7 @@ USES = {  # which gains each controller reads (the others are hidden)
     "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "switching", "boundary"),
     "smc": ("lam", "k1", "k2", "switching", "boundary"),
     "ctc": ("kp", "kd"),
+    "sta": ("lam", "sta_alpha", "sta_beta"),
 }
 
 
@@ -74,7 +75,11 @@ class Controls:
             self.gamma = gui.add_slider("γ (1 < γ < 2)", 1.01, 1.99, 0.01, 1.22, hint="the exponent of ė in σ; larger: a shorter sliding phase")
             self.rho = gui.add_slider("ρ (0 < ρ < 1)", 0.01, 0.99, 0.01, 0.4, hint="the exponent of σ in the reaching law (12); smaller: stronger near σ = 0")
             self.boundary = gui.add_slider("Boundary layer Δ", 0.001, 1.0, 0.001, 0.05, hint="sat(σ/Δ) when the switching is the boundary layer")
-            self.lam = gui.add_slider("SMC slope λ", 0.1, 50.0, 0.1, 5.0, hint="Conventional SMC surface s = ė + λe")
+            self.lam = gui.add_slider("Slope λ (SMC, STA)", 0.1, 50.0, 0.1, 5.0, hint="the linear surface s = ė + λe of the SMC and the super-twisting law")
+            self.sta_alpha = gui.add_slider("STA α", 0.0, 100.0, 0.5, 15.0,
+                                            hint="super-twisting: v = −α·sig(s)^½ + z (rad^½/s^(3/2)); sufficient: α² ≥ 4L(β + L)/(β − L)")
+            self.sta_beta = gui.add_slider("STA β", 0.0, 1000.0, 1.0, 110.0,
+                                           hint="super-twisting: ż = −β·sign(s) (rad/s³); sufficient: β > L, the disturbance's rate")
             self.kp = gui.add_slider("CTC kp", 1.0, 1000.0, 1.0, 100.0)
             self.kd = gui.add_slider("CTC kd", 1.0, 100.0, 0.5, 20.0)
         with gui.add_folder("Situation: model error, noise, actuators", expand_by_default=False):
@@ -126,7 +131,8 @@ class Controls:
             "controller": [self.controller], "surface": [self.surface], "control": [self.control],
             "switching": [self.switching], "beta": [self.beta_all, *self.beta], "k1": [self.k1_all, *self.k1],
             "k2": [self.k2_all, *self.k2], "gamma": [self.gamma], "rho": [self.rho], "boundary": [self.boundary],
-            "lam": [self.lam], "kp": [self.kp], "kd": [self.kd], "plant": [self.plant], "uncertainty": [self.uncertainty],
+            "lam": [self.lam], "sta_alpha": [self.sta_alpha], "sta_beta": [self.sta_beta], "kp": [self.kp], "kd": [self.kd],
+            "plant": [self.plant], "uncertainty": [self.uncertainty],
             "noise_power": [self.noise], "noise_sample_time": [self.noise_ts], "seed": [self.seed],
             "duration": [self.duration], "saturate": [self.saturate], "friction": [self.friction],
             "q_noise": [self.q_noise], "velocity": [self.filtered], "velocity_cutoff": [self.cutoff],
@@ -174,6 +180,7 @@ class Controls:
             out.append((single, _clip(single, values[0])))  # type: ignore[index]
         out += [(self.gamma, sc.gamma), (self.rho, sc.rho), (self.boundary, sc.boundary)]
         out += [(self.lam, _clip(self.lam, sc.lam[0])), (self.kp, _clip(self.kp, sc.kp[0])), (self.kd, _clip(self.kd, sc.kd[0]))]  # type: ignore[index]
+        out += [(self.sta_alpha, _clip(self.sta_alpha, sc.sta_alpha[0])), (self.sta_beta, _clip(self.sta_beta, sc.sta_beta[0]))]  # type: ignore[index]
         out += [(self.plant, PLANT_TITLES[sc.plant]), (self.uncertainty, _clip(self.uncertainty, sc.uncertainty)), (self.noise, _clip(self.noise, round(noise_level(sc), 6))),
                 (self.noise_ts, _clip(self.noise_ts, sc.noise_sample_time)), (self.seed, float(min(sc.seed, 2**31 - 1))),
                 (self.duration, _clip(self.duration, sc.duration)), (self.saturate, bool(sc.saturate)), (self.friction, sc.friction),
@@ -198,7 +205,7 @@ class Controls:
         want = [(getattr(self, f"{name}_all"), name in used and linked) for name in ("beta", "k1", "k2")]
         want += [(h, name in used and j < n and not linked) for name in ("beta", "k1", "k2")
                  for j, h in enumerate(getattr(self, name))]
-        want += [(getattr(self, name), name in used) for name in ("gamma", "rho", "lam", "kp", "kd", "switching")]
+        want += [(getattr(self, name), name in used) for name in ("gamma", "rho", "lam", "kp", "kd", "sta_alpha", "sta_beta", "switching")]
         want += [(self.boundary, "boundary" in used and sc.switching == "sat"), (self.surface, "beta" in used),
                  (self.friction, robot_spec(sc.robot).friction is not None), (self.q_noise, sampled),
                  (self.filtered, sampled), (self.cutoff, sampled and sc.velocity == "filtered"),

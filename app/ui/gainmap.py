@@ -20,7 +20,8 @@ import viser.uplot as uplot
 from ..core import GAINS, MAP_SUMMARY, MAX_CELLS, GainMap, Scenario, axis, check_axes, check_map, gain_map, robot_spec
 from .background import BackgroundView, short
 
-SYMBOLS = {"beta": "β", "gamma": "γ", "rho": "ρ", "lam": "λ", "boundary": "Δ"}  # a gain as the panel names it
+SYMBOLS = {"beta": "β", "gamma": "γ", "rho": "ρ", "lam": "λ", "boundary": "Δ", "sta_alpha": "STA α",
+           "sta_beta": "STA β"}  # a gain as the panel names it
 
 
 def symbol(field: str) -> str:

@@ -228,6 +228,7 @@ def describe(sc: Any) -> str:
         "tsm_discontinuous": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
         "smc": f"λ = {_v(sc.lam)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
         "ctc": f"kp = {_v(sc.kp)}, kd = {_v(sc.kd)}",
+        "sta": f"λ = {_v(sc.lam)}, α = {_v(sc.sta_alpha)}, β = {_v(sc.sta_beta)}",
     }[sc.controller]
     surface = f", β read as {'printed' if sc.surface == 'printed' else '1/β'}" if sc.controller.startswith("tsm") else ""
     return f"{controller_label(sc)}{surface}, {control}: {gains}"
