@@ -254,7 +254,8 @@ def test_the_accurate_integrator_agrees_with_the_fixed_step_where_it_is_not_an_a
 
 @pytest.mark.slow
 def test_the_continuous_time_solution_is_converged_in_the_signs_regularisation():
-    """ε/10 (the sign of ż and the root regularised at 1e-7 instead of 1e-6) moves the TV by < 1 %."""
+    """ε/10 (the sign of ż and the root regularised at 1e-7 instead of 1e-6) moves the TV by < 1 %
+    (measured: 214.61 / 167.33 against 214.41 / 167.04 N·m, RODAS4, 1.5 s)."""
     sc = arm_case(duration=1.5)
     acc, finer = simulate_accurate(sc), simulate_accurate(sc, eps=1e-7)
     for ma, mb in zip(acc.metrics, finer.metrics):
@@ -272,14 +273,20 @@ def test_the_accurate_integrator_of_sampled_control_updates_z_as_the_kernels():
     assert np.max(np.abs(fixed.q - acc.q)) < 1e-6
 
 
-def test_the_compiled_rodas4_declines_the_sta_and_auto_picks_scipy():
-    from app.core.sim.accurate import resolved
-    from app.core.sim.kernel.build import Unavailable
-
-    assert resolved("auto", stateful=True)[0] == "scipy"
-    if compiled_available():
-        with pytest.raises(Unavailable, match="super-twisting"):
-            simulate_accurate(arm_case(duration=0.1), method="compiled")
+@pytest.mark.skipif(not compiled_available(), reason="the compiled kernel is not built")
+@pytest.mark.parametrize("kw", [dict(duration=0.8), dict(duration=0.8, control=200.0, q_noise=1e-4, velocity="filtered")])
+def test_the_compiled_rodas4_and_scipy_agree_on_the_sta(kw):
+    """RODAS4 with z in its state and exact Jacobian (closed_loop.cpp) against scipy's Radau /
+    DOP853 on the Python right-hand side, both at rtol 1e-8: states to 1e-6 rad, metrics to 0.5 %."""
+    sc = arm_case(**kw)
+    compiled, scipy = simulate_accurate(sc, rtol=1e-8, method="compiled"), simulate_accurate(sc, rtol=1e-8, method="scipy")
+    assert compiled.status == scipy.status == "ok"
+    assert np.max(np.abs(compiled.q - scipy.q)) < 1e-6
+    for mc, ms in zip(compiled.metrics, scipy.metrics):
+        for key in ("iae", "tv", "l2", "max_tau"):
+            assert mc[key] == pytest.approx(ms[key], rel=5e-3), key
+        for key in ("t_sigma", "t_e"):
+            assert mc[key] == pytest.approx(ms[key], abs=2 * sc.dt), key
 
 
 # ---- 3. equal effort ------------------------------------------------------------------------------
@@ -294,7 +301,6 @@ def test_equal_effort_comparison_with_the_sta_as_b_sampled():
     assert effort(simulate(match.scenario).metrics, 1.0, "rms") == pytest.approx(match.target, rel=0.02)
 
 
-@pytest.mark.slow
 def test_equal_effort_comparison_with_the_sta_as_b():
     a = dataclasses.replace(opening_scenario("planar_rr"), duration=1.0)
     b = same_conditions(arm_case(), a)

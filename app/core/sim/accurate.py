@@ -43,12 +43,12 @@ Method (:func:`simulate_accurate`), two implementations of one problem:
 * The noise is held over [k·Ts, (k+1)·Ts): every Ts (and every sample) is a segment boundary, and
   segments are at most ``SEGMENT`` long, for progress and ``cancel``.
 * **A stateful law** (the super-twisting algorithm, :class:`~app.core.control.laws.SuperTwisting`):
-  its integrator z joins the state, x = (q, q̇, z) with ż = −β·sign(s), and the sign is regularised
-  at ε as the discontinuous TSM's (sign → soft_sig(s, 0), sig(s)^½ → soft_sig(s, ½)), so the
-  solution is the ε → 0 one to the same ≈ 0.5 % (tests/test_sta.py measures it on the 2-link arm).
-  In sampled control z is updated at each sample as the fixed-step kernels do (z ← z + T_s·ż) and
-  held in between. Only the scipy implementation integrates z: the compiled RODAS4 integrates
-  (q, q̇) alone and raises ``Unavailable`` for such a law, so ``auto`` picks scipy for it.
+  in continuous control its integrator z joins the state, x = (q, q̇, z) with ż = −β·sign(s), and
+  the sign is regularised at ε as the discontinuous TSM's (sign → soft_sig(s, 0), sig(s)^½ →
+  soft_sig(s, ½)); RODAS4's Jacobian has z's rows and columns exact too (closed_loop.cpp). In
+  sampled control z is updated at each sample as the fixed-step kernels do (z ← z + T_s·ż) and
+  held in between. tests/test_sta.py checks the two implementations against each other, the fixed
+  step, and ε/10.
 
 The result is recorded on the fixed-step grid t_k = k·dt (dense output), with τ evaluated by the
 same law at the recorded state, so :mod:`app.core.sim.metrics` applies unchanged: TV is then the
@@ -64,7 +64,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
 
-from ..control.laws import STATEFUL, soft_sig
+from ..control.laws import soft_sig
 from ..model.noise import step_sample
 from ..scenario.definition import Scenario
 from .kernel import choice, compiled_available, loop_for
@@ -129,14 +129,13 @@ def _breakpoints(sc: Scenario, steps: int, sample_steps: int | None) -> list[int
     return sorted(marks)
 
 
-def resolved(method: str = "auto", stateful: bool = False) -> tuple[str, float]:
+def resolved(method: str = "auto") -> tuple[str, float]:
     """(implementation, its default rtol) for ``method`` = auto | compiled | scipy: auto is the
-    compiled RODAS4 where the compiled kernel is built (and not forced off) and the law has no
-    state of its own (``stateful``: the STA, which only scipy integrates), else scipy."""
+    compiled RODAS4 where the compiled kernel is built (and not forced off), else scipy."""
     if method not in ("auto", "compiled", "scipy"):
         raise ValueError(f"method: must be auto, compiled or scipy, got {method!r}")
     if method == "auto":
-        method = "compiled" if choice() != "python" and compiled_available() and not stateful else "scipy"
+        method = "compiled" if choice() != "python" and compiled_available() else "scipy"
     return method, RTOL_COMPILED if method == "compiled" else RTOL
 
 
@@ -154,7 +153,7 @@ def simulate_accurate(
     (compiled RODAS4 where the compiled kernel is built, else scipy), ``compiled`` or ``scipy``
     (``stiff`` is then scipy's method for continuous control). ``rtol``: the relative tolerance,
     by default ``RTOL_COMPILED`` for RODAS4 and ``RTOL`` for scipy."""
-    method, default = resolved(method, sc.controller in STATEFUL)
+    method, default = resolved(method)
     rtol = default if rtol is None else rtol
     if not (0.0 < rtol < 1e-2) or not (0.0 < eps < 1e-2):
         raise ValueError(f"rtol, eps: must be in (0, 0.01), got {rtol!r}, {eps!r}")
@@ -180,34 +179,36 @@ def _accurate_compiled(setup: Setup, rtol: float, progress: Callable | None, can
     rec = {name: np.empty((steps + 1, n)) for name in FIELDS}
     per_noise = int(round(sc.noise_sample_time / h))
     hold = sc.hold_steps if sampled else None
-    x = np.array(tuple(sc.q0) + tuple(sc.v0), dtype=float)
-    est = x.copy()  # velocity filter state (z, v̂), as the kernel's
+    x = np.zeros(solver.size)  # (q, q̇), or (q, q̇, z) for a stateful law in continuous control
+    x[:2 * n] = tuple(sc.q0) + tuple(sc.v0)
+    est = x[:2 * n].copy()  # velocity filter state (z, v̂), as the kernel's
+    z = np.zeros(n) if setup.controller.stateful and sampled else None  # sampled: z moves at the samples
     status, message, k = "ok", "", 0
     held: np.ndarray | None = None
     try:
         for stop in _breakpoints(sc, steps, hold):
             w = setup.noise[k // per_noise]
             if sampled and k % hold == 0:  # type: ignore[operator]
-                held = _sample(loop.law, setup, grid[k], x, est, k // hold)  # type: ignore[operator]
+                held = _sample(loop.law_z, setup, grid[k], x, est, k // hold, z)  # type: ignore[operator]
             rows = {name: rec[name][k:] for name in ("q", "v", "sigma", "tau")}
             try:
                 done = solver.segment(k, stop, h, x, w, held, stop == steps, rows)
             except StepFailed as exc:
                 rec["w"][k:k + exc.rows] = w
                 k += exc.rows
-                diverged = exc.code == 4 or bool(_bad_state(x[:n], x[n:]))
+                diverged = exc.code == 4 or bool(_bad_state(x[:n], x[n:2 * n]))
                 status, message = ("diverged", f"diverged at t = {k * h:.3f} s: {exc}") if diverged else (
                     "error", f"the accurate integrator failed: {exc}")
                 break
             rec["w"][k:k + done] = w
             k = stop
-            stopped = _between_segments(x, n, k, h, steps, cancel, progress)
+            stopped = _between_segments(x[:2 * n], n, k, h, steps, cancel, progress)
             if stopped:
                 status, message = stopped
                 break
     except (OverflowError, ZeroDivisionError, FloatingPointError, RuntimeError, ValueError) as exc:
         status, message = "error", f"{type(exc).__name__}: {exc}"
-    return _finish(setup, rec, status, message, k, x, est, loop.law, start)
+    return _finish(setup, rec, status, message, k, x, est, loop.law_z, start, z)
 
 
 def _accurate_scipy(setup: Setup, rtol: float, progress: Callable | None, cancel: Callable[[], bool] | None, stiff: str,

@@ -153,7 +153,7 @@ struct Law
       da_dd = -lam[j] + da_ds;
       return;
     }
-    case STA:  // a's part in (e, ė) at a fixed z (RODAS4 does not integrate the STA: compiled.py)
+    case STA:  // a's part in (e, ė) at a fixed z (∂a/∂z and ż's slopes: Loop::jacobian)
     {
       const double s = d + lam[j] * e;
       const double da_ds = -sta_alpha[j] * dsig(s, rho);
@@ -480,16 +480,19 @@ struct Loop
   // where the regularised powers make the loop stiff (slopes up to ~ε^(p−1)), is exact:
   // ∂q̈/∂a = M_plant⁻¹·S·M_nominal (S: the joints whose torque is not clipped) times the law's
   // ∂a/∂e, ∂a/∂ė (Law::slopes) and ∂a/∂t = −∂a/∂e·q̇_d − ∂a/∂ė·q̈_d + q⃛_d; the smooth rest (the
-  // models' own dependence on q and q̇ at a fixed a) by forward differences.
+  // models' own dependence on q and q̇ at a fixed a) by forward differences. A stateful law (the
+  // STA) adds its integrator to the state, x = (q, q̇, z): ∂a_j/∂z_j = 1, and its rate
+  // ż_j = −β·w(s_j) has ∂ż/∂e = −β·w'(s)·λ, ∂ż/∂ė = −β·w'(s), ∂ż/∂t = −β·w'(s)·(−q̈_d − λq̇_d).
   void jacobian(double t_, const Vec & x, const double * w, Eigen::MatrixXd & J, Vec & ft)
   {
     const double *q = x.data(), *v = x.data() + n;
-    double qd[MAXJ], vd[MAXJ], ad[MAXJ], jd[MAXJ], a[MAXJ], s[MAXJ], dae[MAXJ], dad[MAXJ], t[MAXJ];
+    const bool with_z = x.size() > 2 * n;
+    double qd[MAXJ], vd[MAXJ], ad[MAXJ], jd[MAXJ], a[MAXJ], s[MAXJ], dae[MAXJ], dad[MAXJ], t[MAXJ], g[MAXJ];
     ref.at(t_, n, qd, vd, ad);
     ref.jerk(t_, n, jd);
     for (int j = 0; j < n; ++j)
     {
-      law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], a[j], s[j]);
+      law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], with_z ? x[2 * n + j] : 0.0, a[j], s[j], g[j]);
       law.slopes(j, q[j] - qd[j], v[j] - vd[j], dae[j], dad[j]);
     }
     // q̈ at a fixed a, and which joints' torques pass the saturation
@@ -535,12 +538,22 @@ struct Loop
       dat[j] = -dae[j] * vd[j] - dad[j] * ad[j] + jd[j];
     }
     ft.setZero();
-    ft.tail(n) = B * dat;
+    ft.segment(n, n) = B * dat;
+    if (with_z)
+      for (int j = 0; j < n; ++j)
+      {
+        J.block(n, 2 * n + j, n, 1) += B.col(j);
+        const double k = -law.sta_beta[j] * law.dw(s[j]);
+        J(2 * n + j, j) = k * law.lam[j];
+        J(2 * n + j, n + j) = k;
+        ft[2 * n + j] = k * (-ad[j] - law.lam[j] * vd[j]);
+      }
   }
 
   // ---- the accurate integrator's right-hand side ----------------------------------------------------
   // ẋ = (q̇, q̈) at time t with the noise w: continuous control τ = the law at (t, q, q̇) (held =
-  // nullptr), sampled control the held τ_act; σ and τ_act are returned when asked for.
+  // nullptr), sampled control the held τ_act; σ and τ_act are returned when asked for. With a
+  // stateful law in continuous control x = (q, q̇, z) and ẋ = (q̇, q̈, ż).
   void rhs(double t_, const double * xs, const double * w, const double * held, double * dx, double * sigma = nullptr,
            double * tau_out = nullptr)
   {
@@ -548,10 +561,14 @@ struct Loop
     double t[MAXJ];
     if (held == nullptr)
     {
-      double qd[MAXJ], vd[MAXJ], ad[MAXJ], a[MAXJ], s[MAXJ];
+      double qd[MAXJ], vd[MAXJ], ad[MAXJ], a[MAXJ], s[MAXJ], g[MAXJ];
+      const bool with_z = law.stateful();
       ref.at(t_, n, qd, vd, ad);
       for (int j = 0; j < n; ++j)
-        law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], a[j], s[j]);
+        law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], with_z ? xs[2 * n + j] : 0.0, a[j], s[j], g[j]);
+      if (with_z)
+        for (int j = 0; j < n; ++j)
+          dx[2 * n + j] = g[j];
       torque(q, v, a, t);
       if (sigma)
         for (int j = 0; j < n; ++j)
@@ -608,8 +625,11 @@ struct Accurate
   double h_next;  // the step the controller proposes for the next step, s
   long accepted = 0, rejected = 0, evaluations = 0;
 
+  // m = 2n, or 3n with a stateful law's integrator in continuous control (sampled: z is updated
+  // at the samples by the caller, app/core/sim/accurate.py)
   Accurate(Loop * l, double rtol_, double atol_, double h0, double q_lim, double v_lim)
-  : loop(l), m(2 * l->n), rtol(rtol_), atol(atol_), q_limit(q_lim), v_limit(v_lim), h_next(h0)
+  : loop(l), m((l->law.stateful() && !l->sampled ? 3 : 2) * l->n), rtol(rtol_), atol(atol_), q_limit(q_lim), v_limit(v_lim),
+    h_next(h0)
   {
   }
 
@@ -927,15 +947,22 @@ int tsmc_loop_run(void * loop, long k0, long steps, double * x, double * tau, do
 }
 
 // The law's τ_act and σ at (t, q, q̇) as the controller sees it (the accurate integrator's records
-// and its sampled controller): the reference at t.
-void tsmc_loop_law(void * loop_, double t, const double * q, const double * v, double * tau, double * sigma)
+// and its sampled controller): the reference at t; a stateful law at its integrator z (nullptr: 0),
+// its rate ż into ``rate`` (nullptr: not asked for).
+void tsmc_loop_law(void * loop_, double t, const double * q, const double * v, const double * z, double * tau, double * sigma,
+                   double * rate)
 {
   auto * loop = static_cast<tsmc::Loop *>(loop_);
   const int n = loop->n;
-  double qd[tsmc::MAXJ], vd[tsmc::MAXJ], ad[tsmc::MAXJ], a[tsmc::MAXJ];
+  double qd[tsmc::MAXJ], vd[tsmc::MAXJ], ad[tsmc::MAXJ], a[tsmc::MAXJ], g[tsmc::MAXJ];
   loop->ref.at(t, n, qd, vd, ad);
   for (int j = 0; j < n; ++j)
-    loop->law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], a[j], sigma[j]);
+  {
+    g[j] = 0.0;
+    loop->law.eval(j, q[j] - qd[j], v[j] - vd[j], ad[j], z ? z[j] : 0.0, a[j], sigma[j], g[j]);
+    if (rate)
+      rate[j] = g[j];
+  }
   loop->torque(q, v, a, tau);
 }
 
@@ -957,7 +984,8 @@ int tsmc_accurate_segment(void * acc_, long k, long stop, double dt, double * x,
   auto * acc = static_cast<tsmc::Accurate *>(acc_);
   tsmc::Loop * loop = acc->loop;
   const int n = loop->n;
-  tsmc::Vec y = Eigen::Map<tsmc::Vec>(x, 2 * n);
+  tsmc::Vec y = Eigen::Map<tsmc::Vec>(x, acc->m);  // (q, q̇) or (q, q̇, z)
+  const double * z = acc->m > 2 * n ? y.data() + 2 * n : nullptr;
   *done = 0;
   int code = 0;
   try
@@ -967,7 +995,7 @@ int tsmc_accurate_segment(void * acc_, long k, long stop, double dt, double * x,
       if (kk < stop || last)
       {
         const long r = kk - k;
-        tsmc_loop_law(loop, kk * dt, y.data(), y.data() + n, T + r * n, S + r * n);
+        tsmc_loop_law(loop, kk * dt, y.data(), y.data() + n, z, T + r * n, S + r * n, nullptr);
         for (int j = 0; j < n; ++j)
         {
           Q[r * n + j] = y[j];
@@ -989,7 +1017,7 @@ int tsmc_accurate_segment(void * acc_, long k, long stop, double dt, double * x,
     set_error(exc.what());
     code = 3;
   }
-  for (int i = 0; i < 2 * n; ++i)
+  for (int i = 0; i < acc->m; ++i)
     x[i] = y[i];
   counts[0] = acc->accepted;
   counts[1] = acc->rejected;

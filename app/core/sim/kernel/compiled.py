@@ -75,7 +75,7 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "tsmc_loop_free": (None, [ctypes.c_void_p]),
     "tsmc_loop_run": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, _D, _D, _D, _D, _D, _D, _D, _D, _D, _D,
                                      ctypes.c_long, ctypes.c_double, ctypes.c_long, _D, ctypes.c_long, _D, _D, _D, _D, _D, _D]),
-    "tsmc_loop_law": (None, [ctypes.c_void_p, ctypes.c_double, _D, _D, _D, _D]),
+    "tsmc_loop_law": (None, [ctypes.c_void_p, ctypes.c_double, _D, _D, _D, _D, _D, _D]),
     "tsmc_accurate_new": (ctypes.c_void_p, [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                             ctypes.c_double, ctypes.c_double]),
     "tsmc_accurate_free": (None, [ctypes.c_void_p]),
@@ -284,10 +284,16 @@ class CompiledLoop:
     def law(self, t: float, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(τ_act, σ) of the law at time t for the controller's view (q, q̇), the reference at t
         evaluated in C++ (the accurate integrator's records and sampled controller)."""
-        tau, sigma = np.empty(self.n), np.empty(self.n)
+        return self.law_z(t, q, v)[:2]
+
+    def law_z(self, t: float, q: np.ndarray, v: np.ndarray, z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(τ_act, σ, ż) of :meth:`law` with a stateful law's integrator z (None: 0; ż: its rate,
+        zeros for the stateless laws)."""
+        tau, sigma, rate = np.empty(self.n), np.empty(self.n), np.empty(self.n)
+        zz = None if z is None else np.ascontiguousarray(z, dtype=float)
         self.lib.tsmc_loop_law(self._loop.handle, t, _p(np.ascontiguousarray(q, dtype=float)),
-                               _p(np.ascontiguousarray(v, dtype=float)), _p(tau), _p(sigma))
-        return tau, sigma
+                               _p(np.ascontiguousarray(v, dtype=float)), _p(zz), _p(tau), _p(sigma), _p(rate))
+        return tau, sigma, rate
 
 
 class StepFailed(FloatingPointError):
@@ -302,16 +308,15 @@ class StepFailed(FloatingPointError):
 class Rodas4:
     """The accurate integrator's C++ half: RODAS4 with error control on one loop's continuous-time
     closed loop (see closed_loop.cpp). :meth:`segment` integrates over grid points with the noise
-    row and the held torque (or the law) fixed, recording the state, σ and τ at each."""
+    row and the held torque (or the law) fixed, recording the state, σ and τ at each. The state is
+    (q, q̇), or (q, q̇, z) for a stateful law (the STA) in continuous control (:attr:`size`)."""
 
     def __init__(self, loop: CompiledLoop, rtol: float, atol: float, h0: float, q_limit: float, v_limit: float):
-        if loop.spec.law.kind == LAWS["sta"]:
-            raise Unavailable("RODAS4 here integrates (q, q̇) only, not a law's integrator state (the super-twisting z): "
-                              "scipy's Radau serves (app.core.sim.accurate)")
         self.loop, self.lib, self.n = loop, loop.lib, loop.n
         handle = self.lib.tsmc_accurate_new(loop._loop.handle, rtol, atol, h0, q_limit, v_limit)
         self._acc = _AccurateHandle(self.lib, handle, loop)
         self.counts = np.zeros(3, dtype=np.int64)  # accepted steps, rejected steps, right-hand sides
+        self.size = (3 if loop.spec.law.kind == LAWS["sta"] and not loop.spec.sampled else 2) * self.n  # closed_loop.cpp's m
 
     def segment(self, k: int, stop: int, dt: float, x: np.ndarray, w: np.ndarray, held: np.ndarray | None, last: bool,
                 rows: dict[str, np.ndarray]) -> int:
