@@ -75,6 +75,9 @@ def cases():
     yield "planar SMC", dataclasses.replace(planar, controller="smc", **short)
     yield "planar SMC sign sampled", dataclasses.replace(planar, controller="smc", switching="sign", control=100.0, **short)
     yield "planar computed torque", dataclasses.replace(planar, controller="ctc", **short)
+    yield "planar super-twisting", dataclasses.replace(planar, controller="sta", **short)
+    yield "puma super-twisting sampled, q noise, friction", dataclasses.replace(puma, controller="sta", control=250.0, q_noise=1e-4,
+                                                                                  friction=True, lam=10.0, **short)
     yield "planar nominal plant", dataclasses.replace(planar, plant="nominal", noise_power=0.0, **short)
     yield "planar noise every step", dataclasses.replace(planar, noise_sample_time=1e-3, **short)
     for robot in ROBOT_NAMES[2:]:  # the example-robot-data arms: payload, saturation at the URDF limits

@@ -38,6 +38,8 @@ def scenarios(draw):
         rho=draw(st.floats(eps, 1 - eps)),
         boundary=draw(gains(-4, 0)),
         lam=vec(-2, 3),
+        sta_alpha=vec(-2, 3),
+        sta_beta=vec(-2, 4),
         kp=vec(-1, 5),
         kd=vec(-1, 3),
         uncertainty=draw(st.floats(0.0, 2.0)),

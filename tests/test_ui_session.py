@@ -273,6 +273,27 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
     assert session.wait_idle(DEADLINE) and session.result.scenario.switching == "sat" and c.boundary.visible
 
 
+def test_super_twisting_for_a_shows_its_gains_and_runs_as_b(session):
+    from app.core import CONTROLLERS
+
+    c = session.controls
+    c.duration.value = 2.0  # (its continuous-time check is scipy's: short runs keep the test fast)
+    assert session.wait_idle(DEADLINE)
+    c.controller.value = CONTROLLERS["sta"]
+    assert session.wait_idle(DEADLINE) and session.result.scenario.controller == "sta"
+    assert c.lam.visible and c.sta_alpha.visible and c.sta_beta.visible
+    assert not (c.beta[0].visible or c.k1[0].visible or c.k2[0].visible or c.rho.visible or c.switching.visible)
+    c.sta_beta.value = 150.0
+    assert session.wait_idle(DEADLINE) and session.result.scenario.sta_beta == (150.0, 150.0)
+    assert session.result.status == "ok"
+    c.controller.value = CONTROLLERS["tsm"]
+    assert session.wait_idle(DEADLINE) and not c.sta_alpha.visible
+    c.b_controller.value = CONTROLLERS["sta"]
+    assert wait(lambda: session.result_b is not None and session.result_b.scenario.controller == "sta")
+    assert session.result_b.scenario.sta_beta == (150.0, 150.0)  # B keeps the gains the panel had
+    assert wait(lambda: "super-twisting (STA) on s = ė + λe" in session.controls.b_summary.content)
+
+
 def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
     c = session.controls
     c.b_controller.value = "computed torque PD"
