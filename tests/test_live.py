@@ -16,6 +16,8 @@ from app.core.sim.setup import make_controller, prepare
 SCENARIOS = {
     "planar opening": opening_scenario("planar_rr"),
     "puma paper": paper_scenario("puma560"),
+    "super-twisting": dataclasses.replace(opening_scenario("planar_rr"), controller="sta"),  # its z carried in the State
+    "super-twisting 200 Hz": dataclasses.replace(opening_scenario("planar_rr"), controller="sta", control=200.0),
     "sampled, measured, filtered": dataclasses.replace(opening_scenario("planar_rr"), control=200.0, q_noise=1e-3,
                                                       velocity="filtered"),
     "friction, limits, Ts = 5 ms": dataclasses.replace(paper_scenario("puma560"), friction=True, saturate=True,
@@ -220,3 +222,15 @@ def test_the_pacer_follows_the_clock_and_slows_down_when_behind():
     assert p.due(101.113, 0.068) == 10 and not p.behind  # the backlog was dropped, not piled up
     with pytest.raises(ValueError, match="speed"):
         p.set_speed(2.0, 0.0, 0.0)
+
+
+def test_switching_to_or_from_the_super_twisting_law_empties_its_integrator():
+    sc = dataclasses.replace(opening_scenario("planar_rr"), controller="sta")
+    live = run_live(sc, 300)
+    assert np.all(live.state.z != 0.0)  # z has built up (the load, the noise)
+    live.change(dataclasses.replace(sc, sta_beta=200.0))  # a gain: the integrator is kept
+    assert np.all(live.state.z != 0.0)
+    live.change(dataclasses.replace(sc, controller="tsm"))
+    assert np.all(live.state.z == 0.0)
+    live.advance(50)
+    assert np.all(live.state.z == 0.0) and live.running  # a stateless law leaves it alone
