@@ -10,7 +10,7 @@ Every public name is importable from here (the UI and notebooks use only this)::
 The sub-packages are the layers, each importing only those before it:
 
     model/     the arm: robots, Pinocchio models and the plant's uncertainty, reference, actuators, noise, kinematics
-    control/   the control laws (eqs. 8-13 corrected, SMC, computed torque), written once
+    control/   the control laws (eqs. 8-13 corrected, SMC, computed torque, super-twisting), written once
     scenario/  what a run is: Scenario and its rules, named cases, preset files and codes
     sim/       running one: setup (the arm resolved once), kernels (C++ and Python), simulate, batch, accurate, live, metrics
     run/       where runs happen: child processes, executors (embedded or dask)
