@@ -228,7 +228,6 @@ def _accurate_scipy(setup: Setup, rtol: float, progress: Callable | None, cancel
     z = np.zeros(n) if stateful else None  # a stateful law's integrator (the STA's z)
     status, message, k = "ok", "", 0
     held = np.zeros(n)
-    law = loop.law
     try:
         for stop in _breakpoints(sc, steps, hold):
             w = setup.noise[k // per_noise]
