@@ -309,3 +309,16 @@ def test_equal_effort_comparison_with_the_sta_as_b():
     assert match.scenario.controller == "sta"
     reached = max(m["max_tau"] for m in simulate_accurate(match.scenario).metrics)
     assert reached == pytest.approx(match.target, rel=0.02)
+
+
+def test_a_batch_of_sta_runs_without_the_compiled_kernel_goes_run_by_run_on_the_python_kernel(monkeypatch):
+    """The NumPy engine has no form of the integrator z: the batch is simulate()'s runs exactly."""
+    from app.core import simulate_batch
+
+    monkeypatch.setenv("TSMC_LAB_KERNEL", "python")
+    scs = [arm_case(duration=0.5, sta_alpha=a) for a in (10.0, 20.0)]
+    batch = simulate_batch(scs)
+    for sc, metrics, status in zip(scs, batch.metrics, batch.status):
+        res = simulate(sc)
+        assert res.kernel == "python" and status == res.status == "ok"
+        assert metrics == res.metrics
