@@ -17,7 +17,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from app.core import matched, opening_scenario, predict, simulate, simulate_accurate
-from app.core.control.laws import SuperTwisting, sta_accel
+from app.core.control.laws import SuperTwisting, sta_accel, sta_sufficient
+from app.core.scenario.definition import STA_ALPHA, STA_BETA
 from app.core.sim.kernel import compiled_available, loop_for
 from app.core.sim.setup import prepare
 from app.core.sim.simulate import run_setup
@@ -40,6 +41,10 @@ def disturbance(t):
 
 def test_the_gains_meet_levants_sufficient_condition():
     assert BETA > L and ALPHA ** 2 >= 4 * L * (BETA + L) / (BETA - L)
+    assert sta_sufficient(ALPHA, BETA, L) and not sta_sufficient(8.0, BETA, L) and not sta_sufficient(100.0, L, L)
+    # the scenario's defaults (α = 15, β = 110, Levant's 1.5√L, 1.1L for L = 100) meet it up to L = 31 only
+    assert sta_sufficient(STA_ALPHA, STA_BETA, 31.0) and not sta_sufficient(STA_ALPHA, STA_BETA, 32.0)
+    assert not sta_sufficient(1.5 * math.sqrt(100.0), 1.1 * 100.0, 100.0)
 
 
 def independent_solve(tol=1e-4):

@@ -190,6 +190,13 @@ def ctc_accel(e, ed, add, kp, kd):
 STA_POWER = 0.5  # the ½ of the super-twisting term sig(s)^½
 
 
+def sta_sufficient(alpha: float, beta: float, lipschitz: float) -> bool:
+    """Levant's (1998) sufficient condition for the super-twisting law to bring s and ṡ to 0 in
+    finite time against a disturbance d of ṡ with |ḋ| ≤ L = ``lipschitz`` (rad/s³): β > L and
+    α² ≥ 4L·(β + L)/(β − L) (α in rad^½/s^(3/2), β in rad/s³; see :class:`SuperTwisting`)."""
+    return beta > lipschitz and alpha * alpha >= 4.0 * lipschitz * (beta + lipschitz) / (beta - lipschitz)
+
+
 def sta_accel(e, ed, add, z, lam, alpha, beta, sig=sig, w=sign):
     """Super-twisting on s = ė + λe: a = q̈d − λė − α·sig(s)^½ + z, ż = −β·w(s), w = sign (or a
     regularised sign). Returns (a, s, ż): a in rad/s², s in rad/s, ż in rad/s³."""
@@ -344,10 +351,12 @@ class SuperTwisting:
 
         β > L   and   α² ≥ 4L·(β + L)/(β − L)
 
-    bring (s, ṡ) to (0, 0) in finite time, and then d is cancelled exactly (z = −d). Levant's
-    recommended choice is α = 1.5·√L, β = 1.1·L. It is finite time *of s*: on s = 0 the error
-    slides as ė = −λe, exponentially — unlike the TSM, whose surface makes e itself reach 0 in
-    finite time. The condition is sufficient, not necessary.
+    bring (s, ṡ) to (0, 0) in finite time, and then d is cancelled exactly (z = −d)
+    (:func:`sta_sufficient`). The condition is sufficient, not necessary, and conservative: the
+    choice Levant uses in practice, α = 1.5·√L, β = 1.1·L, does not meet it (the scenario's
+    defaults α = 15, β = 110 are that choice for L = 100 rad/s³; they meet the condition for
+    L ≤ 31 rad/s³). It is finite time *of s*: on s = 0 the error slides as ė = −λe,
+    exponentially — unlike the TSM, whose surface makes e itself reach 0 in finite time.
 
     ``power`` is the sig(x)^p of the law (exact; :func:`soft_sig` in the accurate integrator, which
     then regularises the sign of ż as the discontinuous TSM's: power(s, 0)).

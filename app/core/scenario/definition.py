@@ -41,8 +41,9 @@ VELOCITIES = ("exact", "filtered")
 MAX_WORK = 1_000_000  # joint-steps of one run (duration/dt × dof)
 MAX_DURATION = 600.0
 MAX_SEED = 2**63  # seeds are in [0, MAX_SEED)
-# the super-twisting gains unless told otherwise: Levant's choice α = 1.5·√L, β = 1.1·L for a
-# disturbance rate L = 100 rad/s³ (α = 15, β = 110), which settles the 2-link paper case
+# the super-twisting gains unless told otherwise: Levant's practical choice α = 1.5·√L, β = 1.1·L
+# for a disturbance rate L = 100 rad/s³ (α = 15, β = 110); they settle the 2-link arm's opening
+# case (s in 0.17 s) and meet the sufficient condition (laws.sta_sufficient) for L ≤ 31 rad/s³
 STA_ALPHA, STA_BETA = 15.0, 110.0
 # the switching function each controller uses unless told otherwise (see :func:`switch_controller`)
 DEFAULT_SWITCHING = {"tsm_discontinuous": "sign", "smc": "sat"}
