@@ -16,6 +16,7 @@ CONTROLLER_FIELDS: dict[str, tuple[str, ...]] = {  # the scenario fields each co
     "tsm_discontinuous": ("beta", "k1", "k2", "gamma", "switching", "boundary"),
     "smc": ("lam", "k1", "k2", "switching", "boundary"),
     "ctc": ("kp", "kd"),
+    "sta": ("lam", "sta_alpha", "sta_beta"),
 }
 
 
@@ -63,7 +64,8 @@ def switch_controller(sc: Scenario, controller: str) -> Scenario:
       user turns on afterwards;
     * ``tsm``: eq. (12) needs k1 > 0, so joints with k1 = 0 get the preset's k1;
     * ``smc``: the boundary layer sat(s/Δ) (a textbook SMC with sign chatters);
-    * ``ctc``: nothing to set.
+    * ``sta``, ``ctc``: nothing to set (the super-twisting law is continuous as it stands: its
+      sign acts on ż only, and it reads λ, α, β alone).
     """
     choice("controller", controller, tuple(CONTROLLERS))
     if controller == "tsm_discontinuous":
@@ -88,6 +90,8 @@ def controller_label(sc: Scenario) -> str:
             return f"TSM with {layer} (eq. 11, sign → sat)"
         extra = "" if all(k == 0.0 for k in sc.k1) else " + k1σ"  # type: ignore[union-attr]
         return f"discontinuous TSM (eq. 10-11{extra})"
+    if sc.controller == "sta":
+        return "super-twisting (STA) on s = ė + λe"
     if sc.controller == "smc":
         return "conventional SMC, " + ("sign" if sc.switching == "sign" else layer.replace("σ", "s"))
     return "computed torque PD"
