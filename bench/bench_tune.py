@@ -9,6 +9,11 @@ generation's population split across both). Reports evaluations per second (an e
 gain set run in every case) and the cost of the whole tuning, and checks that the three give the
 same tuned gains and the same history (bit for bit). Each cluster and child is started (and
 warmed) before its clock starts.
+
+``--searches``: instead, the search's own quality: the best worst-case Σ IAE found (3 s runs,
+seeds 0-3) at 100 and 300 evaluations by a random search (one Latin-hypercube population of the
+whole budget: DE stopped after its first population), DE with scipy's default population (15 per
+free gain) and with the app's (5 per free gain, :func:`app.core.studies.tune.population_size`).
 """
 from __future__ import annotations
 
@@ -36,14 +41,32 @@ def timed(base, budget, evaluate=None):
     return r, time.perf_counter() - t0
 
 
+def searches() -> None:
+    """The table of ``--searches`` (README, "Decisions")."""
+    base = dataclasses.replace(opening_scenario("planar_rr"), duration=3.0)
+    cases = [{"uncertainty": 0.0}, {"uncertainty": 1.0}]
+    print("| evaluations | random search | DE, 15 per gain | DE, 5 per gain |\n|---|---|---|---|")
+    for budget in (100, 300):
+        row = []
+        for population in (budget, 45, None):  # (a population of the whole budget: its first generation only)
+            best = [tune(base, Objective("iae"), Constraints("urdf"), cases, ("beta", "k1", "k2"), budget=budget, seed=seed,
+                         population=population).chosen.objective for seed in range(4)]
+            row.append(f"{np.mean(best):.5f} ({min(best):.4f}–{max(best):.4f})")
+        print(f"| {budget} | " + " | ".join(row) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--budget", type=int, default=200)
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--robots", default="planar_rr,puma560")
+    parser.add_argument("--searches", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     build(quiet=False)
+    if args.searches:
+        searches()
+        return
     robots = args.robots.split(",")
     bases = {r: dataclasses.replace(opening_scenario(r), duration=args.duration) for r in robots}
     out = {}

@@ -396,6 +396,7 @@ def tune(
     cancel: Callable[[], bool] | None = None,
     evaluate: Callable[[Groups, Callable | None, Callable[[], bool] | None], Scored | None] | None = None,
     threads: int = 1,
+    population: int | None = None,
 ) -> TuneResult:
     """Tune ``free`` gains of ``base`` (module docstring) with at most ``budget`` evaluations (one
     evaluation: one gain set run in every case; the panel's gains are one more) and, if given,
@@ -403,7 +404,8 @@ def tune(
     :func:`robust_cases` of ``base`` (u = 0 and 1, one seed). ``progress(fraction, partial)``
     after every generation and as runs finish (``partial()`` the result so far); ``cancel()``
     polled between chunks of steps: the result is then the best so far, status "cancelled".
-    ``threads``: the default ``evaluate``'s batch threads (a notebook's choice; the app uses 1)."""
+    ``threads``: the default ``evaluate``'s batch threads (a notebook's choice; the app uses 1).
+    ``population``: DE's population size (default :func:`population_size`)."""
     from scipy.optimize import differential_evolution
 
     start = time.perf_counter()
@@ -412,7 +414,7 @@ def tune(
     limits = _limits(base)
     evaluate = evaluate or (lambda groups, p, c: run_generation(groups, progress=p, cancel=c, threads=threads))
     n = len(gains)
-    population = max(5, min(15 * n, budget // 3))  # DE's population: ≥ 3 generations in the budget
+    population = population or population_size(n, budget)
     popsize = max(1, math.ceil(population / n))
     records: list[tuple[np.ndarray, ...]] = []  # per generation: objective, violation, fitness, iae, peak, tv
     state: dict[str, Any] = {"evaluated": 0, "best": None, "status": "done", "baseline": None}
@@ -468,6 +470,15 @@ def tune(
     except _Stop as stop:
         state["status"] = str(stop)
     return partial()
+
+
+def population_size(free: int, budget: int) -> int:
+    """DE's population for ``free`` gains and ``budget`` evaluations: 5 per gain, at most a third
+    of the budget (≥ 3 generations), at least 5. Measured (README, "Decisions"): on the 2-link
+    arm's (β, k1, k2), 5 per gain found a lower worst-case Σ IAE than scipy's default 15 per gain
+    and than a Latin-hypercube random search of the same budget, at 100 and at 300 evaluations,
+    for each of 4 seeds (more generations beat a wider first population at these budgets)."""
+    return max(5, min(5 * free, budget // 3))
 
 
 def _current(base: Scenario, g: Free) -> float:
