@@ -406,6 +406,22 @@ def test_robustness_study_shows_distributions_per_controller(session):
         assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10
 
 
+def test_another_robot_clears_the_study_tab(session):
+    """Issue 24: the Study tab kept the 2-link arm's study (table, histograms) after the robot
+    was changed to the PUMA; the gain map tab was cleared, the study tab not."""
+    view = session.longjobs.robust
+    view.count.value = 10
+    session.controls.duration.value = 1.0
+    assert session.wait_idle(DEADLINE)
+    view.run.value = True
+    assert wait(lambda: view.study is not None)
+    assert view.table.content and view.plots and view.box.visible
+    session.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    assert session.wait_idle(DEADLINE) and session.result.scenario.robot == "puma560"
+    assert view.study is None and view.table.content == "" and view.plots == [] and not view.box.visible
+    assert view.status.content == view.intro and view.run.visible
+
+
 def test_the_projector_size_enlarges_text_and_lines(session):
     session.controls.text_size.value = "projector"
     session._projector("projector")

@@ -17,6 +17,7 @@ class BackgroundView:
         self.run = gui.add_button(run_label)
         self.cancel = gui.add_button("Cancel", visible=False, color="red")
         self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.intro = intro
         self.status = gui.add_markdown(intro)
 
     def started(self, text: str = "queued…") -> None:
@@ -31,6 +32,11 @@ class BackgroundView:
     def stopped(self, text: str) -> None:
         self.run.visible, self.cancel.visible, self.progress.visible = True, False, False
         self.status.content = text
+
+    def forget(self) -> None:
+        """Back to the section as it opened (no job, the intro as its status); subclasses also
+        remove what they showed."""
+        self.stopped(self.intro)
 
     def show(self, result: Any) -> None:  # pragma: no cover - abstract
         raise NotImplementedError

@@ -234,6 +234,8 @@ class GainMapView(BackgroundView):
         self._tiles.append(self.scene.add_label("/gainmap/title", TITLES[key], position=(x0 + nx * TILE / 2, 0.3, z0 + ny * TILE + 0.05)))
 
     def clear(self) -> None:
+        """No map on show (another robot: its maps do not apply)."""
+        self.forget()
         self.map = None
         for tile in self._tiles:
             tile.remove()

@@ -86,6 +86,8 @@ class LongJobs:
         return True
 
     def clear(self) -> None:
-        """Another robot: its maps do not apply."""
+        """Another robot: its maps and studies do not apply (issue 24: the Study tab kept the
+        other robot's results)."""
         self.cancel()
         self.gainmap.clear()
+        self.robust.clear()

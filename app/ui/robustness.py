@@ -73,6 +73,19 @@ class RobustnessView(BackgroundView):
 
         return run
 
+    def clear(self) -> None:
+        """No study on show (another robot: its studies do not apply)."""
+        self.forget()
+        self.study = None
+        self.table.content = ""
+        self._remove_plots()
+        self.box.visible = False
+
+    def _remove_plots(self) -> None:
+        for p in self.plots:
+            p.remove()
+        self.plots = []
+
     def show(self, st: Study) -> None:
         """Table and histograms of ``st``; ``self.study`` is set last (tests wait for it)."""
         lines = ["| controller | Σ IAE median [q1, q3] | IAE p95 | IAE max | t_e median | settled |", "|---|---|---|---|---|---|"]
@@ -81,9 +94,7 @@ class RobustnessView(BackgroundView):
             lines.append(f"| {label} | {short(a['median'])} [{short(a['q1'])}, {short(a['q3'])}] | {short(a['p95'])} | "
                          f"{short(a['max'])} | {short(t['median'])} | {100 * t['finite']:.0f} % |")
         self.table.content = "\n".join(lines)
-        for p in self.plots:
-            p.remove()
-        self.plots = []
+        self._remove_plots()
         for key, title in (("iae", "Σ IAE (rad·s), log bins: how many cases"), ("t_e", "slowest t_e (s), log bins (∞ not shown)")):
             edges = log_edges(st, key)
             series = [uplot.Series(label=key)] + [
