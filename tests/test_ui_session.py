@@ -64,6 +64,30 @@ def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
     assert w.started < 41 and w.failed == 0  # pending changes are replaced, not queued one by one
 
 
+def test_back_to_the_opening_case_without_a_reload(session):
+    """Issue 24: there was no way back to the opening case but a reload. The button undoes every
+    change, a comparison and a lesson, on the robot on show."""
+    c = session.controls
+    c.beta[0].value, c.k2[1].value = 3.0, 50.0
+    c.freeze_b.value = True  # a click: B is the changed case
+    assert session.wait_idle(DEADLINE) and session.runs.b_side is not None
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("planar_rr")
+    assert (c.beta[0].value, c.k2[1].value) == (15.0, 30.0) and session.runs.b_side is None
+    assert "Opening case" in c.case_line.content
+    session.lessons.go(1)  # lesson 1, then back
+    assert session.wait_idle(DEADLINE) and session.lesson == 0
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("planar_rr")
+    assert session.lesson is None and session.lessons.index is None and not session.results.lesson.visible
+    c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    assert session.wait_idle(DEADLINE)
+    c.k1[2].value = 7.0
+    assert session.wait_idle(DEADLINE) and session.result.scenario != opening_scenario("puma560")
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("puma560")
+
+
 def test_robot_switch_opens_the_pumas_converging_case(session):
     c = session.controls
     c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"

@@ -52,6 +52,8 @@ class Controls:
         self.case_line = gui.add_html("")
         self.text_size = gui.add_button_group("Text", ("screen", "projector"), hint="projector: text ≥ 16 px and thicker lines")
         self.paper_gains = gui.add_button("Load the paper's own gains", hint="The paper's preset for this robot (§4.1.1 / §4.2.1)")
+        self.opening = gui.add_button("Back to the opening case", hint="This arm's case as the tab opened on it: every change, "
+                                      "lesson and comparison undone (no reload needed)")
         self.lesson_slot = gui.add_folder("Lessons", expand_by_default=True)
         with gui.add_folder("Robot & controller"):
             self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])

@@ -279,6 +279,7 @@ class Session:
         c.on_change(lambda handle: self._changed(handle))
         c.robot.on_update(lambda _e: None if self._muted() else self.apply(opening_scenario(c.robot_name()), "opening"))
         c.paper_gains.on_click(lambda _e: self.apply(paper_scenario(c.robot_name()), "paper"))
+        c.opening.on_click(lambda _e: self.reset())
         c.download_csv.on_click(lambda event: self.download(event, "csv"))
         c.download_json.on_click(lambda event: self.download(event, "json"))
         c.download_py.on_click(lambda event: self.download(event, "py"))
@@ -314,6 +315,16 @@ class Session:
             self.results.build(sc.dof, compare=self.runs.b_side is not None)
             self.scene.load(sc.robot)
         self._submit(lambda: sc)
+
+    def reset(self) -> None:
+        """Back to the robot's opening case (:func:`app.core.opening_scenario`), as the tab opened
+        on it: no lesson, no case B (issue 24: only a reload did this)."""
+        if self.lesson is not None:
+            self.lessons.stopped()
+            self.start_lesson(None)
+        if self.runs.b_side is not None:
+            self.stop_compare()
+        self.apply(opening_scenario(self.controls.robot_name()), "opening")
 
     def _case_line(self, sc: Scenario, case: str) -> str:
         """One visible line on the case on show (the longer reason in its tooltip)."""
