@@ -88,6 +88,20 @@ def test_a_gain_change_applies_to_the_running_arm_and_is_marked(session):
     assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 999.0  # the box left as typed
 
 
+def test_a_refusal_ends_when_the_value_is_corrected(session, monkeypatch):
+    """Issue 24: a refusal stayed in the live status for its 6 s after the corrected value ran
+    (here the notice would stay for good: it must end with the valid value, not with time)."""
+    monkeypatch.setattr(live_view, "NOTICE", 3600.0)
+    s = session
+    turn_on(s)
+    s.controls.rho.value = 0.0
+    assert wait(lambda: "not run: ρ" in s.results.status.content)
+    s.controls.rho.value = 0.5
+    assert wait(lambda: s.live.run.sc.rho == 0.5)
+    assert s.live._notice[0] == ""
+    assert wait(lambda: "live · t =" in s.results.status.content and "not run" not in s.results.status.content)
+
+
 def test_kick_buttons_push_the_joint_and_the_row_says_when_it_is_back(session):
     s = session
     turn_on(s)

@@ -488,9 +488,11 @@ class Live:
             self.restart(sc)
 
     def notice(self, text: str) -> None:
-        """Say ``text`` with the live status for :data:`NOTICE` s (e.g. a refused value)."""
+        """Say ``text`` with the live status for :data:`NOTICE` s (e.g. a refused value); ``""``
+        ends the notice on show (the value was corrected: issue 24's stale refusal)."""
         self._notice = (text, time.monotonic() + NOTICE)
-        self.results.set_status(text)
+        if text:
+            self.results.set_status(text)
 
     def kick(self, joint: int) -> None:
         with self.lock:

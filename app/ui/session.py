@@ -359,6 +359,8 @@ class Session:
             return
         with self._edit_lock:
             self._invalid = None
+        if self.live.on:  # the panel reads: a refusal on show is over (a batch run's "running…" replaces it)
+            self.live.notice("")
 
     def _restore_invalid(self, handle: Any) -> None:
         """The user moved on from a box left with a refused value (``handle`` changed, not it):
