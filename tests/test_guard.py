@@ -199,6 +199,44 @@ def test_websocket_handshakes(guarded):
     assert handshake_status(f"{ws}/preset/abc?token={TOKEN}", own) == 101
 
 
+def test_an_oversized_websocket_message_closes_its_connection_unread(guarded):
+    """Issue 25: viser lets a message be 50 MB and buffers it whole (six raw connections × 49 MB:
+    +524 MB). A message over MAX_MESSAGE closes its connection with 1009 (message too big) before
+    its payload is read; an upload's largest part (512 KiB of a file) still goes through."""
+    import asyncio
+
+    import msgspec.msgpack
+    from serving import camera_message, subprotocol
+    from viser._messages import FileTransferPart
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    from app.ui.guard import MAX_MESSAGE
+
+    part = FileTransferPart(source_component_uuid=None, transfer_uuid="no-such-transfer", part_index=0, content=b"x" * 2**19)
+    part_bytes = msgspec.msgpack.encode(part.as_serializable_dict())
+
+    async def attempt() -> tuple[int | None, bool]:
+        url = f"ws://127.0.0.1:{guarded.port}/?token={TOKEN}"
+        async with connect(url, subprotocols=[subprotocol()], open_timeout=DEADLINE, max_size=None) as ws:
+            await ws.send(camera_message())
+            await ws.send(part_bytes)  # an upload's part: accepted (and dropped: no such transfer)
+            await asyncio.wait_for(await ws.ping(), DEADLINE)  # answered: the part did not close the connection
+            alive = ws.close_code is None
+            try:
+                await ws.send(b"\0" * (2 * MAX_MESSAGE))
+                async with asyncio.timeout(DEADLINE):
+                    async for _ in ws:
+                        pass
+            except ConnectionClosed:
+                pass
+            return ws.close_code, alive
+
+    code, alive = asyncio.run(attempt())
+    assert alive and len(part_bytes) < MAX_MESSAGE
+    assert code == 1009
+
+
 def test_page_answers_carry_the_headers(guarded):
     base = f"http://127.0.0.1:{guarded.port}"
     code, headers, body = get(f"{base}/")

@@ -52,6 +52,11 @@ CSP = "; ".join((
     "form-action 'none'",
     "frame-ancestors 'none'",
 ))
+# The largest message a tab's page sends is a part of an uploaded file: viser's upload button
+# cuts files into 512 KiB parts (its UploadButton.tsx); a preset is at most MAX_JSON = 16 KiB.
+# viser lets every websocket message be 50 MB, and buffers each before looking at it: six raw
+# connections sending 49 MB each cost the server +524 MB (issue 25). Ours may be 1 MiB.
+MAX_MESSAGE = 2**20  # bytes of one incoming websocket message; a bigger one closes its connection (1009)
 SECURITY_HEADERS = (
     ("Content-Security-Policy", CSP),
     ("X-Frame-Options", "DENY"),
@@ -204,7 +209,8 @@ def install(server: Any, policy: Policy) -> None:
 
     websockets calls ``Server.process_request`` for every request (viser's serves the page
     files from it) and ``process_response`` for every answer, reading both attributes anew for
-    each connection; wrapping them is the smallest hook. Requests that arrive before this runs
+    each connection; wrapping them is the smallest hook. It also caps each connection's incoming
+    messages at :data:`MAX_MESSAGE` (viser asks websockets for 50 MB). Requests that arrive before this runs
     (the server starts listening inside ``viser.ViserServer()``) are checked again by
     ``App._connect`` before a Session is built for them.
     """
@@ -212,6 +218,9 @@ def install(server: Any, policy: Policy) -> None:
     serve = ws_server.process_request
 
     def process_request(connection: Any, request: Any) -> Any:
+        # read by the frame parser before each frame, so set before the first: a frame whose
+        # header declares more is refused before its payload is read (websockets' PayloadTooBig)
+        connection.protocol.max_message_size = MAX_MESSAGE
         answer = decide(policy, request.path, request.headers)
         if answer is not None:
             return connection.respond(answer.status, answer.text)

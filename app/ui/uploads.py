@@ -6,8 +6,8 @@ the callback comes after a 300 MB upload has been buffered. :func:`limit_uploads
 tab's upload-start handler with one that refuses a transfer whose declared size is over the cap
 (its parts are then dropped as they arrive: viser ignores parts of a transfer it does not know),
 and the part handler with one that drops a transfer whose parts exceed the cap (a client lying
-about the size). What remains is bounded by viser's websocket message limit (50 MB per message,
-received and dropped). This is the one place that reaches into viser's upload internals; the
+about the size). What remains is bounded by the websocket message limit (:data:`app.ui.guard.MAX_MESSAGE`,
+1 MiB per message; viser's own would be 50 MB). This is the one place that reaches into viser's upload internals; the
 test fails loudly if they change.
 """
 from __future__ import annotations
