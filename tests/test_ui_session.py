@@ -404,6 +404,46 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     assert session.wait_idle(DEADLINE) and session.result.scenario == gm.scenario(*gm_view.front[0])
 
 
+def test_a_gain_map_whose_process_dies_runs_once_more_and_says_so(session, monkeypatch):
+    """Issue 25: a child killed mid-map lost the map in embedded mode (dask runs the part again).
+    It runs once more on a fresh child and the tab says so; a second death is its error."""
+    import os
+    import signal
+
+    from app.core import gain_map
+    from app.core.run.isolated import IsolatedSimulator
+
+    pids = []  # the child of each call of the map
+    call = IsolatedSimulator.call
+
+    def recorded(self, fn, *args, **kw):
+        if fn is gain_map:
+            self._ensure()
+            pids.append(self.pid)
+        return call(self, fn, *args, **kw)
+
+    monkeypatch.setattr(IsolatedSimulator, "call", recorded)
+    view = session.longjobs.gainmap
+    view.size.value = 12
+    assert session.wait_checked(DEADLINE)
+    for deaths in (1, 2):
+        pids.clear()
+        view.run.value = True
+        assert wait(lambda: len(pids) == 1 and view.progress.value > 0)  # mid-map
+        os.kill(pids[0], signal.SIGKILL)
+        assert wait(lambda: len(pids) == 2 and view.progress.value > 0 or not view.cancel.visible)
+        assert "run again from the start: the simulation process ended mid-run (exit code -9)" in view.status.content
+        if deaths == 1:
+            assert wait(lambda: view.map is not None)
+            assert view.map.maps["iae"].shape == (12, 12) and "Best Σ IAE" in view.status.content
+            assert "run again from the start" in view.status.content
+        else:
+            os.kill(pids[1], signal.SIGKILL)
+            assert wait(lambda: not view.cancel.visible)
+            assert view.status.content.startswith("error: ") and "ended mid-run (exit code -9)" in view.status.content
+            assert len(pids) == 2  # once more, not for ever
+
+
 def test_gain_map_can_be_cancelled(session):
     gm_view = session.longjobs.gainmap
     gm_view.size.value = 16

@@ -46,7 +46,7 @@ for _module, _names in {
     "sim.batch": "simulate_batch",
     "sim.export": "to_csv to_json",
     "sim.live": "DRAG_STIFFNESS FIXED KICK_TIME WINDOW Event LiveRun Pacer default_kick",
-    "run.isolated": "ChildStartError IsolatedSimulator",
+    "run.isolated": "ChildStartError IsolatedSimulator SimulationProcessDied",
     "run.executors": "DaskExecutor EmbeddedExecutor Executor InThread Runner make_executor parse_workers",
     "run.cluster": "local_client",
     "studies.theory": "predict",

@@ -3,7 +3,8 @@
 At most one runs per tab (a new one replaces it); they go to the shared scheduler as ``sweep``
 jobs, which run one at a time across the server and never take the last worker from
 interactive runs (:mod:`app.ui.scheduler`); while one waits, its status says its place in the
-queue. A gain map runs in a worker's child process (:func:`app.core.studies.sweep.gain_map`); a study
+queue. A gain map runs in a worker's child process (:func:`app.core.studies.sweep.gain_map`; if that
+process dies mid-map, the map runs once more on a fresh one and its status says so); a study
 drives dask from the worker thread (:func:`app.core.studies.montecarlo.study`).
 """
 from __future__ import annotations
@@ -53,7 +54,8 @@ class LongJobs:
             view.stopped(f"not run: {exc}")
             return
         self.cancel()  # a new long job replaces the running one
-        job = Job(self.key, "sweep", dataclasses.replace(base), self._done, self._progress, self._error, self._queued, **work)
+        job = Job(self.key, "sweep", dataclasses.replace(base), self._done, self._progress, self._error, self._queued,
+                  on_retry=self._retry, **work)
         self.job, self.view = job, view
         view.started()
         self.scheduler.submit(job)
@@ -71,6 +73,10 @@ class LongJobs:
     def _progress(self, job: Job, fraction: float, _snapshot: Any) -> None:
         if job is self.job:
             self.view.progressed(fraction)
+
+    def _retry(self, job: Job, why: str) -> None:
+        if job is self.job:
+            self.view.again(why)
 
     def _done(self, job: Job, result: Any) -> None:
         if job is self.job:

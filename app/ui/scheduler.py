@@ -28,7 +28,10 @@
   worker thread runs its simulations in a child process of its own
   (:class:`app.core.run.isolated.IsolatedSimulator`): the runs use every core instead of sharing
   the GIL with each other and with the server, and a crashed child costs one run (it is
-  restarted); so do ``remote`` jobs (gain maps). A worker whose child cannot start warns and
+  restarted); so do ``remote`` jobs (gain maps), except that a long job whose child dies mid-call
+  runs once more on the fresh child (``on_retry`` says so; a second death is its error), as dask
+  runs a part whose worker died again elsewhere: minutes of a map are not lost to one crash, and a
+  map that kills its child is not run for ever. A worker whose child cannot start warns and
   simulates in its thread (``degraded``). With a :class:`~app.core.run.executors.DaskExecutor` the
   calls are tasks on a dask cluster, with the kind's :data:`PRIORITY`; the number of worker
   threads follows the cluster's worker threads (checked every :data:`FOLLOW` s,
@@ -44,7 +47,17 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from ..core import ChildStartError, EmbeddedExecutor, Executor, InThread, Result, Runner, Scenario, simulate
+from ..core import (
+    ChildStartError,
+    EmbeddedExecutor,
+    Executor,
+    InThread,
+    Result,
+    Runner,
+    Scenario,
+    SimulationProcessDied,
+    simulate,
+)
 
 KINDS = ("main", "compare", "predict", "sweep", "check")  # priority order
 BACKGROUND = ("sweep", "check")  # at most workers − 1 workers run these together
@@ -63,6 +76,7 @@ class Job:
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
     on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job
+    on_retry: Callable[["Job", str], None] | None = None  # a long job's child died: it runs once more (why)
     run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
     remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
     cancelled: bool = field(default=False)
@@ -265,6 +279,19 @@ class Scheduler:
         finally:
             runner.close()
 
+    def _call(self, runner: Runner, job: Job, report: Callable | None, stale: Callable[[], bool]) -> Any:
+        """``job``'s simulation (or ``remote`` call) on ``runner`` (``report``: its progress, None:
+        no partial results for nobody); a long job whose child dies mid-call runs once more."""
+        fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
+        try:
+            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+        except SimulationProcessDied as exc:
+            if job.kind != "sweep" or stale():  # a long job (a gain map): minutes of work
+                raise
+            if job.on_retry is not None:
+                self._safe(job, job.on_retry, job, str(exc))
+            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+
     def _serve(self, runner: Runner, slot: int) -> None:
         while True:
             job = self._next(slot)
@@ -284,9 +311,7 @@ class Scheduler:
                 if job.run is not None:
                     result = job.run(progress, stale)
                 else:
-                    fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
-                    report = progress if job.on_progress is not None else None  # no partial results for nobody
-                    result = runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+                    result = self._call(runner, job, progress if job.on_progress is not None else None, stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                     self.by_kind[job.kind, "cancelled"] += 1
