@@ -15,7 +15,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from deadlines import DEADLINE
 
@@ -148,26 +148,47 @@ def subprotocol() -> str:
     return f"viser-v{viser.__version__}"
 
 
+async def drain(ws) -> None:
+    """Read everything a websocket client ``ws`` receives until it closes."""
+    from websockets.exceptions import ConnectionClosed
+
+    try:
+        async for _ in ws:
+            pass
+    except ConnectionClosed:
+        pass
+
+
 async def open_tab(url: str, hold: float = 0.0, headers: dict[str, str] | None = None) -> None:
     """Connect like a page (subprotocol, camera message), stay ``hold`` seconds reading what
     the server sends (a client that does not read stalls the server's writes and then its
     closing handshake), close."""
     from websockets.asyncio.client import connect
-    from websockets.exceptions import ConnectionClosed
 
     async with connect(url, subprotocols=[subprotocol()], additional_headers=headers, open_timeout=10) as ws:
         await ws.send(camera_message())
 
-        async def drain() -> None:
-            try:
-                async for _ in ws:
-                    pass
-            except ConnectionClosed:
-                pass
-
-        reader = asyncio.create_task(drain())
+        reader = asyncio.create_task(drain(ws))
         await asyncio.sleep(hold)
         reader.cancel()
+
+
+async def slow_tab(url: str, hold: float, reads: bool, built: Callable[[], None] = lambda: None) -> None:
+    """Connect like a page, read its first 50 messages (its session is built by then: the panel
+    comes in the first ten), say so (``built()``), then stay ``hold`` seconds reading everything
+    (``reads``) or nothing more: a stalled or hostile client, which answers no closing handshake."""
+    from websockets.asyncio.client import connect
+
+    async with connect(url, subprotocols=[subprotocol()], open_timeout=DEADLINE, max_size=None) as ws:
+        await ws.send(camera_message())
+        for _ in range(50):
+            await ws.recv()
+        built()
+
+        reader = asyncio.create_task(drain(ws)) if reads else None
+        await asyncio.sleep(hold)
+        if reader is not None:
+            reader.cancel()
 
 
 def open_tabs(url: str, count: int = 0, hold: float = 0.0, holds: Sequence[float] = ()) -> None:

@@ -183,7 +183,7 @@ def test_the_server_finds_vipers_websockets_server_or_refuses_to_start(monkeypat
     def missing(_server):
         raise RuntimeError("cannot find viser's websockets server (found 0): viser's internals changed")
 
-    monkeypatch.setattr("app.ui.server.install", lambda server, policy: missing(server))
+    monkeypatch.setattr("app.ui.server.install", lambda server, policy, stopping: missing(server))
     assert main(["--port", "0"]) == 2
 
 

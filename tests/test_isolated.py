@@ -7,6 +7,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE
 
 from app.core import paper_scenario, simulate
 from app.core.model.trajectory import ExpTrajectory
@@ -41,6 +42,35 @@ def test_cancel_reaches_the_child(child):
     res = child.run(sc, cancel=lambda: polls.append(1) or len(polls) > 3)
     assert res.status == "cancelled" and res.t_end < sc.duration
     assert child.run(dataclasses.replace(sc, duration=0.5)).status == "ok"  # ready for the next
+
+
+def test_abort_ends_a_run_at_once_and_starts_no_other_child():
+    """Issue 25: a stopping server waited for children to notice a cancel or to finish importing
+    (seconds each on a busy machine). abort() kills the child from another thread: the run in
+    progress fails at once, and the runner starts no new child."""
+    import threading
+
+    from app.core.run.isolated import ChildStartError, SimulationProcessDied
+
+    r = IsolatedSimulator()
+    sc = dataclasses.replace(paper_scenario("planar_rr"), duration=500.0)
+    running, failed = threading.Event(), []
+
+    def run() -> None:
+        try:
+            r.run(sc, progress=lambda f, snap: running.set())
+        except SimulationProcessDied as exc:
+            failed.append(exc)
+
+    t = threading.Thread(target=run)
+    t.start()
+    assert running.wait(DEADLINE)
+    r.abort()  # no cancel: the child would run its 500 s
+    t.join(DEADLINE)
+    assert failed and not t.is_alive()
+    with pytest.raises(ChildStartError):
+        r.start()
+    r.close()
 
 
 def test_a_child_that_cannot_start_raises_child_start_error(tmp_path):

@@ -264,6 +264,9 @@ class Recording:
                 executor.calls.append((fn.__name__, priority, progress is not None))
                 return fn(*args, progress=progress, cancel=cancel)
 
+            def abort(self):
+                pass
+
             def close(self):
                 pass
 

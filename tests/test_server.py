@@ -93,6 +93,63 @@ def test_sigterm_stops_the_app_gracefully():
     assert "Timeout (" not in served.stderr and "Thread 0x" not in served.stderr  # no stack dump: it did not hang
 
 
+def test_sigterm_with_six_tabs_ends_within_dockers_grace():
+    """Issue 25: SIGTERM with six open tabs took 7 s (three of them stalled: websockets waits 10 s
+    for a closing handshake they never answer), 30 s under load (sessions closed one by one while
+    the websocket kept serving); docker stop kills after 10 s. The process itself says when its
+    stop passes docker's grace (cli.DOCKER_GRACE): it must not. tests/test_under_load.py runs this
+    with two busy processes per core."""
+    import asyncio
+
+    from serving import slow_tab
+
+    served = start_app()
+    url = f"ws://127.0.0.1:{served.port}"
+    built: list[int] = []
+    all_built = threading.Event()
+
+    def one_more() -> None:
+        built.append(1)
+        if len(built) == 6:
+            all_built.set()
+
+    async def tabs() -> None:
+        await asyncio.gather(*(slow_tab(url, DEADLINE, reads=i < 3, built=one_more) for i in range(6)), return_exceptions=True)
+
+    threading.Thread(target=lambda: asyncio.run(tabs()), daemon=True).start()
+    assert all_built.wait(DEADLINE), served.stderr
+    code = served.stop(signal.SIGTERM, timeout=DEADLINE)
+    assert code == 0, served.stderr
+    assert "docker stop's grace" not in served.stderr, served.stderr
+    assert "Traceback" not in served.stderr, served.stderr
+
+
+def test_a_stop_closes_the_tabs_at_once_and_accepts_no_new_one(monkeypatch):
+    """Issue 25: App.stop closed the sessions one by one (a close joins the tab's threads: seconds
+    each under load) while the server went on accepting. Now every new request gets 503 and the six
+    sessions close at once: each close below waits until all six are closing (on the old code the
+    first waits alone until the deadline)."""
+    from serving import handshake_status
+
+    app = App(port=0)
+    url = f"ws://127.0.0.1:{app.port}"
+    threading.Thread(target=open_tabs, args=(url, 6, DEADLINE), daemon=True).start()
+    wait_for(lambda: len(app.sessions) == 6 and all(s.runs.result is not None for s in app.sessions.values()))
+    together = threading.Barrier(6, timeout=DEADLINE)
+    answered: list[int] = []
+    for s in app.sessions.values():
+        close = s.close
+
+        def slow_close(close=close) -> None:
+            if together.wait() == 0:  # one of them, while all six are closing: a new tab is refused
+                answered.append(handshake_status(url))
+            close()
+
+        s.close = slow_close
+    app.stop()
+    assert answered == [503] and not together.broken
+
+
 def _stop_with(stop, monkeypatch, note=0.1) -> list[str]:
     """Run serve_until_stopped on a fake app whose stop is ``stop``, stopped by a SIGTERM from a
     helper thread; the lines it says."""

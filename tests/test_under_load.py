@@ -16,6 +16,7 @@ TESTS = (
     "tests/test_ui_session.py::test_changing_beta_runs_and_the_metric_row_follows_with_its_change",
     "tests/test_isolated.py::test_reporter_and_stream_carry_a_run_as_deltas",
     "tests/test_server.py::test_sigterm_stops_the_app_gracefully",
+    "tests/test_server.py::test_sigterm_with_six_tabs_ends_within_dockers_grace",
 )
 
 

@@ -128,6 +128,7 @@ def _on_sigterm(signum: int, _frame: object) -> None:
 
 
 STOP_NOTE = 5.0  # s: a stop that takes longer says in one line what it still waits for
+DOCKER_GRACE = 10.0  # s: docker stop's grace; a stop that takes longer says so (docker would kill it now)
 STOP_GRACE = 30.0  # s: a stop that takes longer prints every thread's stack (it hangs: to see what holds it)
 WAKE = 0.2  # s: the longest a Ctrl+C or SIGTERM waits for its handler
 
@@ -147,7 +148,8 @@ def still_running() -> str:
 def serve_until_stopped(app: "App", announce: str = "", say: Callable[[str], None] = _to_stderr) -> None:
     """Print ``announce`` (the banner), block until Ctrl+C or SIGTERM, then stop ``app``
     (sessions, workers, dask, server). A stop that takes STOP_NOTE s says so in one line
-    (``say``); only one that takes STOP_GRACE s, a hang, dumps every thread's stack.
+    (``say``), and again at DOCKER_GRACE s, when ``docker stop`` would kill the container; only
+    one that takes STOP_GRACE s, a hang, dumps every thread's stack.
 
     The SIGTERM handler is in place before the banner, so a SIGTERM sent as soon as the banner
     appears stops the app gracefully too. Without it ``docker stop`` kills the process after its
@@ -165,14 +167,18 @@ def serve_until_stopped(app: "App", announce: str = "", say: Callable[[str], Non
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second `docker stop` waits for this one
-        note = threading.Timer(STOP_NOTE, lambda: say(still_running()))
-        note.daemon = True
-        note.start()
+        notes = [threading.Timer(STOP_NOTE, lambda: say(still_running())),
+                 threading.Timer(DOCKER_GRACE, lambda: say(f"still stopping after {DOCKER_GRACE:g} s, docker stop's grace: "
+                                                           "a container would be killed now"))]
+        for note in notes:
+            note.daemon = True
+            note.start()
         faulthandler.dump_traceback_later(STOP_GRACE, exit=False)
         try:
             app.stop()
         finally:
-            note.cancel()
+            for note in notes:
+                note.cancel()
             faulthandler.cancel_dump_traceback_later()
             if in_main:
                 signal.signal(signal.SIGTERM, previous)

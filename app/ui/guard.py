@@ -33,6 +33,7 @@ import gc
 import hmac
 import http
 import re
+import threading
 import urllib.parse
 from dataclasses import dataclass
 from typing import Any
@@ -57,6 +58,10 @@ CSP = "; ".join((
 # viser lets every websocket message be 50 MB, and buffers each before looking at it: six raw
 # connections sending 49 MB each cost the server +524 MB (issue 25). Ours may be 1 MiB.
 MAX_MESSAGE = 2**20  # bytes of one incoming websocket message; a bigger one closes its connection (1009)
+# A stopping server closes every websocket; a tab that does not read (a stalled or hostile client)
+# answers no closing handshake, and websockets waits 10 s for it by default: longer than
+# docker stop's whole grace. Ours wait 1 s, then the connection is dropped.
+CLOSE_TIMEOUT = 1.0  # s
 SECURITY_HEADERS = (
     ("Content-Security-Policy", CSP),
     ("X-Frame-Options", "DENY"),
@@ -204,13 +209,15 @@ def websockets_server(server: Any) -> Any:
     return found[0]
 
 
-def install(server: Any, policy: Policy) -> None:
+def install(server: Any, policy: Policy, stopping: threading.Event | None = None) -> None:
     """Put :func:`decide` and :func:`response_headers` in front of viser ``server``'s answers.
 
     websockets calls ``Server.process_request`` for every request (viser's serves the page
     files from it) and ``process_response`` for every answer, reading both attributes anew for
     each connection; wrapping them is the smallest hook. It also caps each connection's incoming
-    messages at :data:`MAX_MESSAGE` (viser asks websockets for 50 MB). Requests that arrive before this runs
+    messages at :data:`MAX_MESSAGE` (viser asks websockets for 50 MB) and its closing handshake at
+    :data:`CLOSE_TIMEOUT`, and answers 503 to every request once ``stopping`` is set (a stopping
+    server accepts no new tab and serves no page). Requests that arrive before this runs
     (the server starts listening inside ``viser.ViserServer()``) are checked again by
     ``App._connect`` before a Session is built for them.
     """
@@ -221,6 +228,9 @@ def install(server: Any, policy: Policy) -> None:
         # read by the frame parser before each frame, so set before the first: a frame whose
         # header declares more is refused before its payload is read (websockets' PayloadTooBig)
         connection.protocol.max_message_size = MAX_MESSAGE
+        connection.close_timeout = CLOSE_TIMEOUT
+        if stopping is not None and stopping.is_set():
+            return connection.respond(http.HTTPStatus.SERVICE_UNAVAILABLE, "the server is stopping\n")
         answer = decide(policy, request.path, request.headers)
         if answer is not None:
             return connection.respond(answer.status, answer.text)

@@ -41,6 +41,7 @@
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 import warnings
 from collections import Counter, OrderedDict
@@ -65,6 +66,7 @@ MAX_LONG = 1  # long jobs (gain maps, studies) running at once across all tabs
 # dask task priority per kind (higher first): interactive, then checks, then long jobs' tasks
 PRIORITY = {"main": 3, "compare": 2, "predict": 2, "check": 1, "sweep": 0}
 FOLLOW = 2.0  # s between checks of an elastic executor's thread count
+CLOSE_WAIT = 5.0  # s close() waits for the worker threads, all together (each ends its child first)
 
 @dataclass(eq=False)
 class Job:
@@ -102,6 +104,7 @@ class Scheduler:
         self.peak_running = 0
         self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
         self._threads: list[threading.Thread] = []  # every worker thread started (for close)
+        self._runners: list[Runner] = []  # their runners (close() aborts a child still starting)
         with self._cond:
             self._fill()
         self._follower = None
@@ -168,10 +171,12 @@ class Scheduler:
                 for key in list(self._queues[kind]):
                     self._drop(key, kind)
             self._cond.notify_all()
-        for t in self._threads:
-            t.join(5.0)
-        if self._follower is not None:
-            self._follower.join(FOLLOW + 5.0)
+            runners = list(self._runners)
+        for runner in runners:  # a child still starting, or running a cancelled job, ends now
+            runner.abort()
+        end = time.monotonic() + CLOSE_WAIT  # one wait for all (one each: 5 s per worker whose child was starting)
+        for t in [*self._threads, *([self._follower] if self._follower is not None else [])]:
+            t.join(max(0.0, end - time.monotonic()))
 
     # ---- internals ---------------------------------------------------------------------
     def _fill(self) -> None:
@@ -263,6 +268,10 @@ class Scheduler:
 
     def _loop(self, slot: int) -> None:
         runner: Runner = self.executor.runner()
+        with self._cond:
+            if self._closed:
+                return
+            self._runners.append(runner)
         try:
             runner.start()  # a child process imports its modules now, not at the first change
         except ChildStartError as exc:  # degrade, loudly: simulate in this thread
@@ -322,7 +331,7 @@ class Scheduler:
             except Exception:  # a failing simulation must not take the worker with it
                 self.failed += 1
                 self.by_kind[job.kind, "failed"] += 1
-                if job.on_error is not None:
+                if job.on_error is not None and not self._closed:  # (a stopping scheduler's aborted children: no one to tell)
                     self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
             finally:
                 with self._cond:

@@ -9,6 +9,7 @@ import shutil
 import socket
 import tempfile
 import threading
+import time
 import traceback
 import warnings
 from collections.abc import Sequence
@@ -136,6 +137,29 @@ class Tabs:
             return sessions
 
 
+CLOSE_WAIT = 3.0  # s a stop waits for the open tabs' sessions, closing all at once
+
+
+def close_sessions(sessions: Sequence[Session], wait: float = CLOSE_WAIT) -> int:
+    """Close ``sessions`` all at once, each in a thread of its own, and wait at most ``wait`` s
+    for them together (a session's close joins its threads, up to seconds each under load: one by
+    one, six tabs took most of docker stop's grace). A close that raises is printed; one still
+    going after ``wait`` ends with the process (its threads are daemons). Returns how many closed."""
+    def close(session: Session) -> None:
+        try:
+            session.close()
+        except Exception:
+            traceback.print_exc()
+
+    threads = [threading.Thread(target=close, args=(s,), name=f"close-tab-{i}", daemon=True) for i, s in enumerate(sessions)]
+    for t in threads:
+        t.start()
+    end = time.monotonic() + wait
+    for t in threads:
+        t.join(max(0.0, end - time.monotonic()))
+    return sum(not t.is_alive() for t in threads)
+
+
 class App:
     """The viser server and the sessions of the connected tabs."""
 
@@ -174,8 +198,9 @@ class App:
                 raise OSError(f"port {port} on {host} is already in use (viser offered {real}); pick another with --port")
             self.host, self.port = host, real
             self.policy = Policy(port=real, loopback=is_loopback(host), token=self.token, public=self.public, allowed=allowed)
+            self.stopping = threading.Event()  # set by stop(): the gate answers 503 to every new request
             try:
-                install(self.server, self.policy)
+                install(self.server, self.policy, self.stopping)
             except RuntimeError:
                 self.server.stop()
                 raise
@@ -252,11 +277,15 @@ class App:
             session.close()
 
     def stop(self) -> None:
-        """Close every session, the worker pool, the executor and the dask client (and its LocalCluster),
-        then the server, and remove the scratch directory (the last two even if a close fails)."""
+        """Stop accepting (every new request gets 503, no tab is built), close every session at
+        once (:func:`close_sessions`), then the worker pool, the executor and the dask client (and
+        its LocalCluster), then the server, and remove the scratch directory (the last two even if
+        a close fails). Each wait is bounded, so that a stop under load ends well inside
+        ``docker stop``'s 10 s grace (issue 25: closed one by one while the websocket kept
+        serving, six tabs took 30 s)."""
+        self.stopping.set()
         try:
-            for s in self.tabs.close_all():
-                s.close()
+            close_sessions(self.tabs.close_all())
             self.scheduler.close()
             self.executor.close()
             if self._dask is not None:

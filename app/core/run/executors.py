@@ -91,6 +91,7 @@ class Runner(Protocol):
     def start(self) -> None: ...
     def call(self, fn: Callable[..., Any], *args: Any, progress: Callable | None = None,
              cancel: Callable[[], bool] | None = None, priority: int = 0) -> Any: ...
+    def abort(self) -> None: ...  # from another thread: what runs now fails at once (a stopping server)
     def close(self) -> None: ...
 
 
@@ -115,6 +116,9 @@ class InThread:
     def call(self, fn: Callable[..., Any], *args: Any, progress: Callable | None = None,
              cancel: Callable[[], bool] | None = None, priority: int = 0) -> Any:
         return fn(*args, progress=progress, cancel=cancel)
+
+    def abort(self) -> None:
+        pass
 
     def close(self) -> None:
         pass
@@ -269,6 +273,9 @@ class DaskRunner:
         self.x = executor
 
     def start(self) -> None:
+        pass
+
+    def abort(self) -> None:
         pass
 
     def close(self) -> None:

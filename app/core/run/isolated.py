@@ -216,12 +216,23 @@ class IsolatedSimulator:
         self._proc: Any = None
         self._conn: Any = None
         self._lock = threading.Lock()
+        self._aborted = False  # abort() was called: no child is started any more
 
     def start(self) -> None:
         """Start the child now (else the first :meth:`run` does); :class:`ChildStartError` if it
         cannot start (e.g. the main module cannot be imported again, as with ``python -`` < file)."""
         with self._lock:
             self._ensure()
+
+    def abort(self) -> None:
+        """From any thread: the child is killed now and no other is started, so that a
+        :meth:`start` or :meth:`call` in progress fails at once (ChildStartError,
+        SimulationProcessDied): a stopping server does not wait for a child to import its modules
+        or to notice a cancel (on a busy machine each took seconds, and held the stop)."""
+        self._aborted = True
+        proc = self._proc
+        if proc is not None:
+            proc.kill()
 
     def _ensure(self) -> None:
         if self._proc is not None and self._proc.is_alive():
@@ -232,9 +243,9 @@ class IsolatedSimulator:
         self._proc.start()
         child.close()
         self._conn = parent
-        # the child says "ready" once it has imported NumPy and Pinocchio
+        # the child says "ready" once it has imported NumPy and Pinocchio (abort() may end the wait)
         try:
-            ok = parent.poll(START_TIMEOUT) and parent.recv() == ("ready",)
+            ok = not self._aborted and parent.poll(START_TIMEOUT) and parent.recv() == ("ready",)
         except (EOFError, OSError):
             ok = False
         if not ok:
