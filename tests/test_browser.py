@@ -264,6 +264,48 @@ def test_a_rejected_value_is_said_and_left_in_its_box(app_page):
     assert session.runs.wanted == shown
 
 
+def test_text_that_is_not_a_number_gives_the_box_its_value_back_and_says_so(app_page):
+    """Issue 24: "abc" typed into a number box left it blank (the page sends nothing for text that
+    is not a number, so the server never knew); now the box shows its last valid value again,
+    and a line under it says why, on Enter or when the box loses the focus."""
+    app, page, session = app_page
+    shown = session.result.scenario
+    box = number_box(page, "k1 joint 1")
+    for text, leave in (("abc", "Enter"), ("-", "Tab"), ("", "Tab")):
+        box.click()
+        box.press("Control+a")
+        if text:
+            page.keyboard.type(text, delay=50)
+        else:
+            box.press("Backspace")
+        box.press(leave)
+        wait_for(lambda: box.input_value() == "5", what=f"k1 joint 1 back to 5 after {text!r}")
+        said = "“-” is not a number" if text == "-" else "not a number"  # the box drops letters as they are typed
+        wait_for(lambda: f"{said}: back to 5 (not run)" in page.inner_text("body"), what="the note")
+    type_number(page, "k1 joint 1", "7")  # a valid value runs as before
+    wait_for(lambda: session.runs.idle() and session.result.scenario.k1[0] == 7.0, what="k1 = 7 run")
+    assert session.result.scenario.k1[1] == shown.k1[1]
+
+
+def test_a_seed_with_a_fraction_is_refused_not_rounded(app_page):
+    """Issue 24: the seed box (step 1) took no decimals: "1.5" typed key by key ran as seed 15
+    (the "." key was dropped), pasted as 1. The box takes the fraction and the run is refused,
+    saying the seed must be a whole number."""
+    app, page, session = app_page
+    page.get_by_text("Situation: model error, noise, actuators").click()
+    box = number_box(page, "Noise seed")
+    wait_for(lambda: box.is_visible(), what="the seed box")
+    box.click()
+    box.press("Control+a")
+    page.keyboard.type("1.5", delay=120)
+    box.press("Enter")
+    wait_for(lambda: "not run: seed: must be a whole number, got 1.5" in page.inner_text("body"), what="the refusal")
+    assert box.input_value() == "1.5" and session.runs.wanted.seed in (0, 1)  # the "1" on the way may have run; not 15
+    type_number(page, "Noise seed", "2")
+    wait_for(lambda: session.runs.idle() and session.result.scenario.seed == 2, what="seed 2 run")
+    assert box.input_value() == "2"
+
+
 def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
     """A teacher types ρ = 0.7 key by key: the page sends "0" first, outside 0 < ρ < 1. That "0"
     is not run, and the box is left alone (resetting it to 0.4 under the typing hand made 0.7

@@ -470,6 +470,15 @@ def test_robustness_study_shows_distributions_per_controller(session):
         assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10
 
 
+def test_a_study_seed_with_a_fraction_is_refused(session):
+    """Issue 24: the study's seed box was int-typed (viser cast 1.5 to 1 silently) and took no
+    decimals in the page; it is refused as the noise seed is."""
+    view = session.longjobs.robust
+    view.seed.value = 1.5
+    view.run.value = True
+    assert view.status.content == "not run: study seed: must be a whole number, got 1.5" and view.study is None
+
+
 def test_another_robot_clears_the_study_tab(session):
     """Issue 24: the Study tab kept the 2-link arm's study (table, histograms) after the robot
     was changed to the PUMA; the gain map tab was cleared, the study tab not."""

@@ -18,6 +18,7 @@ import math
 from typing import Any, Callable
 
 from ..core import CONTROLLERS, ROBOT_NAMES, Scenario, noise_level, preset_noise, robot_spec
+from .boxes import add_whole, box_script, whole
 
 MAX_DOF = 7
 LINKED_BY_DEFAULT = 3  # arms with more joints open with one set of gains for all joints
@@ -45,15 +46,13 @@ class Controls:
         self._shown: dict[int, Any] = {}  # id(handle) -> the value show() put there
         self.notices: list[str] = []  # said once with the next run (e.g. a value clamped by the page)
         self._refused: dict[int, float] = {}  # id(handle) -> a value refused as out of range
-        self.style = gui.add_html("")
+        self.style = gui.add_html("")  # set_style(): the stylesheet, and the number boxes' script
         self.header = gui.add_html(
             f'<div class="tsmc-header"><b>tsmc-lab</b> · <span title="{PAPER_TITLE}">finite-time continuous terminal '
             "sliding mode control of robot arms</span><br><b>Move a gain: the plots and the table on the right follow.</b></div>")
         self.case_line = gui.add_html("")
         self.text_size = gui.add_button_group("Text", ("screen", "projector"), hint="projector: text ≥ 16 px and thicker lines")
         self.paper_gains = gui.add_button("Load the paper's own gains", hint="The paper's preset for this robot (§4.1.1 / §4.2.1)")
-        self.opening = gui.add_button("Back to the opening case", hint="This arm's case as the tab opened on it: every change, "
-                                      "lesson and comparison undone (no reload needed)")
         self.lesson_slot = gui.add_folder("Lessons", expand_by_default=True)
         with gui.add_folder("Robot & controller"):
             self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])
@@ -87,9 +86,7 @@ class Controls:
             self.noise = gui.add_slider("Noise (× preset)", 0.0, 10.0, 0.1, 1.0,
                                         hint="Band-limited white noise on τ, variance P/Ts per joint; 1 = the preset's P (0.1 on the paper's arms), 0 = off")
             self.noise_ts = gui.add_slider("Noise sample time Ts (s)", 0.01, 0.5, 0.01, 0.1)
-            # a float-typed box: a NaN or a fraction from a client reaches read(), which says what is
-            # wrong (an int-typed handle would fail inside viser, with a traceback on the server only)
-            self.seed = gui.add_number("Noise seed", 0.0, min=0, max=2**31 - 1, step=1.0)
+            self.seed = add_whole(gui, "Noise seed")  # 1.5 reaches read(), which refuses it (issue 24: it ran as 15)
             self.duration = gui.add_slider("Duration (s)", 1.0, 20.0, 0.5, 10.0)
             self.saturate = gui.add_checkbox("Torque limits (URDF effort)", False)
             self.friction = gui.add_checkbox("Joint friction (Corke)", False)
@@ -106,6 +103,9 @@ class Controls:
             self.compare_off = gui.add_button("Stop comparing", visible=False)
             self.b_summary = gui.add_markdown("")
         with gui.add_folder("Presets, sharing, downloads", expand_by_default=False):
+            # here, not under the paper's gains: a row there pushes the β1 slider out of a 1280x720 window
+            self.opening = gui.add_button("Back to the opening case", hint="This arm's case as the tab opened on it: every change, "
+                                          "lesson and comparison undone (no reload needed)")
             self.save_preset = gui.add_button("Save preset (JSON)")
             self.load_preset = gui.add_upload_button("Load preset (JSON)", mime_type="application/json")
             self.share = gui.add_button("Share link", hint="A link that opens this exact case")
@@ -120,6 +120,12 @@ class Controls:
         with self.notes_folder:
             self.notes = gui.add_markdown("")
             self.note_buttons = [gui.add_button(f"Try note {i + 1}") for i in range(6)]
+
+    def set_style(self, css_html: str) -> None:
+        """The page's stylesheet (:func:`app.ui.style.stylesheet`) and, in the same element (no
+        row of its own), the script that gives a number box left with text that is not a number
+        its value back (:mod:`app.ui.boxes`)."""
+        self.style.content = css_html + box_script()
 
     # ---- which handles change a run ----------------------------------------------------
     def fields(self) -> dict[str, list[Any]]:
@@ -248,10 +254,7 @@ class Controls:
             elif name == "noise_power":
                 out[name] = tuple(float(self.noise.value) * p for p in preset_noise(base.robot))
             elif name == "seed":
-                value = self.seed.value
-                if not (isinstance(value, (int, float)) and math.isfinite(value) and float(value).is_integer()):
-                    raise ValueError(f"seed: must be a whole number, got {value!r}")
-                out[name] = int(value)
+                out[name] = whole(self.seed.value, "seed")
             elif name == "velocity":
                 out[name] = "filtered" if self.filtered.value else "exact"
             elif name in ("saturate", "friction"):

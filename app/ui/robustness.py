@@ -14,6 +14,7 @@ import viser.uplot as uplot
 
 from ..core import CONTROLLERS, Scenario, Study, check_study, equal_effort, study, switch_controller
 from .background import BackgroundView, short
+from .boxes import add_whole, whole
 from .plots import COLORS
 
 BINS = 24
@@ -46,7 +47,7 @@ class RobustnessView(BackgroundView):
         self.pick = {key: gui.add_checkbox(title, key in ("tsm", "smc")) for key, title in CONTROLLERS.items()}
         self.count = gui.add_slider("Cases", 10, 2000, 10, 100)
         self.u_max = gui.add_slider("u up to", 0.0, 2.0, 0.1, 2.0)
-        self.seed = gui.add_number("Study seed", 0, min=0, max=2**31 - 1, step=1)
+        self.seed = add_whole(gui, "Study seed")
         self._controls(
             gui,
             "Run study",
@@ -63,7 +64,7 @@ class RobustnessView(BackgroundView):
         chosen = {CONTROLLERS[k]: switch_controller(base, k) for k, box in self.pick.items() if box.value}
         if not chosen:
             raise ValueError("controllers: tick at least one")
-        count, u_max, seed = int(self.count.value), float(self.u_max.value), int(self.seed.value)
+        count, u_max, seed = int(self.count.value), float(self.u_max.value), whole(self.seed.value, "study seed")
         effort = {"equal peak |τ|": "peak", "equal RMS τ": "rms"}.get(self.equal.value)
         check_study(base, chosen, count)  # the budget, before anything is queued
 

@@ -245,7 +245,7 @@ class Session:
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
         self.controls = Controls(self.gui)
-        self.controls.style.content = stylesheet("normal")
+        self.controls.set_style(stylesheet("normal"))
         limit_uploads(self.gui, MAX_JSON, lambda name, size: self.on_error(
             "Preset not loaded", f"{name}: {size} bytes, more than the {MAX_JSON} bytes a preset may have"))
         self.gui.main_panel.dock_left()
@@ -588,7 +588,7 @@ class Session:
         """Text and lines for a projector (≥ 16 px) or a screen."""
         size = "projector" if size.startswith("projector") else "normal"
         self.results.size = size
-        self.controls.style.content = stylesheet(size)
+        self.controls.set_style(stylesheet(size))
         self.gui.main_panel.set_width(SIZES[size][2])
         self.results.set_size(size)
         self.live.set_size(size)
