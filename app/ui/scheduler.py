@@ -104,7 +104,7 @@ class Scheduler:
         self.peak_running = 0
         self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
         self._threads: list[threading.Thread] = []  # every worker thread started (for close)
-        self._runners: list[Runner] = []  # their runners (close() aborts a child still starting)
+        self._runners: list[Runner] = []  # their runners (close() aborts their children)
         with self._cond:
             self._fill()
         self._follower = None

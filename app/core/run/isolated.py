@@ -26,6 +26,7 @@ from a dask worker through a distributed ``Queue``.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import threading
@@ -231,8 +232,9 @@ class IsolatedSimulator:
         or to notice a cancel (on a busy machine each took seconds, and held the stop)."""
         self._aborted = True
         proc = self._proc
-        if proc is not None:
-            proc.kill()
+        if proc is not None and proc.pid is not None:  # (a child not started yet: _ensure sees _aborted)
+            with contextlib.suppress(OSError, ValueError, AttributeError):  # it may end or be discarded meanwhile
+                proc.kill()
 
     def _ensure(self) -> None:
         if self._proc is not None and self._proc.is_alive():
