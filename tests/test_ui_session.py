@@ -45,6 +45,30 @@ def test_rapid_changes_cancel_stale_runs_and_the_last_one_wins(session):
     assert w.started < 41 and w.failed == 0  # pending changes are replaced, not queued one by one
 
 
+def test_back_to_the_opening_case_without_a_reload(session):
+    """Issue 24: there was no way back to the opening case but a reload. The button undoes every
+    change, a comparison and a lesson, on the robot on show."""
+    c = session.controls
+    c.beta[0].value, c.k2[1].value = 3.0, 50.0
+    c.freeze_b.value = True  # a click: B is the changed case
+    assert session.wait_idle(DEADLINE) and session.runs.b_side is not None
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("planar_rr")
+    assert (c.beta[0].value, c.k2[1].value) == (15.0, 30.0) and session.runs.b_side is None
+    assert "Opening case" in c.case_line.content
+    session.lessons.go(1)  # lesson 1, then back
+    assert session.wait_idle(DEADLINE) and session.lesson == 0
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("planar_rr")
+    assert session.lesson is None and session.lessons.index is None and not session.results.lesson.visible
+    c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    assert session.wait_idle(DEADLINE)
+    c.k1[2].value = 7.0
+    assert session.wait_idle(DEADLINE) and session.result.scenario != opening_scenario("puma560")
+    c.opening.value = True
+    assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("puma560")
+
+
 def test_robot_switch_opens_the_pumas_converging_case(session):
     c = session.controls
     c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
@@ -392,6 +416,46 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
     assert session.wait_idle(DEADLINE) and session.result.scenario == gm.scenario(*gm_view.front[0])
 
 
+def test_a_gain_map_whose_process_dies_runs_once_more_and_says_so(session, monkeypatch):
+    """Issue 25: a child killed mid-map lost the map in embedded mode (dask runs the part again).
+    It runs once more on a fresh child and the tab says so; a second death is its error."""
+    import os
+    import signal
+
+    from app.core import gain_map
+    from app.core.run.isolated import IsolatedSimulator
+
+    pids = []  # the child of each call of the map
+    call = IsolatedSimulator.call
+
+    def recorded(self, fn, *args, **kw):
+        if fn is gain_map:
+            self._ensure()
+            pids.append(self.pid)
+        return call(self, fn, *args, **kw)
+
+    monkeypatch.setattr(IsolatedSimulator, "call", recorded)
+    view = session.longjobs.gainmap
+    view.size.value = 12
+    assert session.wait_checked(DEADLINE)
+    for deaths in (1, 2):
+        pids.clear()
+        view.run.value = True
+        assert wait(lambda: len(pids) == 1 and view.progress.value > 0)  # mid-map
+        os.kill(pids[0], signal.SIGKILL)
+        assert wait(lambda: len(pids) == 2 and view.progress.value > 0 or not view.cancel.visible)
+        assert "run again from the start: the simulation process ended mid-run (exit code -9)" in view.status.content
+        if deaths == 1:
+            assert wait(lambda: view.map is not None)
+            assert view.map.maps["iae"].shape == (12, 12) and "Best Σ IAE" in view.status.content
+            assert "run again from the start" in view.status.content
+        else:
+            os.kill(pids[1], signal.SIGKILL)
+            assert wait(lambda: not view.cancel.visible)
+            assert view.status.content.startswith("error: ") and "ended mid-run (exit code -9)" in view.status.content
+            assert len(pids) == 2  # once more, not for ever
+
+
 def test_gain_map_can_be_cancelled(session):
     gm_view = session.longjobs.gainmap
     gm_view.size.value = 16
@@ -416,6 +480,31 @@ def test_robustness_study_shows_distributions_per_controller(session):
     assert np.all(np.diff(x) >= 0) and len(outlines) == 2
     for y in outlines:
         assert y[0] == y[-1] == 0.0 and y[1::2].sum() == 10
+
+
+def test_a_study_seed_with_a_fraction_is_refused(session):
+    """Issue 24: the study's seed box was int-typed (viser cast 1.5 to 1 silently) and took no
+    decimals in the page; it is refused as the noise seed is."""
+    view = session.longjobs.robust
+    view.seed.value = 1.5
+    view.run.value = True
+    assert view.status.content == "not run: study seed: must be a whole number, got 1.5" and view.study is None
+
+
+def test_another_robot_clears_the_study_tab(session):
+    """Issue 24: the Study tab kept the 2-link arm's study (table, histograms) after the robot
+    was changed to the PUMA; the gain map tab was cleared, the study tab not."""
+    view = session.longjobs.robust
+    view.count.value = 10
+    session.controls.duration.value = 1.0
+    assert session.wait_idle(DEADLINE)
+    view.run.value = True
+    assert wait(lambda: view.study is not None)
+    assert view.table.content and view.plots and view.box.visible
+    session.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    assert session.wait_idle(DEADLINE) and session.result.scenario.robot == "puma560"
+    assert view.study is None and view.table.content == "" and view.plots == [] and not view.box.visible
+    assert view.status.content == view.intro and view.run.visible
 
 
 def test_the_projector_size_enlarges_text_and_lines(session):

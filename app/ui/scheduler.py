@@ -30,7 +30,10 @@
   worker thread runs its simulations in a child process of its own
   (:class:`app.core.run.isolated.IsolatedSimulator`): the runs use every core instead of sharing
   the GIL with each other and with the server, and a crashed child costs one run (it is
-  restarted); so do ``remote`` jobs (gain maps). A worker whose child cannot start warns and
+  restarted); so do ``remote`` jobs (gain maps), except that a long job whose child dies mid-call
+  runs once more on the fresh child (``on_retry`` says so; a second death is its error), as dask
+  runs a part whose worker died again elsewhere: minutes of a map are not lost to one crash, and a
+  map that kills its child is not run for ever. A worker whose child cannot start warns and
   simulates in its thread (``degraded``). With a :class:`~app.core.run.executors.DaskExecutor` the
   calls are tasks on a dask cluster, with the kind's :data:`PRIORITY`; the number of worker
   threads follows the cluster's worker threads (checked every :data:`FOLLOW` s,
@@ -40,13 +43,24 @@
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 import warnings
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from ..core import ChildStartError, EmbeddedExecutor, Executor, InThread, Result, Runner, Scenario, simulate
+from ..core import (
+    ChildStartError,
+    EmbeddedExecutor,
+    Executor,
+    InThread,
+    Result,
+    Runner,
+    Scenario,
+    SimulationProcessDied,
+    simulate,
+)
 
 KINDS = ("main", "compare", "predict", "sweep", "check")  # priority order
 BACKGROUND = ("sweep", "check")  # at most workers − 1 workers run these together
@@ -54,6 +68,7 @@ MAX_LONG = 1  # long jobs (gain maps, studies) running at once across all tabs
 # dask task priority per kind (higher first): interactive, then checks, then long jobs' tasks
 PRIORITY = {"main": 3, "compare": 2, "predict": 2, "check": 1, "sweep": 0}
 FOLLOW = 2.0  # s between checks of an elastic executor's thread count
+CLOSE_WAIT = 5.0  # s close() waits for the worker threads, all together (each ends its child first)
 
 @dataclass(eq=False)
 class Job:
@@ -65,6 +80,7 @@ class Job:
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
     on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job
+    on_retry: Callable[["Job", str], None] | None = None  # a long job's child died: it runs once more (why)
     run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
     remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
     drive: Callable[[Runner, Callable, Callable[[], bool], int], Any] | None = None  # (runner, progress, cancel, priority)
@@ -91,6 +107,7 @@ class Scheduler:
         self.peak_running = 0
         self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
         self._threads: list[threading.Thread] = []  # every worker thread started (for close)
+        self._runners: list[Runner] = []  # their runners (close() aborts their children)
         with self._cond:
             self._fill()
         self._follower = None
@@ -157,10 +174,12 @@ class Scheduler:
                 for key in list(self._queues[kind]):
                     self._drop(key, kind)
             self._cond.notify_all()
-        for t in self._threads:
-            t.join(5.0)
-        if self._follower is not None:
-            self._follower.join(FOLLOW + 5.0)
+            runners = list(self._runners)
+        for runner in runners:  # a child still starting, or running a cancelled job, ends now
+            runner.abort()
+        end = time.monotonic() + CLOSE_WAIT  # one wait for all (one each: 5 s per worker whose child was starting)
+        for t in [*self._threads, *([self._follower] if self._follower is not None else [])]:
+            t.join(max(0.0, end - time.monotonic()))
 
     # ---- internals ---------------------------------------------------------------------
     def _fill(self) -> None:
@@ -252,6 +271,10 @@ class Scheduler:
 
     def _loop(self, slot: int) -> None:
         runner: Runner = self.executor.runner()
+        with self._cond:
+            if self._closed:
+                return
+            self._runners.append(runner)
         try:
             runner.start()  # a child process imports its modules now, not at the first change
         except ChildStartError as exc:  # degrade, loudly: simulate in this thread
@@ -267,6 +290,19 @@ class Scheduler:
             self._serve(runner, slot)
         finally:
             runner.close()
+
+    def _call(self, runner: Runner, job: Job, report: Callable | None, stale: Callable[[], bool]) -> Any:
+        """``job``'s simulation (or ``remote`` call) on ``runner`` (``report``: its progress, None:
+        no partial results for nobody); a long job whose child dies mid-call runs once more."""
+        fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
+        try:
+            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+        except SimulationProcessDied as exc:
+            if job.kind != "sweep" or stale():  # a long job (a gain map): minutes of work
+                raise
+            if job.on_retry is not None:
+                self._safe(job, job.on_retry, job, str(exc))
+            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
 
     def _serve(self, runner: Runner, slot: int) -> None:
         while True:
@@ -289,9 +325,7 @@ class Scheduler:
                 elif job.drive is not None:  # drives many calls of this worker's runner from this thread
                     result = job.drive(runner, progress, stale, PRIORITY[job.kind])
                 else:
-                    fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
-                    report = progress if job.on_progress is not None else None  # no partial results for nobody
-                    result = runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+                    result = self._call(runner, job, progress if job.on_progress is not None else None, stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
                     self.cancelled += 1
                     self.by_kind[job.kind, "cancelled"] += 1
@@ -302,7 +336,7 @@ class Scheduler:
             except Exception:  # a failing simulation must not take the worker with it
                 self.failed += 1
                 self.by_kind[job.kind, "failed"] += 1
-                if job.on_error is not None:
+                if job.on_error is not None and not self._closed:  # (a stopping scheduler's aborted children: no one to tell)
                     self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
             finally:
                 with self._cond:

@@ -246,7 +246,7 @@ class Session:
         self.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         self.results = Results(self.gui)  # first: the tab shows "simulating…" at once
         self.controls = Controls(self.gui)
-        self.controls.style.content = stylesheet("normal")
+        self.controls.set_style(stylesheet("normal"))
         limit_uploads(self.gui, MAX_JSON, lambda name, size: self.on_error(
             "Preset not loaded", f"{name}: {size} bytes, more than the {MAX_JSON} bytes a preset may have"))
         self.gui.main_panel.dock_left()
@@ -280,6 +280,7 @@ class Session:
         c.on_change(lambda handle: self._changed(handle))
         c.robot.on_update(lambda _e: None if self._muted() else self.apply(opening_scenario(c.robot_name()), "opening"))
         c.paper_gains.on_click(lambda _e: self.apply(paper_scenario(c.robot_name()), "paper"))
+        c.opening.on_click(lambda _e: self.reset())
         c.download_csv.on_click(lambda event: self.download(event, "csv"))
         c.download_json.on_click(lambda event: self.download(event, "json"))
         c.download_code.on_click(lambda event: self.download(event, "py" if event.target.value == "Python" else "ipynb"))
@@ -317,6 +318,16 @@ class Session:
         self.longjobs.tuner.follow(sc.controller)
         self._submit(lambda: sc)
 
+    def reset(self) -> None:
+        """Back to the robot's opening case (:func:`app.core.opening_scenario`), as the tab opened
+        on it: no lesson, no case B (issue 24: only a reload did this)."""
+        if self.lesson is not None:
+            self.lessons.stopped()
+            self.start_lesson(None)
+        if self.runs.b_side is not None:
+            self.stop_compare()
+        self.apply(opening_scenario(self.controls.robot_name()), "opening")
+
     def _case_line(self, sc: Scenario, case: str) -> str:
         """One visible line on the case on show (the longer reason in its tooltip)."""
         spec = robot_spec(sc.robot)
@@ -350,6 +361,8 @@ class Session:
             return
         with self._edit_lock:
             self._invalid = None
+        if self.live.on:  # the panel reads: a refusal on show is over (a batch run's "running…" replaces it)
+            self.live.notice("")
 
     def _restore_invalid(self, handle: Any) -> None:
         """The user moved on from a box left with a refused value (``handle`` changed, not it):
@@ -588,7 +601,7 @@ class Session:
         """Text and lines for a projector (≥ 16 px) or a screen."""
         size = "projector" if size.startswith("projector") else "normal"
         self.results.size = size
-        self.controls.style.content = stylesheet(size)
+        self.controls.set_style(stylesheet(size))
         self.gui.main_panel.set_width(SIZES[size][2])
         self.results.set_size(size)
         self.live.set_size(size)

@@ -245,6 +245,7 @@ class TuneView(BackgroundView):
 
     def clear(self) -> None:
         """Another robot: a tuning of the last one does not apply."""
+        self.forget()
         for p in self._plots:
             p.remove()
         self._plots = []
