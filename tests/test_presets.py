@@ -70,18 +70,21 @@ def test_a_session_opened_with_a_code_runs_that_case():
 
 
 def test_note_buttons_apply_the_note(tmp_path):
-    """The PUMA's "what to try" notes (the 2-link arm has lessons instead: no notes shown)."""
+    """The PUMA's "what to try" notes; the 2-link arm's one note (the optimiser's; it has lessons)."""
     app = App(port=0)
+    s = None
     try:
         s = Session(app.server, scheduler=app.scheduler)
-        assert s.wait_idle(DEADLINE) and not s.controls.notes_folder.visible
+        assert s.wait_idle(DEADLINE) and s.controls.notes_folder.visible and "optimiser" in s.controls.notes.content
+        assert s.controls.note_buttons[0].visible and not s.controls.note_buttons[1].visible
         s.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
         assert s.wait_idle(DEADLINE)
         assert s.controls.notes_folder.visible and s.controls.note_buttons[0].visible and "inverse" in s.controls.notes.content
         s.controls.note_buttons[0].value = True  # a click
         assert s.wait_idle(DEADLINE) and s.result.scenario == notes("puma560")[0].tried
-        s.close()
     finally:
+        if s is not None:  # a failed assert must not leave the tab's threads to the next test
+            s.close()
         app.stop()
 
 
