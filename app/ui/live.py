@@ -254,10 +254,13 @@ class LiveScene:
             if radius < 0.05 * self.reach:
                 center, radius = origin, 0.15 * self.reach
             nodes = self.kick_nodes.get(mark.joint)
-            if nodes is None or nodes.sign != mark.sign:
+            fresh = nodes is None or nodes.sign != mark.sign
+            if fresh:
                 self._remove_kick(mark.joint)
-                nodes = self.kick_nodes[mark.joint] = self._kick_nodes(mark.joint, mark.sign, radius)
+                nodes = self._kick_nodes(mark.joint, mark.sign, radius)
             nodes.frame.position, nodes.frame.wxyz = center, _joint_frame(axis, tool - center)
+            if fresh:  # listed once placed (a reader of the list never sees a mark at the origin)
+                self.kick_nodes[mark.joint] = nodes
 
     def _kick_nodes(self, joint: int, sign: float, r: float) -> _KickNodes:
         """A kick's mark of radius ``r`` in its frame (z: the joint's axis, x: towards the tool)."""
