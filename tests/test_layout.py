@@ -94,11 +94,12 @@ def test_the_column_width_is_sent_again_after_a_layout_change_whether_the_page_r
     start = len(sent)
     assert wait(lambda: len(sent) >= start + len(results_module.RESENDS))
     assert sent[start:] == [SIZES["normal"][1]] * len(results_module.RESENDS)
-    # a newer change cancels the older one's resends (they would send a stale layout's width)
+    # two columns get no timed resends: a region width sent before the page has docked the second
+    # column keeps an uneven share (seen in ci-fresh at 1920x1080); their widths come once, docked
     sent.clear()
     with session.results.lock:
         session.results.set_wide(True)
-    assert wait(lambda: len(sent) >= 1 + len(results_module.RESENDS))
-    assert set(sent[1:]) == {2 * SIZES["normal"][1]}
+    time.sleep(max(results_module.RESENDS) + 1.0)  # (waits for something that must not come)
+    assert sent == [300]
     with session.results.lock:
         session.results.set_wide(False)

@@ -156,12 +156,14 @@ class Results:
 
     def settle(self) -> None:
         """A layout was decided (the first, or a change): send the columns' width again on the
-        canvas reports of the next :data:`RESEND` s and, whether the page reports or not, at
-        :data:`RESENDS` after it (unless the layout changed again meanwhile). Without the
+        canvas reports of the next :data:`RESEND` s and, for one column, whether the page reports or
+        not, at :data:`RESENDS` after it (unless the layout changed again meanwhile). Without the
         timed resends, seen in Chromium on a busy machine: the column left at the ~240 px share
         it had beside a second column removed at the tab's start, for good — the page had
         reported its canvas before it applied the width, and had no reason to report again."""
         self._changed_at = when = time.monotonic()
+        if self.wide:  # two columns: their widths are set once both are docked (set_wide); a region width sent
+            return     # before the page docks the second would keep an uneven share for good
         for delay in RESENDS:
             timer = threading.Timer(delay, lambda: self._changed_at == when and not self.closed and self.set_size(self.size))
             timer.daemon = True
