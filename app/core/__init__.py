@@ -37,7 +37,7 @@ for _module, _names in {
                       "with_noise_level",
     "scenario.presets": "MAX_JSON decode encode from_preset_json to_notebook to_preset_json to_script",
     "sim.kernel": "build_kernel_in_background kernel_info",
-    "sim.metrics": "METRIC_KEYS comparable manifold_for",
+    "sim.metrics": "METRIC_KEYS comparable manifold_for over_joints",
     "sim.result": "Result thin",
     "sim.setup": "prepare",
     "sim.simulate": "simulate",

@@ -22,8 +22,8 @@ from typing import Any, Callable
 import numpy as np
 import viser.uplot as uplot
 
-from ..core import (CONTROLLER_FIELDS, GAINS, OBJECTIVES, Constraints, Objective, Scenario, TuneResult, check_tune, evaluate_with,
-                    pareto_front, robust_cases, tune)
+from ..core import (CONTROLLER_FIELDS, OBJECTIVES, Constraints, Objective, Scenario, TuneResult, check_tune, evaluate_with,
+                    free_gains, over_joints, pareto_front, robust_cases, tune)
 from .background import BackgroundView, short
 from .gainmap import front_series, symbol
 
@@ -50,18 +50,14 @@ def bounds_around(base: Scenario, free: list[str], factor: float | None) -> dict
     if factor is None:
         return None
     out = {}
-    for name in free:
-        field = name.split("[")[0]
-        value = getattr(base, field)
-        joint = int(name[len(field) + 1:-1]) if "[" in name else 0
-        x = float(value[joint] if isinstance(value, tuple) else value)
-        low, high, log = GAINS[field]
-        if log:
-            x = x if x > 0 else low
-            out[name] = (x / factor, x * factor)
+    for g in free_gains(base, free):  # (the gain maps' ranges: g.low, g.high)
+        x = g.current(base)
+        if g.log:
+            x = x if x > 0 else g.low
+            out[g.name] = (x / factor, x * factor)
         else:
-            half = 0.1 * (high - low) * factor / 3.0
-            out[name] = (max(low, x - half), min(high, x + half))
+            half = 0.1 * (g.high - g.low) * factor / 3.0
+            out[g.name] = (max(g.low, x - half), min(g.high, x + half))
     return out
 
 
@@ -205,8 +201,8 @@ class TuneView(BackgroundView):
         self._plots = []
         evals = np.arange(1, len(h["fitness"]) + 1, dtype=float)
         feasible = h["violation"] == 0.0
-        best = np.where(np.minimum.accumulate(np.where(feasible, h["objective"], np.inf)) < np.inf,
-                        np.minimum.accumulate(np.where(feasible, h["objective"], np.inf)), np.nan)
+        best = np.minimum.accumulate(np.where(feasible, h["objective"], np.inf))
+        best[~np.isfinite(best)] = np.nan  # no gains within the limits yet: a gap
         name = r.objective.label().split(",")[0]
         with self.box:  # a worker thread: say where the plots go
             self._plots.append(self.gui.add_uplot(
@@ -260,11 +256,10 @@ def checks_html(r: TuneResult) -> str:
     worst = r.worst_case()
     rows = []
     for k, c in enumerate(r.chosen.cases):
-        ms = c["metrics"]
-        ok = c["status"] == "ok"
+        s, ok = over_joints(c["metrics"], c["status"]), c["status"] == "ok"
         cells = [f"{c['case'].get('uncertainty', r.base.uncertainty):g}", str(c["case"].get("seed", r.base.seed)),
-                 short(sum(m["iae"] for m in ms)) if ok else c["status"], short(max(m["max_tau"] for m in ms)) if ok else "—",
-                 short(sum(m["tv"] for m in ms)) if ok else "—", short(max(m["t_e"] for m in ms)) if ok else "—",
+                 short(s["iae"]) if ok else c["status"], short(s["max_tau"]) if ok else "—",
+                 short(s["tv"]) if ok else "—", short(s["t_e"]) if ok else "—",
                  "✓" if c["violation"] == 0.0 else f"✗ +{100 * c['violation']:.3g} %"]
         mark = ' class="bad"' if k == worst else ""
         rows.append(f"<tr{mark}>" + "".join(f"<td>{html.escape(x)}</td>" for x in cells) + "</tr>")

@@ -161,6 +161,18 @@ class Accumulator:
         return start if end - start >= dwell(end) - 1e-12 else math.inf
 
 
+OVER_JOINTS = {"iae": sum, "tv": sum, "t_e": max, "max_tau": max}  # how a run's joints combine
+
+
+def over_joints(metrics: list[dict], status: str = "ok", keys: tuple[str, ...] = tuple(OVER_JOINTS)) -> dict[str, float]:
+    """A run summarised over its joints, as the gain maps, studies and tunings compare runs
+    (``keys`` of :data:`OVER_JOINTS`): ``iae`` and ``tv`` summed, ``t_e`` and ``max_tau`` of the
+    slowest / most loaded joint; all ∞ for a run that did not finish (``status`` not "ok")."""
+    if status != "ok":
+        return dict.fromkeys(keys, math.inf)
+    return {k: OVER_JOINTS[k](m[k] for m in metrics) for k in keys}
+
+
 def comparable(status: str) -> bool:
     """Whether a run's metrics may be compared with another's (only a finished run's)."""
     return status == "ok"

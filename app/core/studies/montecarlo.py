@@ -20,6 +20,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ..scenario.definition import Scenario
+from ..sim.metrics import over_joints
 from ..sim.simulate import simulate
 from .compare import same_conditions
 
@@ -53,11 +54,11 @@ def run_case(sc: Scenario) -> dict[str, Any]:
     """One run, summarised (picklable; what a dask worker returns): IAE summed over the joints,
     t_e of the slowest joint (∞ if one never settles or the run diverged)."""
     res = simulate(sc)
-    ok = res.status == "ok"
+    summary = over_joints(res.metrics, res.status)
     return {
         "status": res.status,
-        "iae": sum(m["iae"] for m in res.metrics) if ok else math.inf,
-        "t_e": max(m["t_e"] for m in res.metrics) if ok else math.inf,
+        "iae": summary["iae"],
+        "t_e": summary["t_e"],
         "uncertainty": sc.uncertainty,
         "mix": sc.uncertainty_mix,
         "seed": sc.seed,

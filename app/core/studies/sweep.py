@@ -29,6 +29,7 @@ from ..run.executors import Split, splittable
 from ..scenario.definition import Scenario
 from ..scenario.rules import finite
 from ..sim.batch import simulate_batch
+from ..sim.metrics import over_joints
 
 GAINS: dict[str, tuple[float, float, bool]] = {  # field: (default low, default high, log axis)
     "beta": (0.5, 50.0, True),
@@ -158,10 +159,9 @@ def map_cells(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, 
     maps = {key: np.empty(shape) for key in MAP_SUMMARY}
     for cell, (metrics, status) in enumerate(zip(res.metrics, res.status)):
         i, j = divmod(cell, len(x_values))
-        ok = status == "ok"
-        maps["iae"][i, j] = sum(m["iae"] for m in metrics) if ok else math.inf
-        maps["tv"][i, j] = sum(m["tv"] for m in metrics) if ok else math.inf
-        maps["t_e"][i, j] = max(m["t_e"] for m in metrics) if ok else math.inf
+        summary = over_joints(metrics, status)
+        for key in MAP_SUMMARY:
+            maps[key][i, j] = summary[key]
     return MapBlock(maps, np.array(res.status).reshape(shape), res.elapsed)
 
 

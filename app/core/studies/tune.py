@@ -57,6 +57,7 @@ from ..run.executors import Split, splittable
 from ..scenario.cases import CONTROLLER_FIELDS
 from ..scenario.definition import Scenario
 from ..sim.batch import check_batch, simulate_batch
+from ..sim.metrics import over_joints
 from .sweep import GAINS
 
 OBJECTIVES = {"iae": "Σ IAE", "t_e": "slowest t_e", "iae_tv": "Σ IAE + λ·Σ TV"}
@@ -128,6 +129,11 @@ class Free:
         if self.log:
             return float(self.low * (self.high / self.low) ** x)
         return float(self.low + x * (self.high - self.low))
+
+    def current(self, base: Scenario) -> float:
+        """Its value in ``base`` (a linked gain: its first joint's)."""
+        value = getattr(base, self.field)
+        return float(value[self.joint or 0] if isinstance(value, tuple) else value)
 
     def unit(self, value: float) -> float:
         """The inverse of :meth:`value` (outside [0, 1] when ``value`` is outside the range)."""
@@ -346,14 +352,12 @@ def run_objective(metrics: list[dict], status: str, objective: Objective, durati
     """The objective of one run (module docstring); ∞ for a run that did not finish."""
     if status != "ok":
         return math.inf
-    ms = metrics if objective.joint is None else [metrics[objective.joint]]
-    iae = sum(m["iae"] for m in ms)
+    s = over_joints(metrics if objective.joint is None else [metrics[objective.joint]], keys=("iae", "tv", "t_e"))
     if objective.metric == "iae":
-        return iae
+        return s["iae"]
     if objective.metric == "iae_tv":
-        return iae + objective.weight * sum(m["tv"] for m in ms)
-    t_e = max(m["t_e"] for m in ms)
-    return t_e if math.isfinite(t_e) else duration + iae
+        return s["iae"] + objective.weight * s["tv"]
+    return s["t_e"] if math.isfinite(s["t_e"]) else duration + s["iae"]
 
 
 def run_violation(metrics: list[dict], status: str, constraints: Constraints, effort: Sequence[float],
@@ -368,7 +372,7 @@ def run_violation(metrics: list[dict], status: str, constraints: Constraints, ef
         if constraints.peak == "urdf":
             v += max(m["at_limit"] for m in metrics)
     if constraints.tv is not None:
-        v += max(0.0, sum(m["tv"] for m in metrics) / constraints.tv - 1.0)
+        v += max(0.0, over_joints(metrics)["tv"] / constraints.tv - 1.0)
     if constraints.velocity:
         v += max(0.0, max(m["v_ratio"] for m in metrics) - 1.0)
     return v
@@ -454,12 +458,12 @@ def tune(
         out[:take] = [c.fitness for c in found]
         return out
 
-    state["baseline"] = run(np.array([[_current(base, g) for g in gains]]), 0.0, 0.0)[0]
+    state["baseline"] = run(np.array([[g.current(base) for g in gains]]), 0.0, 0.0)[0]
 
     def stop_asked(intermediate_result: Any) -> bool:  # DE's callback, after each generation
         return stopped()
 
-    x0 = np.array([g.unit(_current(base, g)) for g in gains])
+    x0 = np.array([g.unit(g.current(base)) for g in gains])
     inside = bool(np.all((x0 >= 0.0) & (x0 <= 1.0)))
     try:
         out = differential_evolution(
@@ -479,12 +483,6 @@ def population_size(free: int, budget: int) -> int:
     and than a Latin-hypercube random search of the same budget, at 100 and at 300 evaluations,
     for each of 4 seeds (more generations beat a wider first population at these budgets)."""
     return max(5, min(5 * free, budget // 3))
-
-
-def _current(base: Scenario, g: Free) -> float:
-    """The base's value of a free gain (a linked gain: its first joint's)."""
-    value = getattr(base, g.field)
-    return float(value[g.joint or 0] if isinstance(value, tuple) else value)
 
 
 def _limits(base: Scenario) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -509,13 +507,8 @@ def _candidate(gains: list[Free], row: np.ndarray, runs: list[tuple[dict, list[d
 
 def _worst(c: Candidate, key: str) -> float:
     """Over the cases, the worst Σ IAE, peak |τ| (N·m, the largest joint's) or Σ TV (∞ if a run failed)."""
-    vals = []
-    for case in c.cases:
-        if case["status"] != "ok":
-            return math.inf
-        ms = case["metrics"]
-        vals.append(max(m["max_tau"] for m in ms) if key == "peak" else sum(m[key] for m in ms))
-    return max(vals)
+    key = "max_tau" if key == "peak" else key
+    return max(over_joints(case["metrics"], case["status"])[key] for case in c.cases)
 
 
 def _result(base: Scenario, objective: Objective, constraints: Constraints, cases: list[dict], gains: list[Free],
