@@ -4,10 +4,10 @@ results, cancel of a running and of a waiting task, errors); the scheduler follo
 cluster's threads."""
 import dataclasses
 import threading
-import time
 
 import numpy as np
 import pytest
+from deadlines import DEADLINE, wait
 
 from app.core import paper_scenario, simulate
 from app.core.run.cluster import local_client
@@ -106,9 +106,7 @@ def test_a_call_cancelled_before_its_task_starts_is_dropped_by_the_cluster(dask2
     started = dask2.counts["started"]
     for t in blockers:
         t.start()
-    deadline = time.monotonic() + 30
-    while dask2.counts["started"] < started + 2 and time.monotonic() < deadline:
-        time.sleep(0.02)
+    assert wait(lambda: dask2.counts["started"] >= started + 2)
     dropped = dask2.counts["dropped"]
     tasks = lambda: set(dask2.client.run_on_scheduler(lambda dask_scheduler: [str(k) for k in dask_scheduler.tasks]))  # noqa: E731
     blocking = tasks()
@@ -147,21 +145,16 @@ def test_the_scheduler_follows_the_clusters_threads(dask2):
 
     sched = Scheduler(executor=dask2)
     try:
-        assert sched.workers == 2 and sched.wait_ready(10)
+        assert sched.workers == 2 and sched.wait_ready(DEADLINE)
         done = threading.Event()
-        got = []
-        sched.submit(Job("tab", "main", SHORT, lambda j, r: (got.append(r), done.set())))
-        assert done.wait(30) and got[0].metrics == simulate(SHORT).metrics
+        got, errors = [], []
+        sched.submit(Job("tab", "main", SHORT, lambda j, r: (got.append(r), done.set()),
+                         on_error=lambda j, text: (errors.append(text), done.set())))
+        assert done.wait(DEADLINE) and not errors and got[0].metrics == simulate(SHORT).metrics
         dask2.client.cluster.scale(3)
-        deadline = time.monotonic() + 60
-        while sched.workers != 3 and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert sched.workers == 3 and sched.wait_ready(10)
+        assert wait(lambda: sched.workers == 3) and sched.wait_ready(DEADLINE)
         assert sum(t.is_alive() for t in sched._slots if t is not None) == 3
         dask2.client.cluster.scale(2)
-        deadline = time.monotonic() + 60
-        while sched.workers != 2 and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert sched.workers == 2
+        assert wait(lambda: sched.workers == 2)
     finally:
         sched.close()

@@ -3,7 +3,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from deadlines import DEADLINE
+from deadlines import DEADLINE, wait
 
 from app.core import paper_scenario
 from app.core.run.cluster import connect, local_client
@@ -72,9 +72,7 @@ def test_the_app_sends_a_study_to_its_dask_cluster():
         robust = s.longjobs.robust
         robust.count.value = 10
         robust.run.value = True
-        deadline = time.monotonic() + 180
-        while robust.study is None and time.monotonic() < deadline:
-            time.sleep(0.1)
+        assert wait(lambda: robust.study is not None)
         assert robust.study is not None and len(robust.study.cases) == 10
         assert app._dask is not None and len(app._dask.scheduler_info()["workers"]) == app.scheduler.workers
         s.close()

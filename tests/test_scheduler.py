@@ -7,7 +7,7 @@ import threading
 import time
 
 import pytest
-from deadlines import DEADLINE
+from deadlines import DEADLINE, wait
 
 import app.ui.scheduler as scheduler_mod
 from app.core import paper_scenario
@@ -54,10 +54,7 @@ def sched():
 
 def wait_running(sched, n=1):
     """Until ``n`` jobs run (a worker picks a job within milliseconds once its child is ready)."""
-    deadline = time.monotonic() + 30
-    while sched.running() < n and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert sched.running() >= n
+    assert wait(lambda: sched.running() >= n)
 
 
 def test_twenty_sessions_share_two_workers_fairly(sched):
@@ -118,10 +115,8 @@ def test_cancel_mid_run_frees_the_worker(sched):
     assert sched.busy(a)
     sched.cancel(a)
     assert not sched.busy(a)  # nothing of a's will be delivered any more
-    deadline = time.monotonic() + 5
-    while sched.running() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert sched.running() == 0 and sched.cancelled == 1 and not a.done  # the worker is free
+    assert wait(lambda: sched.running() == 0)
+    assert sched.cancelled == 1 and not a.done  # the worker is free
 
 
 def test_a_simulation_that_raises_does_not_hurt_others(monkeypatch):
@@ -217,9 +212,7 @@ def test_a_callback_that_raises_is_reported_and_the_worker_survives(sched):
     ok = Client(sched, "ok")
     ok.ask(SHORT)
     assert ok.event.wait(DEADLINE)
-    deadline = time.monotonic() + 5
-    while not errors and time.monotonic() < deadline:
-        time.sleep(0.01)
+    assert wait(lambda: bool(errors))
     assert "client went away" in errors[0]
     assert all(t.is_alive() for t in sched._threads)
 
@@ -234,9 +227,7 @@ def test_main_jobs_go_before_checks_and_replace_them():
         sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check")))
         sched.submit(Job(a, "main", SHORT, lambda j, r: order.append("main")))
         sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check2")))  # replaces the first
-        deadline = time.monotonic() + 30
-        while len(order) < 2 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        assert wait(lambda: len(order) >= 2)
         assert order == ["main", "check2"]
     finally:
         sched.close()
@@ -289,9 +280,7 @@ def test_every_job_goes_through_the_executors_runner_with_its_kinds_priority():
         sched.submit(Job("a", "main", SHORT, lambda j, r: done.append(j), on_progress=lambda *a: None))
         sched.submit(Job("b", "sweep", SHORT, lambda j, r: done.append(j), on_progress=lambda *a: None,
                          remote=(whose_process, ("grid",))))
-        deadline = time.monotonic() + 30
-        while len(done) < 3 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        assert wait(lambda: len(done) >= 3)
         kinds = set(executor.calls)
         assert ("simulate", scheduler_mod.PRIORITY["main"], True) in kinds  # a tab's run streams
         assert ("simulate", scheduler_mod.PRIORITY["check"], False) in kinds  # a check does not
@@ -312,7 +301,7 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
     try:
         assert live_workers(sched) == ["sim-0", "sim-1"]
         sched.resize(3)
-        assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1", "sim-2"]
+        assert sched.wait_ready(DEADLINE) and live_workers(sched) == ["sim-0", "sim-1", "sim-2"]
         clients = [Client(sched, i) for i in range(3)]
         for c in clients:
             c.ask(dataclasses.replace(SHORT, duration=3.0))
@@ -320,14 +309,12 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
         sched.resize(1)
         for c in clients:  # the running jobs finish
             assert c.event.wait(DEADLINE) and c.done[-1].status == "ok"
-        deadline = time.monotonic() + 10
-        while len(live_workers(sched)) > 1 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        assert wait(lambda: len(live_workers(sched)) <= 1)
         assert live_workers(sched) == ["sim-0"] and sched.peak_running == 3
         clients[0].ask(SHORT)
         assert clients[0].event.wait(DEADLINE)
         sched.resize(2)  # a retired slot is filled again
-        assert sched.wait_ready(10) and live_workers(sched) == ["sim-0", "sim-1"]
+        assert sched.wait_ready(DEADLINE) and live_workers(sched) == ["sim-0", "sim-1"]
     finally:
         sched.close()
 
@@ -408,11 +395,11 @@ def test_tabs_submitting_at_once_never_deadlock_and_each_gets_its_last_change():
         threads = [threading.Thread(target=drag, args=tab, daemon=True) for tab in tabs]
         for t in threads:
             t.start()
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + DEADLINE
         for t in threads:
             t.join(max(0.0, deadline - time.monotonic()))
         assert not any(t.is_alive() for t in threads), "a tab's submit never returned (deadlock)"
         for runs, _ in tabs:
-            assert runs.wait_for(lambda runs=runs: runs.result is not None and runs.result.scenario == runs.wanted, 60)
+            assert runs.wait_for(lambda runs=runs: runs.result is not None and runs.result.scenario == runs.wanted, DEADLINE)
     finally:
         sched.close()
