@@ -116,7 +116,8 @@ def test_a_call_cancelled_before_its_task_starts_is_dropped_by_the_cluster(dask2
     assert tasks() <= blocking  # the scheduler has forgotten the dropped task
     stop.set()
     for t in blockers:
-        t.join(30)
+        t.join(DEADLINE)
+    assert not any(t.is_alive() for t in blockers)  # the cancelled runs free both workers for the next test
 
 
 @pytest.mark.slow
