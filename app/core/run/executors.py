@@ -321,7 +321,9 @@ class DaskRunner:
                     joined, fractions[i] = Stream(), 0.0
                 attempts[i] = attempt
             elif kind == "progress" and attempt == attempts[i] and progress is not None:
-                fractions[i] = msg[3]
+                # a part's last progress message may be read after its result (fraction 1): the
+                # fraction never goes back within an attempt (the sum would: 0.52 then 0.42)
+                fractions[i] = max(fractions[i], msg[3])
                 if stream:
                     joined.relay(progress, msg[3], None if msg[4] is None else pickle.loads(msg[4]))
                 else:
