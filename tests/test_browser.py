@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from deadlines import DEADLINE
+from viser._gui_handles import GuiDropdownHandle
 
 pytestmark = pytest.mark.browser
 
@@ -174,8 +175,15 @@ def test_a_wrong_two_column_layout_on_a_projector_mends_itself(app_page):
     session._rebuild()
     wait_for(lambda: session.results.more is not None, what="the second column")
     wait_for(lambda: not session.results.wide, timeout=DEADLINE, what="one column again")
-    wait_for(lambda: inside(box_of(page, page.locator(".tsmc-metrics table")), 1280, 720), timeout=DEADLINE,
-             what="the metric row back in the viewport")
+    table = page.locator(".tsmc-metrics table")
+    try:
+        wait_for(lambda: inside(box_of(page, table), 1280, 720), timeout=DEADLINE, what="the metric row back in the viewport")
+    except AssertionError as e:  # (seen once in ci-fresh on a loaded machine: say where it was)
+        shot(page, "FAILED_wrong_layout_mends_itself.png", settle=0)
+        panels = page.evaluate("() => [...document.querySelectorAll('.mantine-ScrollArea-viewport')].map(e => "
+                               "{ const r = e.getBoundingClientRect(); return [Math.round(r.x), Math.round(r.width), e.scrollTop]; })")
+        raise AssertionError(f"{e}: the table at {box_of(page, table)}, scroll areas (x, width, scrollTop) {panels}, "
+                             f"more={session.results.more is not None}, canvas={session._canvas}") from None
     assert canvas_visible(page, 1280, 720)
 
 
@@ -184,7 +192,7 @@ def test_a_projector_at_1280x720_keeps_a_third_for_the_3d_view_and_whole_labels(
     """The projector size at 1280×720: the 3D view was 352 px (27 %) with the 3D panel over half of
     it and the arm's base, and dropdown texts were cut ("2-link planar (paper…"). Now the view
     keeps a third of the width, the 3D panel is minimized to its title bar (one click opens it)
-    and the robot's name fits its box."""
+    and every dropdown's every option fits its box."""
     app, page, session = app_page
     wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
     page.get_by_role("button", name="projector").click()
@@ -197,11 +205,68 @@ def test_a_projector_at_1280x720_keeps_a_third_for_the_3d_view_and_whole_labels(
     session._relayout()  # a later layout decision keeps what the user chose
     time.sleep(0.5)
     assert page.get_by_text("Replay", exact=True).is_visible()
-    robot = row(page, "Robot").get_by_role("combobox")
-    fits = lambda: robot.evaluate("e => e.scrollWidth <= e.clientWidth + 1")  # noqa: E731
-    wait_for(fits, what="the robot's name whole in its box")
     assert canvas_visible(page, 1280, 720)
     shot(page, "lab_1280x720_projector.png", settle=1.5)
+    # Every option of every dropdown of the tab, drawn in a dropdown's font, fits the narrowest
+    # text box of the controls and of the Tune tab (a select's scrollWidth cannot see the text run
+    # under the chevron: "2-link planar (paper §4.1)" took 184 px of 179).
+    page.get_by_text("Tune", exact=True).click()
+    wait_for(lambda: page.get_by_text("Minimise", exact=True).is_visible(), what="the Tune tab")
+    options = [(h.label, o) for h in session.gui._gui_input_handle_from_uuid.values()
+               if isinstance(h, GuiDropdownHandle) for o in h.options]
+    assert len(options) > 40 and any(label == "Robot" for label, _ in options)
+    cut = page.evaluate("""(options) => {
+        const boxes = [...document.querySelectorAll("input.mantine-Select-input")].filter(e => e.clientWidth > 0
+            && e.getBoundingClientRect().right <= window.innerWidth);
+        const room = Math.min(...boxes.map(e => { const st = getComputedStyle(e);
+            return e.clientWidth - parseFloat(st.paddingLeft) - parseFloat(st.paddingRight); }));
+        const pen = document.createElement("canvas").getContext("2d");
+        pen.font = getComputedStyle(boxes[0]).font;
+        return [boxes.length, room, options.filter(([l, o]) => pen.measureText(o).width > room)
+                                          .map(([l, o]) => `${l}: ${o} (${Math.round(pen.measureText(o).width)} px)`)];
+    }""", options)
+    boxes, room, too_long = cut
+    assert boxes >= 8 and room > 100, (boxes, room)
+    assert not too_long, f"cut in a {room:.0f} px box: {too_long}"
+
+
+def seen(page, label):
+    """Whether the row of the control labelled ``label`` is on screen and not covered: the point
+    at its middle belongs to it (a row scrolled out of its panel, or in a closed folder, fails)."""
+    return page.evaluate("""(text) => {
+        const walk = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+        for (let n; (n = walk.nextNode());) {
+            if (n.nodeValue.trim() !== text) continue;
+            const row = n.parentElement.closest(".mantine-Flex-root");
+            if (!row || row.offsetParent === null) continue;
+            const r = row.getBoundingClientRect();
+            const x = r.left + r.width / 2, y = r.top + r.height / 2;
+            if (r.height > 0 && y > 0 && y < window.innerHeight && row.contains(document.elementFromPoint(x, y))) return true;
+        }
+        return false;
+    }""", label)
+
+
+@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
+def test_a_lesson_brings_the_controls_it_teaches_into_view_on_a_projector(app_page):
+    """Issue 22: at 1280×720 in projector size, the β lesson's β1 slider was below the fold and the
+    robustness lesson's u and noise sliders in a closed folder; a lesson now opens the folder,
+    scrolls its first control to the middle of the panel and outlines them."""
+    app, page, session = app_page
+    wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
+    page.get_by_role("button", name="projector").click()
+    assert session.controls.labels_of(("beta", "surface")) == ["β1", "β2", "β read as"]
+    for option, label in (("3. β", "β1"), ("6. Robustness", "Uncertainty u"), ("5. ρ", "ρ (0 < ρ < 1)")):
+        choose(page, "Lesson", option)
+        wait_for(lambda: page.locator(".tsmc-taught").count() >= 2, what=f"lesson {option}'s controls outlined")
+        wait_for(lambda: seen(page, label), what=f"{label} in view for lesson {option}")
+    # lesson 5 compares A with B: the A / B cells (553 px side by side) fit the 480 px column
+    wait_for(lambda: session.result_b is not None and "/" in page.locator(".tsmc-metrics table").filter(visible=True).first.inner_text(),
+             what="B's metrics")
+    row = page.locator(".tsmc-metrics").filter(visible=True).first
+    fits = lambda: row.evaluate("d => d.clientWidth > 200 && d.scrollWidth <= d.clientWidth + 1")  # noqa: E731
+    wait_for(fits, what="the metric row within the results column (it never was: 553 px in 480)")
+    shot(page, "lesson_spotlight_1280x720.png", settle=0.5)
 
 
 def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(app_page):
@@ -235,7 +300,7 @@ def test_the_plots_carry_markers_bands_and_axis_labels(app_page):
 
 def test_same_gains_on_every_joint_for_a_seven_joint_arm(app_page):
     app, page, session = app_page
-    choose(page, "Robot", "Franka Panda, fingers locked (example-robot-data)")
+    choose(page, "Robot", "Franka Panda")
     wait_for(lambda: session.result is not None and session.result.scenario.robot == "panda", timeout=DEADLINE, what="the Panda")
     wait_for(lambda: "β (every joint)" in page.inner_text("body"), what="one set of gains")
     assert "β7" not in page.inner_text("body")
@@ -465,7 +530,7 @@ def test_a_share_link_opens_the_prepared_case(browser):
 def test_compare_mode_in_the_page(app_page):
     app, page, session = app_page
     page.get_by_text("Compare A with B", exact=True).click()
-    choose(page, "B controller", "conventional SMC (linear surface)")
+    choose(page, "B controller", "SMC, linear surface")
     wait_for(lambda: session.result_b is not None, what="case B")
     wait_for(lambda: " / " in page.locator(".tsmc-metrics").inner_text(), what="the A / B metric row")
     shot(page, "app_compare.png", settle=2.0)
@@ -477,7 +542,7 @@ def test_compare_mode_in_the_page(app_page):
 
 def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):
     app, page, session = app_page
-    choose(page, "Robot", "UR5 (example-robot-data)")
+    choose(page, "Robot", "UR5")
     wait_for(lambda: session.result is not None and session.result.scenario.robot == "ur5", what="the UR5 run")
     wait_for(lambda: "Load this arm's preset" in page.inner_text("body"), what="the arm's preset button")
     shot(page, "app_ur5.png", settle=2.0)

@@ -13,7 +13,7 @@ from test_browser import app_page, box_of, browser, row, settled, shot, wait_for
 
 from app.core.sim.live import LiveRun
 from app.ui import live as live_view
-from app.ui.controls import ROBOT_TITLES
+from app.ui.controls import ROBOT_MENU
 from app.ui.plots import Overlay, with_overlay
 from app.ui.server import App
 from app.ui.session import Session
@@ -226,7 +226,7 @@ def test_a_diverging_live_run_stops_with_its_status(session):
 def test_a_robot_change_restarts_the_live_arm(session):
     s = session
     turn_on(s)
-    s.controls.robot.value = ROBOT_TITLES["puma560"]
+    s.controls.robot.value = ROBOT_MENU["puma560"]
     assert wait(lambda: s.live.run.sc.robot == "puma560" and s.live.frames > 5)
     assert s.live.controls.kick.options == ("1", "2", "3") and len(live_threads()) == 1
     assert wait(lambda: s.live.plots.handles["e"].data[0][-1] > 0.3)
@@ -263,7 +263,7 @@ def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
         sessions[0].live.controls.switch.value = False  # one stops: its share is free again
         turn_on(last)
         # the last one switches to the Panda (7 joints): no room, so live mode ends and the Panda runs as a batch run
-        last.controls.robot.value = ROBOT_TITLES["panda"]
+        last.controls.robot.value = ROBOT_MENU["panda"]
         assert wait(lambda: not last.live.on)
         assert last.wait_idle(DEADLINE) and last.result.scenario.robot == "panda"
         assert live_view.BUDGET.used == pytest.approx((fits - 1) * live_view.live_cost(2))

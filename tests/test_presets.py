@@ -77,7 +77,7 @@ def test_note_buttons_apply_the_note(tmp_path):
         s = Session(app.server, scheduler=app.scheduler)
         assert s.wait_idle(DEADLINE) and s.controls.notes_folder.visible and "optimiser" in s.controls.notes.content
         assert s.controls.note_buttons[0].visible and not s.controls.note_buttons[1].visible
-        s.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+        s.controls.robot.value = "PUMA 560 (§4.2)"
         assert s.wait_idle(DEADLINE)
         assert s.controls.notes_folder.visible and s.controls.note_buttons[0].visible and "inverse" in s.controls.notes.content
         s.controls.note_buttons[0].value = True  # a click

@@ -61,7 +61,7 @@ def test_back_to_the_opening_case_without_a_reload(session):
     c.opening.value = True
     assert session.wait_idle(DEADLINE) and session.result.scenario == opening_scenario("planar_rr")
     assert session.lesson is None and session.lessons.index is None and not session.results.lesson.visible
-    c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    c.robot.value = "PUMA 560 (§4.2)"
     assert session.wait_idle(DEADLINE)
     c.k1[2].value = 7.0
     assert session.wait_idle(DEADLINE) and session.result.scenario != opening_scenario("puma560")
@@ -71,13 +71,13 @@ def test_back_to_the_opening_case_without_a_reload(session):
 
 def test_robot_switch_opens_the_pumas_converging_case(session):
     c = session.controls
-    c.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    c.robot.value = "PUMA 560 (§4.2)"
     assert session.wait_idle(DEADLINE)
     assert session.result.scenario == opening_scenario("puma560")
     assert c.beta[2].visible and c.beta[2].value == 20.0 and not c.linked.value
     assert session.scene.robot == "puma560" and session.results.plots.dof == 3
     assert all(m["t_e"] < 2.0 for m in session.result.metrics)
-    c.robot.value = "Franka Panda, fingers locked (example-robot-data)"
+    c.robot.value = "Franka Panda"
     assert session.wait_idle(DEADLINE) and session.result.scenario.robot != "puma560"
     assert c.linked.value and c.beta_all.visible and not c.beta[0].visible  # > 3 joints: one set of gains
 
@@ -280,7 +280,7 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
     c.controller.value = "computed torque PD"
     assert session.wait_idle(DEADLINE) and session.result.scenario.controller == "ctc"
     assert c.kp.visible and c.kd.visible and not c.beta[0].visible and not c.k1[0].visible
-    c.controller.value = "discontinuous TSM (eq. 10-11)"
+    c.controller.value = "TSM, discontinuous"
     assert session.wait_idle(DEADLINE)
     sc = session.result.scenario
     assert (sc.switching, sc.k1) == ("sign", (0.0, 0.0)) and c.switching.visible and not c.boundary.visible
@@ -289,21 +289,21 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
 
 
 def test_super_twisting_for_a_shows_its_gains_and_runs_as_b(session):
-    from app.core import CONTROLLERS
+    from app.ui.controls import CONTROLLER_MENU
 
     c = session.controls
     c.duration.value = 2.0  # (its continuous-time check is scipy's: short runs keep the test fast)
     assert session.wait_idle(DEADLINE)
-    c.controller.value = CONTROLLERS["sta"]
+    c.controller.value = CONTROLLER_MENU["sta"]
     assert session.wait_idle(DEADLINE) and session.result.scenario.controller == "sta"
     assert c.lam.visible and c.sta_alpha.visible and c.sta_beta.visible
     assert not (c.beta[0].visible or c.k1[0].visible or c.k2[0].visible or c.rho.visible or c.switching.visible)
     c.sta_beta.value = 150.0
     assert session.wait_idle(DEADLINE) and session.result.scenario.sta_beta == (150.0, 150.0)
     assert session.result.status == "ok"
-    c.controller.value = CONTROLLERS["tsm"]
+    c.controller.value = CONTROLLER_MENU["tsm"]
     assert session.wait_idle(DEADLINE) and not c.sta_alpha.visible
-    c.b_controller.value = CONTROLLERS["sta"]
+    c.b_controller.value = CONTROLLER_MENU["sta"]
     assert wait(lambda: session.result_b is not None and session.result_b.scenario.controller == "sta")
     assert session.result_b.scenario.sta_beta == (150.0, 150.0)  # B keeps the gains the panel had
     assert wait(lambda: "super-twisting (STA) on s = ė + λe" in session.controls.b_summary.content)
@@ -343,7 +343,7 @@ def test_the_metric_row_says_b_is_computing_until_it_arrives(session):
 def test_compare_at_equal_peak_torque(session):
     c = session.controls
     c.effort.value = "equal peak |τ|"
-    c.b_controller.value = "conventional SMC (linear surface)"
+    c.b_controller.value = "SMC, linear surface"
     assert wait(lambda: session.result_b is not None, 120)
     peak = lambda r: max(m["max_tau"] for m in r.metrics)  # noqa: E731
     assert peak(session.result_b) == pytest.approx(peak(session.result), rel=0.02)
@@ -501,7 +501,7 @@ def test_another_robot_clears_the_study_tab(session):
     view.run.value = True
     assert wait(lambda: view.study is not None)
     assert view.table.content and view.plots and view.box.visible
-    session.controls.robot.value = "PUMA 560 joints 1–3 (paper §4.2)"
+    session.controls.robot.value = "PUMA 560 (§4.2)"
     assert session.wait_idle(DEADLINE) and session.result.scenario.robot == "puma560"
     assert view.study is None and view.table.content == "" and view.plots == [] and not view.box.visible
     assert view.status.content == view.intro and view.run.visible
@@ -640,7 +640,7 @@ def test_the_plant_is_shown_and_can_be_the_controllers_own_model(session):
     session.lessons.go(1)  # lesson 1
     assert wait(lambda: session.result_b is not None)
     assert session.result.scenario.plant == "nominal"
-    assert c.plant.value == "the controller's model (exact)" and not c.uncertainty.visible
+    assert c.plant.value == "the nominal model" and not c.uncertainty.visible
     session.lessons.pick.value = session.lessons.pick.options[0]
     c.plant.value = "the true arm (+ u)"
     assert session.wait_idle(DEADLINE) and session.result.scenario.plant == "true" and c.uncertainty.visible

@@ -6,8 +6,8 @@ box stayed blank (or showed the junk) while the run on show kept the last valid 
 :data:`BOX_SCRIPT` is a few lines of script for the page, carried by an HTML element
 (:func:`box_script`): when a number box loses the focus (or Enter is pressed) with such text, the
 box shows its last valid value again and a note says why ("not a number: back to 5 (not run)"; the
-box drops letters as they are typed, so "abc" leaves it empty), for 8 s at the bottom left of the page. It changes no value, so the server hears nothing (the value is the one it has). This is the
-one script of ours in the page: it runs as an inline event handler, which the page's
+box drops letters as they are typed, so "abc" leaves it empty), for 8 s at the bottom left of the page. It changes no value, so the server hears nothing (the value is the one it has). It
+runs as an inline event handler (as does :mod:`app.ui.spotlight`'s), which the page's
 Content-Security-Policy allows for viser's own inline loader (``'unsafe-inline'``, no ``eval``).
 
 A box of step 1 takes no decimals (viser's precision follows the step) and the page dropped the

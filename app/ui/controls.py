@@ -19,14 +19,20 @@ from typing import Any, Callable
 
 from ..core import CONTROLLER_FIELDS, CONTROLLERS, ROBOT_NAMES, Scenario, noise_level, preset_noise, robot_spec
 from .boxes import add_whole, box_script, whole
+from .spotlight import spotlight_html
 
 MAX_DOF = 7
 LINKED_BY_DEFAULT = 3  # arms with more joints open with one set of gains for all joints
 RATES = ("continuous", "1000 Hz", "500 Hz", "200 Hz", "100 Hz", "50 Hz")
-ROBOT_TITLES = {name: robot_spec(name).title for name in ROBOT_NAMES}
-CONTROLLER_TITLES = {v: k for k, v in CONTROLLERS.items()}
-SURFACE_TITLES = {"inverse": "1/β: σ = e + β⁻¹·sig(ė)^γ", "printed": "as printed: σ = e + β·sig(ė)^γ"}
-PLANT_TITLES = {"true": "the true arm (+ u)", "nominal": "the controller's model (exact)"}
+# The menus' texts are short enough for a dropdown on a projector at 1280x720 (≈ 180 px of text:
+# tests/test_browser.py measures every option); the case line under the panel says the rest
+# (the robot's title, the controller's full name, from the core).
+ROBOT_MENU = {name: robot_spec(name).short for name in ROBOT_NAMES}
+CONTROLLER_MENU = {"tsm": "TSM, continuous", "tsm_discontinuous": "TSM, discontinuous", "smc": "SMC, linear surface",
+                   "ctc": "computed torque PD", "sta": "super-twisting"}
+CONTROLLER_KEYS = {v: k for k, v in CONTROLLER_MENU.items()}
+SURFACE_TITLES = {"inverse": "1/β: e + β⁻¹·sig(ė)^γ", "printed": "printed: e + β·sig(ė)^γ"}
+PLANT_TITLES = {"true": "the true arm (+ u)", "nominal": "the nominal model"}
 SWITCH_TITLES = {"sign": "sign(σ) (eq. 10)", "sat": "boundary layer sat(σ/Δ)"}
 PAPER_TITLE = "Finite Time Continuous Terminal Sliding Mode Control for Trajectory Tracking of Robotic Manipulator"
 
@@ -41,6 +47,7 @@ class Controls:
         self.notices: list[str] = []  # said once with the next run (e.g. a value clamped by the page)
         self._refused: dict[int, float] = {}  # id(handle) -> a value refused as out of range
         self.style = gui.add_html("")  # set_style(): the stylesheet, and the number boxes' script
+        self._css, self._spot, self._nonce = "", "", 0  # (and spotlight(): the lesson's controls brought into view)
         self.header = gui.add_html(
             f'<div class="tsmc-header"><b>tsmc-lab</b> · <span title="{PAPER_TITLE}">finite-time continuous terminal '
             "sliding mode control of robot arms</span><br><b>Move a gain: the plots and the table on the right follow.</b></div>")
@@ -49,10 +56,12 @@ class Controls:
         self.paper_gains = gui.add_button("Load the paper's own gains", hint="The paper's preset for this robot (§4.1.1 / §4.2.1)")
         self.lesson_slot = gui.add_folder("Lessons", expand_by_default=True)
         with gui.add_folder("Robot & controller"):
-            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_TITLES.values()), initial_value=ROBOT_TITLES["planar_rr"])
-            self.controller = gui.add_dropdown("Controller", tuple(CONTROLLERS.values()), initial_value=CONTROLLERS["tsm"])
+            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_MENU.values()), initial_value=ROBOT_MENU["planar_rr"],
+                                          hint="; ".join(robot_spec(name).title for name in ROBOT_NAMES))
+            self.controller = gui.add_dropdown("Controller", tuple(CONTROLLER_MENU.values()), initial_value=CONTROLLER_MENU["tsm"],
+                                               hint="; ".join(CONTROLLERS.values()))
             self.surface = gui.add_dropdown("β read as", tuple(SURFACE_TITLES.values()), initial_value=SURFACE_TITLES["inverse"],
-                                            hint="The paper prints σ = e + β·sig(ė)^γ; its NTSM sources write β⁻¹ (docs/paper-notes.md, print error 3)")
+                                            hint="σ = e + β⁻¹·sig(ė)^γ or σ = e + β·sig(ė)^γ. The paper prints σ = e + β·sig(ė)^γ; its NTSM sources write β⁻¹ (docs/paper-notes.md, print error 3)")
             self.control = gui.add_dropdown("Control", RATES, initial_value="continuous",
                                             hint="continuous = the law inside every RK4 stage; a rate = sampled, zero-order hold (a real robot)")
             self.switching = gui.add_dropdown("Switching", tuple(SWITCH_TITLES.values()), initial_value=SWITCH_TITLES["sign"])
@@ -95,7 +104,7 @@ class Controls:
             gui.add_markdown("A is the panel. **Freeze as B** keeps the current controller and gains as B, or pick a "
                              "controller for B; B runs in A's situation after every change (green arm, dashed curves).")
             self.freeze_b = gui.add_button("Freeze current as B")
-            self.b_controller = gui.add_dropdown("B controller", ("—",) + tuple(CONTROLLERS.values()), initial_value="—")
+            self.b_controller = gui.add_dropdown("B controller", ("—",) + tuple(CONTROLLER_MENU.values()), initial_value="—")
             self.effort = gui.add_dropdown("B's effort", ("as set", "equal peak |τ|", "equal RMS τ"), initial_value="as set",
                                            hint="scale B's gains so it uses the same torque as A: better then means better at equal effort")
             self.compare_off = gui.add_button("Stop comparing", visible=False)
@@ -123,8 +132,23 @@ class Controls:
     def set_style(self, css_html: str) -> None:
         """The page's stylesheet (:func:`app.ui.style.stylesheet`) and, in the same element (no
         row of its own), the script that gives a number box left with text that is not a number
-        its value back (:mod:`app.ui.boxes`)."""
-        self.style.content = css_html + box_script()
+        its value back (:mod:`app.ui.boxes`). A spotlight already shown is not shown again."""
+        self._css, self._spot = css_html, ""
+        self.style.content = self._css + box_script()
+
+    def spotlight(self, fields: tuple[str, ...]) -> list[str]:
+        """Bring the controls of ``fields`` (scenario fields) into view in the page and outline
+        them (:mod:`app.ui.spotlight`); the labels of those shown, the first one centred."""
+        labels = self.labels_of(fields)
+        self._nonce += 1
+        self._spot = spotlight_html(labels, self._nonce)
+        self.style.content = self._css + box_script() + self._spot
+        return labels
+
+    def labels_of(self, fields: tuple[str, ...]) -> list[str]:
+        """The labels of the visible controls of ``fields`` ("beta" -> β1, β2 on the 2-link arm)."""
+        handles = self.fields()
+        return [h.label for name in fields for h in handles[name] if h.visible]
 
     # ---- which handles change a run ----------------------------------------------------
     def fields(self) -> dict[str, list[Any]]:
@@ -151,16 +175,16 @@ class Controls:
 
     # ---- scenario -> controls ------------------------------------------------------------
     def robot_name(self) -> str:
-        return {v: k for k, v in ROBOT_TITLES.items()}[self.robot.value]
+        return {v: k for k, v in ROBOT_MENU.items()}[self.robot.value]
 
     def show(self, sc: Scenario, case: str = "") -> None:
         """Set every control from ``sc`` (the caller mutes the change callbacks) and remember it;
         ``case`` (HTML) is the line that says which case this is."""
         self.base = sc
-        self.robot.value = ROBOT_TITLES[sc.robot]
+        self.robot.value = ROBOT_MENU[sc.robot]
         if case:
             self.case_line.content = f'<div class="tsmc-note">{case}</div>'
-        self.controller.value = CONTROLLERS[sc.controller]
+        self.controller.value = CONTROLLER_MENU[sc.controller]
         self.surface.value = SURFACE_TITLES[sc.surface]
         self.control.value = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
         self.switching.value = SWITCH_TITLES[sc.switching]  # type: ignore[index]
@@ -243,7 +267,7 @@ class Controls:
                 else:
                     out[name] = tuple(float(h.value) for h in group[:n])
             elif name == "controller":
-                out[name] = CONTROLLER_TITLES[self.controller.value]
+                out[name] = CONTROLLER_KEYS[self.controller.value]
             elif name == "surface":
                 out[name] = {v: k for k, v in SURFACE_TITLES.items()}[self.surface.value]
             elif name == "switching":

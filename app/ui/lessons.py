@@ -16,7 +16,8 @@ OFF = "— (free tuning)"
 
 
 def title_of(i: int, lesson: Lesson) -> str:
-    return f"{i + 1}. {lesson.title}"
+    """The lesson's entry in the menu ("2. Chattering"); its callout gives the whole title."""
+    return f"{i + 1}. {lesson.short}"
 
 
 def callout(i: int, lesson: Lesson, count: int) -> str:

@@ -41,7 +41,7 @@ from ..core import (
     to_preset_json,
     to_script,
 )
-from .controls import CONTROLLER_TITLES, Controls
+from .controls import CONTROLLER_KEYS, Controls
 from .lessons import LessonsView, callout
 from .links import share_link
 from .live import Live
@@ -398,7 +398,7 @@ class Session:
         self._restore_invalid(handle)
         if handle is c.controller:  # a controller in its textbook form (e.g. eq. 10-11: sign, k1 = 0)
             def read() -> Scenario:
-                sc = switch_controller(c.read(), CONTROLLER_TITLES[c.controller.value])
+                sc = switch_controller(c.read(), CONTROLLER_KEYS[c.controller.value])
                 with self._silently():
                     c.show(sc)
                 self.longjobs.tuner.follow(sc.controller)
@@ -460,7 +460,7 @@ class Session:
         choice = self.controls.b_controller.value
         if self._muted() or choice == "—" or self.runs.wanted is None:
             return
-        self.start_compare(switch_controller(self.runs.wanted, CONTROLLER_TITLES[choice]))
+        self.start_compare(switch_controller(self.runs.wanted, CONTROLLER_KEYS[choice]))
 
     # ---- lessons -----------------------------------------------------------------------------
     def start_lesson(self, index: int | None) -> None:
@@ -486,6 +486,7 @@ class Session:
         else:
             self.results.build(lesson.a.dof)
             self.on_extra()
+        self.controls.spotlight(lesson.teaches)  # the slider being taught in view, outlined
 
     # ---- display (called by Runs, from worker threads) -----------------------------------------
     def on_status(self, text: str) -> None:

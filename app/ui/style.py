@@ -27,6 +27,8 @@ def stylesheet(size: str = "normal") -> str:
     """A ``<style>`` element for ``size`` ("normal" or "projector")."""
     root = SIZES[size][0]
     labels = f"{LABEL_COLUMN} {{ width: 4.8em !important; }}" if size == "projector" else ""
+    if size == "projector":  # A / B side by side take 553 px of the 480: B goes under A
+        labels += "\n.tsmc-metrics .vs { display: block; }"
     return f"""<style>
 html {{ font-size: {root}px; }}
 {labels}

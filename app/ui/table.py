@@ -97,9 +97,9 @@ def metric_row_html(res: Result, previous: Result | None = None, accurate: list[
                     win = better(value, bv, a_ok=True, b_ok=True)
                     text = ("≈" if replaced else "") + fmt(value, 3)  # three digits: two numbers share a cell
                     fa, fb = (f"<b>{text}</b>", fmt(bv, 3)) if win == "A" else ((text, f"<b>{fmt(bv, 3)}</b>") if win == "B" else (text, fmt(bv, 3)))
-                    text = f"{fa} / {fb}"
+                    text = f'{fa}<span class="vs"> / {fb}</span>'  # (a projector puts B under A)
                 elif b is not None:
-                    text = f"<b>{text}</b> / ✕"
+                    text = f'<b>{text}</b><span class="vs"> / ✕</span>'
                 elif same:
                     text += _delta(value, *baseline(previous, j, key, flags is not None, replaced,  # type: ignore[arg-type]
                                                     previous_accurate, previous_flags))

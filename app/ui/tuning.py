@@ -28,7 +28,7 @@ from .background import BackgroundView, short
 from .gainmap import front_series, symbol
 
 FREE = ("beta", "k1", "k2", "gamma", "rho", "lam", "kp", "kd", "sta_alpha", "sta_beta")  # the gains a tuning may free
-BOUNDS = {"the gain maps' ranges": None, "×/÷ 3 around the panel's": 3.0, "×/÷ 10 around the panel's": 10.0}
+BOUNDS = {"the gain maps' ranges": None, "the panel's ×/÷ 3": 3.0, "the panel's ×/÷ 10": 10.0}
 PEAKS = ("the URDF effort limits", "a value (N·m)", "no limit")
 DRAW_EVERY = 0.5  # s between redraws of the plots while a tuning runs
 

@@ -46,6 +46,7 @@ class RobotSpec:
 
     name: str
     title: str
+    short: str  # the name in a menu: fits a dropdown on a projector (the title says the rest)
     urdf: pathlib.Path
     joints: tuple[str, ...]  # the model's joints, in order (locked joints excluded)
     locked_joints: dict[str, float]  # joint name -> its fixed position (always 0: made a fixed joint)
@@ -105,6 +106,7 @@ def robot_spec(name: str) -> RobotSpec:
     return RobotSpec(
         name=name,
         title=raw["title"],
+        short=raw.get("short", raw["title"]),
         urdf=urdf,
         joints=tuple(raw["joints"]),
         locked_joints={k: float(v) for k, v in raw.get("locked_joints", {}).items()},

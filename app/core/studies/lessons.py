@@ -58,6 +58,12 @@ class Lesson:
     highlight: tuple[str, ...] = ()  # plots ("e", "sigma", "tau", "q") and metrics ("metric:tv", ...)
     log: bool = False  # |e| and |σ| on a log scale
     claims: tuple[Claim, ...] = field(default=())
+    teaches: tuple[str, ...] = ()  # the Scenario fields whose controls the lesson is about (the page shows them)
+
+    @property
+    def short(self) -> str:
+        """The title up to its first ':' or ',' ("Chattering"): the lesson's name in a menu."""
+        return self.title.split(":")[0].split(",")[0]
 
     def b_scenario(self) -> Scenario | None:
         """B in A's situation, scaled to A's effort if the lesson asks for it (each effort measured
@@ -116,7 +122,7 @@ def lessons() -> list[Lesson]:
             "(B, dashed) scaled to the same peak torque. On the log scale the TSM's |e| **plunges** below 10⁻⁸ on "
             "every joint within about 0.6 s (finite time) while the SMC's decays like an exponential (still above "
             "10⁻⁴ after 1 s), and settles later (t_e).",
-            exact, dataclasses.replace(exact, controller="smc"), equal_effort="peak", highlight=("e", "metric:t_e"), log=True,
+            exact, dataclasses.replace(exact, controller="smc"), equal_effort="peak", highlight=("e", "metric:t_e"), log=True, teaches=("controller",),
             claims=(
                 Claim("B's peak torque equals A's (within 2 %)",
                       lambda r: abs(effort(r.b.metrics, 10.0) - effort(r.a.metrics, 10.0)) <= 0.02 * effort(r.a.metrics, 10.0)),
@@ -134,7 +140,7 @@ def lessons() -> list[Lesson]:
             "Both sampled at 200 Hz, as a real robot runs them: the discontinuous TSM (B, eq. 10-11, sign σ) flips its "
             "torque at every sample. Look at τ and at TV, hundreds of times larger for about the same IAE: the "
             "continuous law (12) removes the chattering.",
-            at200, switch_controller(at200, "tsm_discontinuous"), highlight=("tau", "metric:tv"),
+            at200, switch_controller(at200, "tsm_discontinuous"), highlight=("tau", "metric:tv"), teaches=("control", "controller"),
             claims=(
                 Claim("B's TV is over 100 × A's on joint 1", lambda r: _metric(r.b, 0, "tv") > 100 * _metric(r.a, 0, "tv")),
                 Claim("their IAE is within a factor 2", lambda r: 0.5 < _metric(r.b, 0, "iae") / _metric(r.a, 0, "iae") < 2.0),
@@ -147,7 +153,7 @@ def lessons() -> list[Lesson]:
             "σ enters the band within 0.02 s (joint 2's leaves it at once and stays near 0.03, where the law balances "
             "the load: t_σ = ∞) but e then slides for about 16 s (the predicted t_e), so t_e = ∞ within the run: a "
             "large β slows the sliding phase.",
-            paper, dataclasses.replace(paper, surface="inverse"), highlight=("e", "sigma", "metric:t_e"),
+            paper, dataclasses.replace(paper, surface="inverse"), highlight=("e", "sigma", "metric:t_e"), teaches=("beta", "surface"),
             claims=(
                 Claim("A's σ enters the band within 0.02 s", lambda r: all(first_entry(r.a.t, r.a.sigma[:, j], 0.01) < 0.02 for j in range(2))),
                 Claim("A's joint 2 σ is out of the band after 0.05 s, near its predicted load offset (within 20 %), t_σ = ∞",
@@ -164,7 +170,7 @@ def lessons() -> list[Lesson]:
             "The paper's load (u = 1), no noise, k1 + k2 = 35 in both: A (k2 = 30) holds joint 2 within 0.0005 rad, "
             "B (k1 = 30, k2 = 5) keeps the offset where k1·e + k2·sig(e)^ρ balances the load's gravity (dashed bound "
             "lines), above the band. Near e = 0, k2·sig(e)^ρ does the work, not k1·e.",
-            model_error, dataclasses.replace(model_error, k1=30.0, k2=5.0), highlight=("e", "metric:t_e"),
+            model_error, dataclasses.replace(model_error, k1=30.0, k2=5.0), highlight=("e", "metric:t_e"), teaches=("k1", "k2"),
             claims=(
                 Claim("the predicted offsets match the runs (within 5 % or 5e-5 rad)",
                       lambda r: all(abs(float(res.e[-1, j]) - p[j]["offset"]) <= max(0.05 * abs(p[j]["offset"]), 5e-5)
@@ -181,6 +187,7 @@ def lessons() -> list[Lesson]:
             "the smaller the error the model mismatch leaves (bound lines on e). Then move γ and read the predicted "
             "sliding time in the table: here a larger γ shortens it (not in general: it depends on β and on |e| there).",
             dataclasses.replace(model_error, rho=0.2), dataclasses.replace(model_error, rho=0.7), highlight=("e", "metric:t_e"),
+            teaches=("rho", "gamma"),
             claims=(
                 Claim("A's joint 2 offset is under a tenth of B's",
                       lambda r: abs(r.pred_a[1]["offset"]) < 0.1 * abs(r.pred_b[1]["offset"])
@@ -196,7 +203,7 @@ def lessons() -> list[Lesson]:
             "u = 2 (twice the paper's bounds of eq. 17) and noise × 3: every joint still settles within about 0.3 s, "
             "and |e| stays within the predicted ultimate bound (dashed lines on e): convergence to a bound, not to 0.",
             dataclasses.replace(open_, uncertainty=2.0, noise_power=tuple(3 * p for p in open_.noise_power)),
-            highlight=("e", "metric:t_e"),
+            highlight=("e", "metric:t_e"), teaches=("uncertainty", "noise_power"),
             claims=(
                 Claim("every joint settles within 1 s", lambda r: all(_te(r.a, j) < 1.0 for j in range(2))),
                 Claim("after 5 s |e| stays within the predicted bound",
