@@ -256,16 +256,16 @@ def test_a_lesson_brings_the_controls_it_teaches_into_view_on_a_projector(app_pa
     wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
     page.get_by_role("button", name="projector").click()
     assert session.controls.labels_of(("beta", "surface")) == ["β1", "β2", "β read as"]
-    for option, label in (("3. β", "β1"), ("6. Robustness", "Uncertainty u"), ("5. ρ", "ρ (0 < ρ < 1)")):
+    row = page.locator(".tsmc-metrics").filter(visible=True).first
+    fits = lambda: row.evaluate("d => d.clientWidth > 200 && d.scrollWidth <= d.clientWidth + 1")  # noqa: E731
+    for option, label, marks in (("3. β", "β1", "/"), ("6. Robustness", "Uncertainty u", "%"), ("5. ρ", "ρ (0 < ρ < 1)", "/")):
         choose(page, "Lesson", option)
         wait_for(lambda: page.locator(".tsmc-taught").count() >= 2, what=f"lesson {option}'s controls outlined")
         wait_for(lambda: seen(page, label), what=f"{label} in view for lesson {option}")
-    # lesson 5 compares A with B: the A / B cells (553 px side by side) fit the 480 px column
-    wait_for(lambda: session.result_b is not None and "/" in page.locator(".tsmc-metrics table").filter(visible=True).first.inner_text(),
-             what="B's metrics")
-    row = page.locator(".tsmc-metrics").filter(visible=True).first
-    fits = lambda: row.evaluate("d => d.clientWidth > 200 && d.scrollWidth <= d.clientWidth + 1")  # noqa: E731
-    wait_for(fits, what="the metric row within the results column (it never was: 553 px in 480)")
+        # A / B (lessons 3, 5) or each value with its ▼▲ % (lesson 6) fit the 480 px column: side
+        # by side they took 553 and 538 px
+        wait_for(lambda: marks in row.inner_text(), what=f"lesson {option}'s metric row with '{marks}'")
+        wait_for(fits, what=f"lesson {option}'s metric row within the results column")
     shot(page, "lesson_spotlight_1280x720.png", settle=0.5)
 
 

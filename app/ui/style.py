@@ -27,8 +27,8 @@ def stylesheet(size: str = "normal") -> str:
     """A ``<style>`` element for ``size`` ("normal" or "projector")."""
     root = SIZES[size][0]
     labels = f"{LABEL_COLUMN} {{ width: 4.8em !important; }}" if size == "projector" else ""
-    if size == "projector":  # A / B side by side take 553 px of the 480: B goes under A
-        labels += "\n.tsmc-metrics .vs { display: block; }"
+    if size == "projector":  # A / B or a value and its ▼▲ side by side take 540-553 px of the 480: one under the other
+        labels += "\n.tsmc-metrics .vs, .tsmc-metrics .delta-good, .tsmc-metrics .delta-bad { display: block; }"
     return f"""<style>
 html {{ font-size: {root}px; }}
 {labels}
