@@ -43,6 +43,7 @@ def test_the_downloaded_notebook_runs_and_shows_the_tabs_metrics(tmp_path, monke
     title = nb.cells[0]
     assert title.cell_type == "markdown" and title.source.startswith("# tsmc-lab case: PUMA 560")
     assert case_words(CASE) in title.source and "pip install -e ." in title.source
+    assert "k2 = (7, 8, 9)" in title.source  # the gains that make the case (the title said the law only)
     code = [c.source for c in nb.cells if c.cell_type == "code"]
     script = to_script(CASE)
     assert len(code) == text_cells(script) and all(c in script for c in code)  # the script's cells, one source

@@ -12,9 +12,8 @@ from __future__ import annotations
 import dataclasses
 import html
 import math
-from typing import Any
 
-from ..core import EffortMatch, Result, better, comparable, controller_label, noise_level, paper_scenario, robot_spec
+from ..core import EffortMatch, Result, better, comparable, controller_label, describe, noise_level, paper_scenario, robot_spec
 
 ROW = (("iae", "IAE", "rad·s"), ("t_e", "t_e", "s"), ("tv", "TV", "N·m"), ("max_tau", "peak |τ|", "N·m"))
 FULL = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm (N·m·s^½)"), ("t_sigma", "t_σ (s)"),
@@ -218,24 +217,3 @@ def compare_table(a: Result, b: Result | None, match: EffortMatch | None = None)
         lines.append(f"| {j + 1} | " + " | ".join(cells) + " |")
     lines += ["", f"Better values: A {wins['A']}, B {wins['B']}. Status A: {status_line(a)}; B: {status_line(b)}."]
     return "\n".join(lines)
-
-
-def describe(sc: Any) -> str:
-    """The controller side of a scenario in a few words."""
-    control = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
-    gains = {
-        "tsm": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}, γ = {sc.gamma:.3g}, ρ = {sc.rho:.3g}",
-        "tsm_discontinuous": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
-        "smc": f"λ = {_v(sc.lam)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
-        "ctc": f"kp = {_v(sc.kp)}, kd = {_v(sc.kd)}",
-        "sta": f"λ = {_v(sc.lam)}, α = {_v(sc.sta_alpha)}, β = {_v(sc.sta_beta)}",
-    }[sc.controller]
-    surface = f", β read as {'printed' if sc.surface == 'printed' else '1/β'}" if sc.controller.startswith("tsm") else ""
-    return f"{controller_label(sc)}{surface}, {control}: {gains}"
-
-
-def _v(values: tuple[float, ...]) -> str:
-    """A per-joint gain: one number if every joint has it, else the list (3 significant digits)."""
-    if len(set(values)) == 1:
-        return f"{values[0]:.3g}"
-    return "(" + ", ".join(f"{x:.3g}" for x in values) + ")"

@@ -95,3 +95,29 @@ def controller_label(sc: Scenario) -> str:
     if sc.controller == "smc":
         return "conventional SMC, " + ("sign" if sc.switching == "sign" else layer.replace("σ", "s"))
     return "computed torque PD"
+
+
+def describe(sc: Scenario) -> str:
+    """The controller side of a scenario in a few words: the law, β's reading, the control and the
+    gains ("continuous TSM (eq. 12-13), β read as 1/β, continuous: β = 15, k1 = 5, ...")."""
+    control = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
+    surface = f", β read as {'printed' if sc.surface == 'printed' else '1/β'}" if sc.controller.startswith("tsm") else ""
+    return f"{controller_label(sc)}{surface}, {control}: {gains_text(sc)}"
+
+
+def gains_text(sc: Scenario) -> str:
+    """The gains the scenario's controller reads ("β = 15, k1 = 5, k2 = 30, γ = 1.22, ρ = 0.4")."""
+    return {
+        "tsm": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}, γ = {sc.gamma:.3g}, ρ = {sc.rho:.3g}",
+        "tsm_discontinuous": f"β = {_v(sc.beta)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
+        "smc": f"λ = {_v(sc.lam)}, k1 = {_v(sc.k1)}, k2 = {_v(sc.k2)}",
+        "ctc": f"kp = {_v(sc.kp)}, kd = {_v(sc.kd)}",
+        "sta": f"λ = {_v(sc.lam)}, α = {_v(sc.sta_alpha)}, β = {_v(sc.sta_beta)}",
+    }[sc.controller]
+
+
+def _v(values: tuple[float, ...]) -> str:
+    """A per-joint gain: one number if every joint has it, else the list (3 significant digits)."""
+    if len(set(values)) == 1:
+        return f"{values[0]:.3g}"
+    return "(" + ", ".join(f"{x:.3g}" for x in values) + ")"

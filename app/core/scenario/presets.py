@@ -17,7 +17,7 @@ import zlib
 from typing import Any
 
 from ..model.robots import robot_spec
-from .cases import controller_label, noise_level
+from .cases import controller_label, gains_text, noise_level
 from .definition import Scenario
 
 VERSION = 1
@@ -161,14 +161,16 @@ def case_title(sc: Scenario) -> str:
 
 
 def case_words(sc: Scenario) -> str:
-    """The case in a sentence: the arm, the law, the control, the plant, noise, limits, duration."""
+    """The case in two sentences: the arm, the law, the control, the plant, noise, limits, duration;
+    then the gains (:func:`~app.core.scenario.cases.gains_text`)."""
     control = "continuous control" if sc.control == "continuous" else f"control sampled at {sc.control:g} Hz"
     plant = ("the controller's own model (exact)" if sc.plant == "nominal"
              else f"the true arm (off the controller's model by the uncertainty × u, u = {sc.uncertainty:g})")
     extras = [x for x, on in (("torque limits", sc.saturate), ("joint friction", sc.friction)) if on]
     return (f"{robot_spec(sc.robot).title} under the {controller_label(sc)}, {control}, driving {plant}, "
             f"noise × {noise_level(sc):g} of the preset's" + (f", with {' and '.join(extras)}" if extras else "")
-            + f", for {sc.duration:g} s.")
+            + f", for {sc.duration:g} s. Gains: {gains_text(sc)}"
+            + (f", β read as {'printed' if sc.surface == 'printed' else '1/β'}." if sc.controller.startswith("tsm") else "."))
 
 
 def _cells(sc: Scenario) -> list[tuple[str, str]]:
