@@ -47,6 +47,44 @@ def test_a_tuning_from_the_tab_runs_shows_its_checks_and_loads_and_compares(sess
     assert session.result.scenario == r.best and session.controls.effort.value == "as set"
 
 
+def test_a_tuning_whose_process_dies_runs_that_generation_again_and_ends_as_without(session, monkeypatch):
+    """A child killed mid-generation lost the whole tuning (the gain map's call ran once more, the
+    tuning's generations did not). Now that generation runs again on a fresh child, the tab says
+    so and the tuning ends with the numbers of the same tuning run in this process."""
+    import os
+    import signal
+
+    from app.core.run.isolated import IsolatedSimulator
+    from app.core.studies.tune import run_generation
+
+    killed = []
+    call = IsolatedSimulator.call
+
+    def dying(self, fn, *args, progress=None, **kw):
+        if fn is run_generation and not killed and progress is not None:
+            def first(f, snap=None, me=self):  # the child is mid-generation: it told its progress
+                if not killed:
+                    killed.append(me.pid)
+                    os.kill(me.pid, signal.SIGKILL)
+                return progress(f, snap)
+            return call(self, fn, *args, progress=first, **kw)
+        return call(self, fn, *args, progress=progress, **kw)
+
+    monkeypatch.setattr(IsolatedSimulator, "call", dying)
+    view = session.longjobs.tuner
+    session.controls.duration.value = 1.0
+    assert session.wait_idle(DEADLINE)
+    base = session.runs.wanted
+    view.budget.value = 20
+    view.run.value = True
+    assert wait(lambda: view.result is not None or not view.cancel.visible)
+    assert killed and view.result is not None, view.status.content
+    assert "a generation ran again: the simulation process ended mid-run (exit code -9)" in view.status.content
+    here = tune(base, **view.settings(base))  # the tab's tuning, in this process, no death
+    assert view.result.chosen.gains == here.chosen.gains
+    assert np.array_equal(view.result.history["fitness"], here.history["fitness"])
+
+
 def test_the_tab_refuses_bad_settings_before_anything_is_queued(session):
     view = session.longjobs.tuner
     for field in view.free.values():

@@ -30,8 +30,9 @@
   worker thread runs its simulations in a child process of its own
   (:class:`app.core.run.isolated.IsolatedSimulator`): the runs use every core instead of sharing
   the GIL with each other and with the server, and a crashed child costs one run (it is
-  restarted); so do ``remote`` jobs (gain maps), except that a long job whose child dies mid-call
-  runs once more on the fresh child (``on_retry`` says so; a second death is its error), as dask
+  restarted); so do ``remote`` jobs (gain maps), except that a long job's call whose child dies
+  mid-call runs once more on the fresh child (a gain map's one call, a tuning's generation:
+  ``on_retry`` says so; a second death in that call is its error), as dask
   runs a part whose worker died again elsewhere: minutes of a map are not lost to one crash, and a
   map that kills its child is not run for ever. A worker whose child cannot start warns and
   simulates in its thread (``degraded``). With a :class:`~app.core.run.executors.DaskExecutor` the
@@ -295,14 +296,13 @@ class Scheduler:
         """``job``'s simulation (or ``remote`` call) on ``runner`` (``report``: its progress, None:
         no partial results for nobody); a long job whose child dies mid-call runs once more."""
         fn, args = job.remote if job.remote is not None else (simulate, (job.scenario,))
-        try:
-            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
-        except SimulationProcessDied as exc:
-            if job.kind != "sweep" or stale():  # a long job (a gain map): minutes of work
-                raise
-            if job.on_retry is not None:
-                self._safe(job, job.on_retry, job, str(exc))
-            return runner.call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+        return self._runner_for(runner, job, stale).call(fn, *args, progress=report, cancel=stale, priority=PRIORITY[job.kind])
+
+    def _runner_for(self, runner: Runner, job: Job, stale: Callable[[], bool]) -> Runner:
+        """The runner ``job`` calls: for a long job, one whose calls run once more on the fresh
+        child when the child dies mid-call (a gain map's one call; a tuning's every generation)."""
+        return _OnceMore(runner, lambda why: job.on_retry is not None and self._safe(job, job.on_retry, job, why),
+                         stale) if job.kind == "sweep" else runner
 
     def _serve(self, runner: Runner, slot: int) -> None:
         while True:
@@ -323,7 +323,7 @@ class Scheduler:
                 if job.run is not None:
                     result = job.run(progress, stale)
                 elif job.drive is not None:  # drives many calls of this worker's runner from this thread
-                    result = job.drive(runner, progress, stale, PRIORITY[job.kind])
+                    result = job.drive(self._runner_for(runner, job, stale), progress, stale, PRIORITY[job.kind])
                 else:
                     result = self._call(runner, job, progress if job.on_progress is not None else None, stale)
                 if stale() or (isinstance(result, Result) and result.status == "cancelled"):
@@ -344,3 +344,23 @@ class Scheduler:
                         del self._running[(job.key, job.kind)]
                     self._cond.notify_all()  # a background slot may have freed
                 self._announce()
+
+
+class _OnceMore:
+    """A runner whose call, if the child process dies in it, runs once more on the fresh child
+    (``retried(why)`` is told first); a second death, or a death once ``stale()``, is the error."""
+
+    def __init__(self, runner: Runner, retried: Callable[[str], Any], stale: Callable[[], bool]):
+        self.runner, self.retried, self.stale = runner, retried, stale
+
+    def call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        try:
+            return self.runner.call(fn, *args, **kwargs)
+        except SimulationProcessDied as exc:
+            if self.stale():
+                raise
+            self.retried(str(exc))
+            return self.runner.call(fn, *args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:  # the rest of the runner's interface
+        return getattr(self.runner, name)

@@ -151,6 +151,11 @@ class TuneView(BackgroundView):
         self.summary.content = ""
         self._started = time.monotonic()
 
+    def again(self, why: str) -> None:
+        """A generation's process died mid-call: that generation runs once more on a fresh one
+        (the search goes on, to the same numbers); the status says so until the next tuning."""
+        self.note = f" — a generation ran again: {why.split(';')[0]}"
+
     def progressed(self, fraction: float, snapshot: Callable[[], TuneResult] | None = None) -> None:
         """Progress, the time left and, at most every :data:`DRAW_EVERY` s, the plots so far."""
         self.progress.value = 100.0 * fraction
@@ -167,7 +172,7 @@ class TuneView(BackgroundView):
                 self._drawn = now
                 self.draw(part)
         n = part.evaluations if part is not None else 0
-        self.status.content = f"running: {100 * fraction:.0f} % ({n} of {self.budget.value} evaluations{left}){best}"
+        self.status.content = f"running: {100 * fraction:.0f} % ({n} of {self.budget.value} evaluations{left}){best}{self.note}"
 
     def show(self, r: TuneResult) -> None:
         """The finished tuning: summary, buttons, checks and plots; ``self.result`` last."""
