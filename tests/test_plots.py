@@ -32,5 +32,14 @@ def test_in_compare_mode_the_bound_follows_case_a():
     t = np.linspace(0.0, 1.0, 11)
     a1, b1 = np.full(11, 0.001), np.full(11, 0.5)  # A inside its bound from the start, B never
     a2, b2 = np.full(11, 0.5), np.full(11, 0.001)
-    data = with_overlay(t, [a1, b1, a2, b2], LABELS, Overlay([], [], 0.01, [0.01, 0.01]), False)
+    data = with_overlay(t, [a1, b1, a2, b2], LABELS, Overlay([], [], 0.01, [0.01, 0.01]), False, per_joint=2)
     assert np.all(data[5] == 0.01) and np.all(np.isnan(data[7]))
+
+
+def test_the_curves_per_joint_are_told_not_guessed_from_their_count():
+    """Four joints, bounds known for the first two: joint 2's line follows joint 2's curve (the
+    count of curves, 4 = 2 × 2 bounds, read as compare mode took joint 3's)."""
+    t = np.linspace(0.0, 1.0, 11)
+    inside, outside = np.full(11, 0.001), np.full(11, 0.5)
+    data = with_overlay(t, [outside, inside, outside, outside], ["bound 1", "bound 2"], Overlay([], [], 0.01, [0.01, 0.01]), False)
+    assert np.all(np.isnan(data[5])) and np.all(data[6] == 0.01)

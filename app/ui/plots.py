@@ -225,7 +225,8 @@ class Plots:
                     curves.append(res.q_ref[idx, j])
             if logged:
                 curves = [np.log10(np.maximum(np.abs(c), LOG_FLOOR)) for c in curves]
-            data = with_overlay(t, curves, self.extra.get(kind, []), overlays.get(kind), logged)
+            data = with_overlay(t, curves, self.extra.get(kind, []), overlays.get(kind), logged,
+                                per_joint=len(curves) // self.dof)
             # uPlot's automatic range breaks on NaN (the markers' gaps): set it from the data
             y = uplot.Scale(auto=False, range=y_range(data[1:]))
             handle = self.handles[kind]
@@ -254,9 +255,10 @@ def _on(t: np.ndarray, res: Result | None, name: str, j: int) -> np.ndarray:
 
 
 def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], overlay: Overlay | None,
-                 logged: bool) -> tuple[np.ndarray, ...]:
-    """The data tuple of a plot: x, the curves, then one array per overlay series of ``labels``
-    (markers as duplicated x samples holding (y_min, y_max), levels as constant series)."""
+                 logged: bool, per_joint: int = 1) -> tuple[np.ndarray, ...]:
+    """The data tuple of a plot: x, the curves (``per_joint`` per joint, joint by joint: A's and
+    B's in compare mode), then one array per overlay series of ``labels`` (markers as duplicated
+    x samples holding (y_min, y_max), levels as constant series)."""
     finite = np.concatenate([c[np.isfinite(c)] for c in curves]) if curves else np.zeros(0)
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     times: list[tuple[str, float]] = []
@@ -277,7 +279,7 @@ def with_overlay(t: np.ndarray, curves: list[np.ndarray], labels: list[str], ove
             level = overlay.band if overlay is not None and overlay.band else np.nan
             out.append(np.full(len(x), math.log10(level) if logged else (-level if label.endswith("−") else level)))
         elif label.startswith("bound"):
-            out.append(_bound_line(label, x, ys, overlay, logged))
+            out.append(_bound_line(label, x, ys[::per_joint], overlay, logged))
         elif label.startswith("limit"):
             lim = max(overlay.limits) if overlay is not None and overlay.limits else np.nan
             out.append(np.full(len(x), -lim if label.endswith("−") else lim))
@@ -288,15 +290,13 @@ def _bound_line(label: str, x: np.ndarray, ys: list[np.ndarray], overlay: Overla
     """The predicted bound of joint j (``label`` "bound j", "bound j +" or "bound j −") as a level
     drawn from where the run's curve of joint j enters it for good (NaN before, and everywhere if
     it never does or there is no finite bound): a bound is what the error settles into, not a
-    line across a transient or a run that never gets there. The curves are A's (and B's in
-    compare mode, alternating): joint j's is the first of its pair when there are two per joint."""
+    line across a transient or a run that never gets there. ``ys``: each joint's curve (A's)."""
     j = int(label.split()[1]) - 1
     bound = overlay.bound[j] if overlay is not None and j < len(overlay.bound) else math.nan
     line = np.full(len(x), np.nan)
-    if not (math.isfinite(bound) and bound > 0.0) or not ys:
+    if not (math.isfinite(bound) and bound > 0.0) or j >= len(ys):
         return line
-    per = 2 if len(ys) == 2 * len(overlay.bound) else 1
-    curve = ys[j * per]
+    curve = ys[j]
     level = math.log10(max(bound, LOG_FLOOR)) if logged else bound
     outside = np.flatnonzero(~((curve <= level) if logged else (np.abs(curve) <= level)))
     start = outside[-1] + 1 if outside.size else 0
