@@ -158,7 +158,8 @@ def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
         assert inside(box_of(page, plot(page, title)), 1920, 1080), f"{title} is outside the 1920x1080 viewport"
     table = page.locator("table", has=page.get_by_text("2-norm", exact=False))
     assert inside(box_of(page, table), 1920, 1080), "the full table is outside the viewport"
-    assert "Accuracy check" in page.inner_text("body") and "Predicted" in page.inner_text("body")
+    wait_for(lambda: "Accuracy check" in page.inner_text("body") and "Predicted" in page.inner_text("body"),
+             what="the check and the predictions on the page")  # (the page may show them after the server has them)
     assert canvas_visible(page, 1920, 1080)
     shot(page, "lab_1920x1080.png", settle=2.5)
 
@@ -271,13 +272,17 @@ def test_a_lesson_brings_the_controls_it_teaches_into_view_on_a_projector(app_pa
 
 def test_the_page_opens_on_finite_time_and_the_papers_gains_are_one_click_away(app_page):
     app, page, session = app_page
-    body = page.inner_text("body")
-    assert "Move a gain: the plots and the table on the right follow." in body
-    assert "Opening case" in body and "settle in about 0.31 s" in body
+    for text in ("Move a gain: the plots and the table on the right follow.", "Opening case", "settle in about 0.31 s"):
+        wait_for(lambda: text in page.inner_text("body"), what=f"'{text}' on the page")  # (it may lag the server)
     assert all(m["t_e"] < 1.0 for m in session.result.metrics)
     page.get_by_text("Load the paper's own gains", exact=True).click()
     wait_for(lambda: session.result is not None and session.result.scenario.k2 == (5.0, 5.0), what="the paper's gains")
-    wait_for(lambda: "do not converge within 10 s" in page.inner_text("body"), what="the sentence on why")
+    try:
+        wait_for(lambda: "do not converge within 10 s" in page.inner_text("body"), what="the sentence on why")
+    except AssertionError as e:  # (failed once in ci-fresh after the paper's run came: say what each side had)
+        shot(page, "FAILED_papers_gains_sentence.png", settle=0)
+        raise AssertionError(f"{e}: the server's case line {session.controls.case_line.content!r}, k2 {session.result.scenario.k2}, "
+                             f"sessions {len(app.sessions)}, the page: {page.inner_text('body')[:600]!r}") from None
     wait_for(lambda: "∞" in page.locator(".tsmc-metrics").inner_text(), what="t_e = ∞ in the metric row")
 
 
@@ -447,7 +452,7 @@ def test_a_lesson_is_one_click(app_page):
     page.get_by_text("next ▶", exact=True).click()
     wait_for(lambda: "Lesson 1 of 6" in page.inner_text("body"), what="the lesson's callout")
     wait_for(lambda: session.result_b is not None, timeout=DEADLINE, what="the lesson's case B")
-    assert "log scale" in plot(page, "Tracking error").inner_text()
+    wait_for(lambda: "log scale" in plot(page, "Tracking error").inner_text(), what="the e plot on a log scale")
     shot(page, "app_lesson1.png", settle=2.0)
 
 
@@ -494,8 +499,8 @@ def test_the_page_is_there_before_the_first_result(browser):
         wait_for(lambda: "Move a gain" in page.inner_text("body"), what="the header")
         session = next(iter(app.sessions.values()))
         assert session.runs.result is None and not session.wait_idle(0.0)  # no result yet: the page did not wait for one
-        text = page.inner_text("body")
-        assert "simulating" in text or "queued" in text, text[:400]
+        wait_for(lambda: "simulating" in page.inner_text("body") or "queued" in page.inner_text("body"),
+                 what="the status of a run that waits for a worker")
         gate.set()
         assert session.wait_idle(DEADLINE)  # and the first result follows once a worker is free
         page.close()
@@ -576,7 +581,8 @@ def test_gain_map_tab_runs_and_the_best_cell_loads(app_page):
 def test_robustness_tab_runs_a_study_through_dask(app_page):
     app, page, session = app_page
     run_background_tab(page, session, "Study", "Cases", session.longjobs.robust.count, 10, "Run study", "controllers done", 180, "the study")
-    assert "settled" in page.inner_text("body") and app._dask is not None
+    wait_for(lambda: "settled" in page.inner_text("body"), what="the study's table")
+    assert app._dask is not None
     shot(page, "app_robustness.png", settle=0.5)
 
 

@@ -221,12 +221,14 @@ def test_main_jobs_go_before_checks_and_replace_them():
     sched = Scheduler(workers=1)
     try:
         a, b = Client(sched, "a"), Client(sched, "b")
-        a.ask(dataclasses.replace(SHORT, duration=3.0))
+        gate = threading.Event()  # the worker is busy until the three jobs below are queued
+        sched.submit(Job("busy", "main", SHORT, lambda j, r: None, run=lambda progress, cancel: gate.wait(DEADLINE)))
         wait_running(sched)
         order = []
         sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check")))
         sched.submit(Job(a, "main", SHORT, lambda j, r: order.append("main")))
         sched.submit(Job(b, "check", SHORT, lambda j, r: order.append("check2")))  # replaces the first
+        gate.set()
         assert wait(lambda: len(order) >= 2)
         assert order == ["main", "check2"]
     finally:
@@ -302,15 +304,16 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
         assert live_workers(sched) == ["sim-0", "sim-1"]
         sched.resize(3)
         assert sched.wait_ready(DEADLINE) and live_workers(sched) == ["sim-0", "sim-1", "sim-2"]
-        clients = [Client(sched, i) for i in range(3)]
-        for c in clients:
-            c.ask(dataclasses.replace(SHORT, duration=3.0))
+        gate, ended = threading.Event(), []
+        for i in range(3):  # jobs that run until the gate opens (a short run may end before the third starts)
+            sched.submit(Job(i, "main", SHORT, lambda j, r: ended.append(j.key), run=lambda progress, cancel: gate.wait(DEADLINE)))
         wait_running(sched, 3)  # three at once now
         sched.resize(1)
-        for c in clients:  # the running jobs finish
-            assert c.event.wait(DEADLINE) and c.done[-1].status == "ok"
+        gate.set()
+        assert wait(lambda: sorted(ended) == [0, 1, 2])  # the running jobs finish
         assert wait(lambda: len(live_workers(sched)) <= 1)
         assert live_workers(sched) == ["sim-0"] and sched.peak_running == 3
+        clients = [Client(sched, 0)]
         clients[0].ask(SHORT)
         assert clients[0].event.wait(DEADLINE)
         sched.resize(2)  # a retired slot is filled again
