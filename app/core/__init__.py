@@ -33,7 +33,7 @@ for _module, _names in {
     "model.kinematics": "ToolKinematics",
     "control.laws": "CONTROLLERS",
     "scenario.definition": "CONDITIONS MAX_WORK SURFACES SWITCHINGS Scenario",
-    "scenario.cases": "CONTROLLER_FIELDS controller_label describe noise_level opening_scenario paper_scenario preset_noise switch_controller "
+    "scenario.cases": "CONTROLLER_FIELDS beta_reading controller_label describe noise_level opening_scenario paper_scenario preset_noise switch_controller "
                       "with_noise_level",
     "scenario.presets": "MAX_JSON decode encode from_preset_json to_notebook to_preset_json to_script",
     "sim.kernel": "build_kernel_in_background kernel_info",

@@ -13,7 +13,8 @@ import dataclasses
 import html
 import math
 
-from ..core import EffortMatch, Result, better, comparable, controller_label, describe, noise_level, paper_scenario, robot_spec
+from ..core import (EffortMatch, Result, beta_reading, better, comparable, controller_label, describe, noise_level, paper_scenario,
+                    robot_spec)
 
 ROW = (("iae", "IAE", "rad·s"), ("t_e", "t_e", "s"), ("tv", "TV", "N·m"), ("max_tau", "peak |τ|", "N·m"))
 FULL = (("iae", "IAE (rad·s)"), ("tv", "TV (N·m)"), ("l2", "2-norm (N·m·s^½)"), ("t_sigma", "t_σ (s)"),
@@ -134,7 +135,7 @@ def full_table(res: Result, accurate: list[dict] | None = None, flags: list[dict
     """Every metric per joint (Markdown), the accurate values, the predictions and, for the
     paper's presets, the paper's printed numbers; ``check_failed``: why the accuracy check failed."""
     sc = res.scenario
-    lines = [f"**{robot_spec(sc.robot).title}**, {controller_label(sc)}, β read as {'printed' if sc.surface == 'printed' else '1/β'}, "
+    lines = [f"**{robot_spec(sc.robot).title}**, {controller_label(sc)}, {beta_reading(sc)}, "
              f"control {sc.control if sc.control == 'continuous' else f'{sc.control:g} Hz'}, u = {sc.uncertainty:g}, "
              f"noise × {noise_level(sc):g}" + (", plant = the controller's own model (exact)" if sc.plant == "nominal" else ""), ""]
     if not comparable(res.status):

@@ -101,8 +101,13 @@ def describe(sc: Scenario) -> str:
     """The controller side of a scenario in a few words: the law, β's reading, the control and the
     gains ("continuous TSM (eq. 12-13), β read as 1/β, continuous: β = 15, k1 = 5, ...")."""
     control = "continuous" if sc.control == "continuous" else f"{sc.control:g} Hz"
-    surface = f", β read as {'printed' if sc.surface == 'printed' else '1/β'}" if sc.controller.startswith("tsm") else ""
+    surface = f", {beta_reading(sc)}" if sc.controller.startswith("tsm") else ""
     return f"{controller_label(sc)}{surface}, {control}: {gains_text(sc)}"
+
+
+def beta_reading(sc: Scenario) -> str:
+    """How the TSM surface reads β: "β read as printed" (σ = e + β·sig(ė)^γ) or "β read as 1/β"."""
+    return f"β read as {'printed' if sc.surface == 'printed' else '1/β'}"
 
 
 def gains_text(sc: Scenario) -> str:

@@ -17,7 +17,7 @@ import zlib
 from typing import Any
 
 from ..model.robots import robot_spec
-from .cases import controller_label, gains_text, noise_level
+from .cases import beta_reading, controller_label, gains_text, noise_level
 from .definition import Scenario
 
 VERSION = 1
@@ -170,7 +170,7 @@ def case_words(sc: Scenario) -> str:
     return (f"{robot_spec(sc.robot).title} under the {controller_label(sc)}, {control}, driving {plant}, "
             f"noise × {noise_level(sc):g} of the preset's" + (f", with {' and '.join(extras)}" if extras else "")
             + f", for {sc.duration:g} s. Gains: {gains_text(sc)}"
-            + (f", β read as {'printed' if sc.surface == 'printed' else '1/β'}." if sc.controller.startswith("tsm") else "."))
+            + (f", {beta_reading(sc)}." if sc.controller.startswith("tsm") else "."))
 
 
 def _cells(sc: Scenario) -> list[tuple[str, str]]:

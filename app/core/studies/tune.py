@@ -372,7 +372,7 @@ def run_violation(metrics: list[dict], status: str, constraints: Constraints, ef
         if constraints.peak == "urdf":
             v += max(m["at_limit"] for m in metrics)
     if constraints.tv is not None:
-        v += max(0.0, over_joints(metrics)["tv"] / constraints.tv - 1.0)
+        v += max(0.0, over_joints(metrics, keys=("tv",))["tv"] / constraints.tv - 1.0)
     if constraints.velocity:
         v += max(0.0, max(m["v_ratio"] for m in metrics) - 1.0)
     return v
