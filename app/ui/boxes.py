@@ -57,11 +57,17 @@ NOTE_STYLE = (".tsmc-box-note { position: fixed; left: 1em; bottom: 1em; z-index
               "background: #fff5f5; color: #c92a2a; border: 1px solid #c92a2a; border-radius: 4px; padding: 0.3em 0.6em; }")
 
 
+def run_in_page(script: str, **data: str) -> str:
+    """An invisible element whose image fails to load at once (``data:,`` is no image) and so runs
+    ``script`` in the page, each time the element is rendered anew (``this``: the image, ``data``
+    its ``data-*`` attributes): how the page runs our scripts under its CSP."""
+    attrs = "".join(f' data-{k}="{html.escape(v, quote=True)}"' for k, v in data.items())
+    return f'<img alt="" src="data:," style="display:none"{attrs} onerror="{html.escape(script, quote=True)}">'
+
+
 def box_script() -> str:
-    """The HTML that runs :data:`BOX_SCRIPT` once in the page (an image that fails to load at once:
-    ``data:,`` is no image) and styles its note."""
-    return (f'<style>{NOTE_STYLE}</style><img alt="" src="data:," style="display:none" '
-            f'onerror="{html.escape(BOX_SCRIPT, quote=True)}">')
+    """The HTML that runs :data:`BOX_SCRIPT` once in the page and styles its note."""
+    return f"<style>{NOTE_STYLE}</style>" + run_in_page(BOX_SCRIPT)
 
 
 WHOLE_DIGITS = 6  # decimals a whole-number box takes, so that a fraction reaches the server

@@ -47,7 +47,7 @@ class Controls:
         self.notices: list[str] = []  # said once with the next run (e.g. a value clamped by the page)
         self._refused: dict[int, float] = {}  # id(handle) -> a value refused as out of range
         self.style = gui.add_html("")  # set_style(): the stylesheet, and the number boxes' script
-        self._css, self._spot, self._nonce = "", "", 0  # (and spotlight(): the lesson's controls brought into view)
+        self._css, self._nonce = "", 0  # (and spotlight(): the lesson's controls brought into view)
         self.header = gui.add_html(
             f'<div class="tsmc-header"><b>tsmc-lab</b> · <span title="{PAPER_TITLE}">finite-time continuous terminal '
             "sliding mode control of robot arms</span><br><b>Move a gain: the plots and the table on the right follow.</b></div>")
@@ -133,7 +133,7 @@ class Controls:
         """The page's stylesheet (:func:`app.ui.style.stylesheet`) and, in the same element (no
         row of its own), the script that gives a number box left with text that is not a number
         its value back (:mod:`app.ui.boxes`). A spotlight already shown is not shown again."""
-        self._css, self._spot = css_html, ""
+        self._css = css_html
         self.style.content = self._css + box_script()
 
     def spotlight(self, fields: tuple[str, ...]) -> list[str]:
@@ -141,8 +141,7 @@ class Controls:
         them (:mod:`app.ui.spotlight`); the labels of those shown, the first one centred."""
         labels = self.labels_of(fields)
         self._nonce += 1
-        self._spot = spotlight_html(labels, self._nonce)
-        self.style.content = self._css + box_script() + self._spot
+        self.style.content = self._css + box_script() + spotlight_html(labels, self._nonce)
         return labels
 
     def labels_of(self, fields: tuple[str, ...]) -> list[str]:

@@ -3,8 +3,8 @@
 A lesson that teaches β must not leave β below the fold of a projector's 720 px, nor in a folder
 that is closed (the uncertainty and noise sliders of the robustness lesson are in the collapsed
 "Situation" folder). viser has no call to scroll its panel or to open a folder, so the page does
-it: :func:`spotlight_html` is an HTML element whose broken image runs :data:`SPOTLIGHT_SCRIPT`
-once per new content (the way :mod:`app.ui.boxes` runs its script, under the same
+it: :func:`spotlight_html` is an HTML element that runs :data:`SPOTLIGHT_SCRIPT` once per new
+content (:func:`app.ui.boxes.run_in_page`, as the number boxes' script, under the same
 Content-Security-Policy). The script finds each control's row by its label, opens the closed
 folders around the first one (a click on the folder's title, as a user would), scrolls the
 panel so that it is in the middle, and outlines every row for :data:`OUTLINE_MS`.
@@ -15,8 +15,9 @@ is skipped; the script retries for about 3 s while the panel catches up with the
 """
 from __future__ import annotations
 
-import html
 import json
+
+from .boxes import run_in_page
 
 OUTLINE_MS = 5000
 SPOTLIGHT_SCRIPT = r"""
@@ -69,6 +70,4 @@ def spotlight_html(labels: list[str], nonce: int) -> str:
     ``nonce`` makes each call new content, so that the page runs the script again."""
     if not labels:
         return ""
-    return (f'<style>{STYLE}</style><img alt="" src="data:," style="display:none" data-n="{nonce}" '
-            f'data-ms="{OUTLINE_MS}" data-labels="{html.escape(json.dumps(labels), quote=True)}" '
-            f'onerror="{html.escape(SPOTLIGHT_SCRIPT, quote=True)}">')
+    return f"<style>{STYLE}</style>" + run_in_page(SPOTLIGHT_SCRIPT, n=str(nonce), ms=str(OUTLINE_MS), labels=json.dumps(labels))
