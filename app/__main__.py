@@ -8,7 +8,7 @@ stopping server (``docker stop``) until it is killed.
 import os
 import sys
 
-from .ui.cli import main
+from .ui.server.cli import main
 
 if __name__ == "__main__":  # simulation worker processes (spawn) import this module too
     code = main()

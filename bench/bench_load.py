@@ -23,7 +23,10 @@ this process, CPU seconds (``time.process_time``, best of 3; the check once).
 tests/serving.py, reading everything the server sends) connect to one App and replay their
 opening run in the 3D view, as an open, idle tab does; after each count, over ``--seconds`` s:
 the server process's memory (RSS), its CPU (its own threads only: the simulations are other
-processes) and the animation frames/s per tab.
+processes) and the animation frames/s per tab. ``--settle S`` waits S s after the tabs' first
+runs are shown before measuring: with the default 12 s (the opening run is 10 s long) the tabs are
+at rest, as a class's idle tabs are (since issue 37 a replay plays once and rests; before, it
+looped at 30 frames/s for ever); ``--settle 0`` measures the first replays.
 
 Works against this checkout or, for a before/after comparison, another one:
 ``PYTHONPATH=/path/to/other/checkout python bench/bench_load.py``.
@@ -46,8 +49,8 @@ if not os.environ.get("PYTHONPATH"):
     sys.path.insert(0, str(ROOT))
 import psutil  # noqa: E402
 
-from app.ui.server import App  # noqa: E402
-from app.ui.session import Session  # noqa: E402
+from app.ui.server.app import App  # noqa: E402
+from app.ui.tab.session import Session  # noqa: E402
 
 ROBOTS = ("planar_rr", "puma560", "ur5", "panda")
 
@@ -239,7 +242,7 @@ def overhead(sc) -> None:
           f"in a child process (embedded) {1e3 * embedded:.0f} ms, as a dask task (LocalCluster) {1e3 * dask:.0f} ms")
 
 
-def serve(counts: list[int], seconds: float) -> None:
+def serve(counts: list[int], seconds: float, settle: float = 0.0) -> None:
     """Per open websocket tab: the server's memory, CPU and animation frames/s (see the docstring)."""
     sys.path.insert(0, str(ROOT / "tests"))
     import serving
@@ -266,13 +269,14 @@ def serve(counts: list[int], seconds: float) -> None:
             time.sleep(0.1)
         for s in list(app.sessions.values()):
             s.wait_idle(120)
+        time.sleep(settle)
         frames0 = sum(s.playback.frames for s in app.sessions.values())
         cpu0, t0 = sum(me.cpu_times()[:2]), time.perf_counter()
         time.sleep(seconds)
         frames1 = sum(s.playback.frames for s in app.sessions.values())
         cpu1, t1 = sum(me.cpu_times()[:2]), time.perf_counter()
         cores = (cpu1 - cpu0) / (t1 - t0)
-        print(f"| {len(app.sessions)} | {me.memory_info().rss / 2**20:.0f} | {cores:.2f} | {100 * cores / count:.1f} | "
+        print(f"| {len(app.sessions)} | {me.memory_info().rss / 2**20:.0f} | {cores:.3f} | {100 * cores / count:.2f} | "
               f"{(frames1 - frames0) / (t1 - t0) / count:.1f} |")
     for proc in clients:
         proc.terminate()
@@ -289,12 +293,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None, help="simulation workers (default: one per core)")
     parser.add_argument("--cost", action="store_true", help="only: CPU seconds per run, check and prediction per robot")
     parser.add_argument("--serve", metavar="N,N", help="only: the web server's cost per open websocket tab, at these counts")
+    parser.add_argument("--settle", type=float, default=12.0, help="with --serve: s to wait after the first runs")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     if args.cost:
         cost()
     elif args.serve:
-        serve([int(n) for n in args.serve.split(",")], args.seconds)
+        serve([int(n) for n in args.serve.split(",")], args.seconds, args.settle)
     else:
         load(args)
 

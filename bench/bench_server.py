@@ -39,7 +39,7 @@ if not os.environ.get("PYTHONPATH"):
 sys.path.insert(0, str(ROOT / "tests"))
 import psutil  # noqa: E402
 
-from app.ui.server import App  # noqa: E402
+from app.ui.server.app import App  # noqa: E402
 
 
 def client(url: str, conn) -> None:

@@ -16,8 +16,8 @@ import time
 import warnings
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from app.ui.server import App  # noqa: E402
-from app.ui.session import Session  # noqa: E402
+from app.ui.server.app import App  # noqa: E402
+from app.ui.tab.session import Session  # noqa: E402
 
 
 def measure(robot: str, changes: int) -> dict:

@@ -3,7 +3,7 @@
 The URDFs are committed; this script is how they were made, and ``tests/test_robots.py``
 checks that the committed files equal its output. Numbers a URDF cannot hold (armature,
 nominal parameters, uncertainty, reference trajectory, paper gains) live in each robot's
-``robot.json``.
+``robot.json``; so do the joint limits written here (its ``limits``: the numbers and their source).
 
 planar_rr
     The paper's 2-link arm (Appendix A, Table III): point masses m1 = 0.5 kg, m2 = 1.5 kg (the
@@ -21,6 +21,7 @@ puma560
 """
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 
@@ -80,18 +81,26 @@ def _link(name: str, body: str = "") -> str:
     return f'  <link name="{name}">\n{body}  </link>\n'
 
 
-def _joint(name: str, kind: str, parent: str, child: str, xyz, rpy=(0, 0, 0), axis=(0, 0, 1)) -> str:
+def limits(robot: str) -> tuple[list, list]:
+    """(effort N·m, velocity rad/s) per revolute joint, from ``robots/<robot>/robot.json`` "limits"."""
+    lim = json.loads((HERE / robot / "robot.json").read_text())["limits"]
+    return lim["effort"], lim["velocity"]
+
+
+def _joint(name: str, kind: str, parent: str, child: str, xyz, rpy=(0, 0, 0), axis=(0, 0, 1),
+           effort: float = 0.0, velocity: float = 0.0) -> str:
     out = (
         f'  <joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
         f'<origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>'
     )
     if kind == "revolute":
-        out += f'<axis xyz="{_vec(axis)}"/><limit lower="-12.566" upper="12.566" effort="1000" velocity="100"/>'
+        out += f'<axis xyz="{_vec(axis)}"/><limit lower="-12.566" upper="12.566" effort="{effort:g}" velocity="{velocity:g}"/>'
     return out + "</joint>\n"
 
 
 def planar_rr() -> str:
     l1, l2, m1, m2 = 1.0, 0.85, 0.5, 1.5  # Table III (true masses)
+    effort, velocity = limits("planar_rr")
     down = (0.0, math.pi / 2, 0.0)  # Ry(90°): a cylinder's z axis along +x
     s = '<?xml version="1.0"?>\n<robot name="planar_rr">\n'
     s += _link(
@@ -100,14 +109,14 @@ def planar_rr() -> str:
         + _visual(_cyl(0.05, 1.1), xyz=(0, 0.12, -0.6), color=STEEL)
         + _visual(_cyl(0.09, 0.08), xyz=(0, 0.06, 0), rpy=(math.pi / 2, 0, 0), color=DARK),
     )
-    s += _joint("joint1", "revolute", "base_link", "link1", (0, 0, 0), axis=(0, -1, 0))
+    s += _joint("joint1", "revolute", "base_link", "link1", (0, 0, 0), axis=(0, -1, 0), effort=effort[0], velocity=velocity[0])
     s += _link(
         "link1",
         _inertial(m1, (l1, 0, 0))
         + _visual(_cyl(0.035, l1), xyz=(l1 / 2, 0, 0), rpy=down, color=CREAM)
         + _visual(_sphere(0.08), xyz=(l1, 0, 0), color=ACCENT),
     )
-    s += _joint("joint2", "revolute", "link1", "link2", (l1, 0, 0), axis=(0, -1, 0))
+    s += _joint("joint2", "revolute", "link1", "link2", (l1, 0, 0), axis=(0, -1, 0), effort=effort[1], velocity=velocity[1])
     s += _link(
         "link2",
         _inertial(m2, (l2, 0, 0))
@@ -176,11 +185,13 @@ def puma560() -> str:
     }
     parent = "base_link"
     origin = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    effort, velocity = limits("puma560")
     for i in range(6):
         d, a, alpha = PUMA_DH[i]
         name = f"link{i + 1}"
         kind = "revolute" if i < 3 else "fixed"  # wrist locked at q4 = q5 = q6 = 0
-        s += _joint(f"joint{i + 1}", kind, parent, name, origin[0], origin[1])
+        lim = dict(effort=effort[i], velocity=velocity[i]) if i < 3 else {}
+        s += _joint(f"joint{i + 1}", kind, parent, name, origin[0], origin[1], **lim)
         com = _dh_point(d, a, alpha, PUMA_COM[i])
         body = _inertial(PUMA_MASS[i], com, rpy=(alpha, 0, 0), diag=PUMA_I[i]) + visuals.get(i + 1, "")
         s += _link(name, body)

@@ -23,8 +23,8 @@ def session():
     """A browserless tab: a Session on an App's own GUI and scene, its first run done."""
     from deadlines import DEADLINE
 
-    from app.ui.server import App
-    from app.ui.session import Session
+    from app.ui.server.app import App
+    from app.ui.tab.session import Session
 
     app = App(port=0)
     s = Session(app.server)

@@ -79,3 +79,33 @@ def test_gain_map_grid_and_best_cell():
 def test_bad_axes(args, message):
     with pytest.raises(ValueError, match=message):
         axis(*args)
+
+
+@pytest.mark.parametrize("engine, threads", [("compiled", 1), ("compiled", 2), ("numpy", 1)])
+def test_a_stop_rule_stops_its_runs_at_chunk_boundaries_and_leaves_the_others_bit_for_bit(engine, threads, monkeypatch):
+    """The racing hook (simulate_batch(..., stop=rule)) in both engines: the rule is asked per run
+    at every chunk boundary with bounds that only grow; the runs it stops end there ("stopped",
+    their metrics the bounds: ≤ the finished run's), every other run's metrics are those of the
+    batch without a rule, to the bit."""
+    from app.core import opening_scenario
+    from app.core.sim.simulate import CHUNK
+
+    monkeypatch.setenv("TSMC_LAB_KERNEL", "compiled" if engine == "compiled" else "python")
+    base = dataclasses.replace(opening_scenario("planar_rr"), duration=1.0)
+    scs = [dataclasses.replace(base, k2=(k, k)) for k in (5.0, 30.0, 120.0, 60.0)]
+    whole = simulate_batch(scs, threads=threads)
+    asked: dict[int, list[float]] = {}
+
+    def rule(run, bounds):
+        asked.setdefault(run, []).append(sum(m["iae"] for m in bounds))
+        return run in (0, 3) and len(asked[run]) == (1 if run == 0 else 2)  # run 0 at the first boundary, run 3 at the second
+
+    raced = simulate_batch(scs, threads=threads, stop=rule)
+    assert raced.status == ["stopped", "ok", "ok", "stopped"] and whole.status == ["ok"] * 4
+    assert list(raced.steps) == [CHUNK, 1000, 1000, 2 * CHUNK] and list(whole.steps) == [1000] * 4
+    assert raced.metrics[1] == whole.metrics[1] and raced.metrics[2] == whole.metrics[2]
+    for r in (0, 3):
+        for b, f in zip(raced.metrics[r], whole.metrics[r]):
+            assert b["iae"] < f["iae"] and b["max_tau"] <= f["max_tau"] and b["tv"] <= f["tv"]
+    assert len(asked[1]) == len(asked[2]) == 1000 // CHUNK - 1  # every boundary before the end
+    assert all(v == sorted(v) for v in asked.values())

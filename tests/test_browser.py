@@ -43,7 +43,7 @@ def browser():
 
 @pytest.fixture()
 def app_page(browser, request):
-    from app.ui.server import App
+    from app.ui.server.app import App
 
     app = App(port=0)
     size = getattr(request, "param", (1500, 950))
@@ -149,7 +149,7 @@ def test_lab_bench_at_1280x720_shows_slider_plots_and_metrics_at_once(app_page):
 @pytest.mark.parametrize("app_page", [(1920, 1080)], indirect=True)
 def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
     app, page, session = app_page
-    wait_for(lambda: "More: phase portraits" in page.inner_text("body"), timeout=DEADLINE, what="the second column")
+    wait_for(lambda: "All numbers: metrics" in page.inner_text("body"), timeout=DEADLINE, what="the second column")
     assert session.wait_checked(DEADLINE)
     time.sleep(1.5)
     titles = ("Tracking error", "Sliding variable", "Torque τ", "Joint angle q", "Phase portrait, joint 1", "Phase portrait, joint 2")
@@ -162,30 +162,6 @@ def test_lab_bench_at_1920x1080_shows_every_plot_and_the_full_table(app_page):
              what="the check and the predictions on the page")  # (the page may show them after the server has them)
     assert canvas_visible(page, 1920, 1080)
     shot(page, "lab_1920x1080.png", settle=2.5)
-
-
-@pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
-def test_a_wrong_two_column_layout_on_a_projector_mends_itself(app_page):
-    """A slow page may report its canvas before the columns dock, so a 1280 px tab can be told
-    to go wide; the squeezed canvas that follows must bring it back to one column (it used to
-    stay: canvas + the widths asked for claimed a 1607 px window)."""
-    app, page, session = app_page
-    wait_for(lambda: "Tracking error" in page.inner_text("body"), what="the plots")
-    with session.results.lock:
-        session.results.set_wide(True)
-    session._rebuild()
-    wait_for(lambda: session.results.more is not None, what="the second column")
-    wait_for(lambda: not session.results.wide, timeout=DEADLINE, what="one column again")
-    table = page.locator(".tsmc-metrics table")
-    try:
-        wait_for(lambda: inside(box_of(page, table), 1280, 720), timeout=DEADLINE, what="the metric row back in the viewport")
-    except AssertionError as e:  # (seen once in ci-fresh on a loaded machine: say where it was)
-        shot(page, "FAILED_wrong_layout_mends_itself.png", settle=0)
-        panels = page.evaluate("() => [...document.querySelectorAll('.mantine-ScrollArea-viewport')].map(e => "
-                               "{ const r = e.getBoundingClientRect(); return [Math.round(r.x), Math.round(r.width), e.scrollTop]; })")
-        raise AssertionError(f"{e}: the table at {box_of(page, table)}, scroll areas (x, width, scrollTop) {panels}, "
-                             f"more={session.results.more is not None}, canvas={session._canvas}") from None
-    assert canvas_visible(page, 1280, 720)
 
 
 @pytest.mark.parametrize("app_page", [(1280, 720)], indirect=True)
@@ -203,7 +179,7 @@ def test_a_projector_at_1280x720_keeps_a_third_for_the_3d_view_and_whole_labels(
     assert page.get_by_text("3D view", exact=True).first.is_visible()  # its title bar stays, and opens it:
     page.locator('[data-dock-bar="true"]', has=page.get_by_text("3D view", exact=True)).get_by_role("button", name="Expand panel").click()
     wait_for(lambda: page.get_by_text("Replay", exact=True).is_visible(), what="the 3D panel open again")
-    session._relayout()  # a later layout decision keeps what the user chose
+    session._projector("projector")  # the size sent again keeps what the user chose
     time.sleep(0.5)
     assert page.get_by_text("Replay", exact=True).is_visible()
     assert canvas_visible(page, 1280, 720)
@@ -259,11 +235,11 @@ def test_a_lesson_brings_the_controls_it_teaches_into_view_on_a_projector(app_pa
     assert session.controls.labels_of(("beta", "surface")) == ["β1", "β2", "β read as"]
     row = page.locator(".tsmc-metrics").filter(visible=True).first
     fits = lambda: row.evaluate("d => d.clientWidth > 200 && d.scrollWidth <= d.clientWidth + 1")  # noqa: E731
-    for option, label, marks in (("3. β", "β1", "/"), ("6. Robustness", "Uncertainty u", "%"), ("5. ρ", "ρ (0 < ρ < 1)", "/")):
+    for option, label, marks in (("3. β", "β1", "A above B"), ("6. Robustness", "Uncertainty u", "%"), ("5. ρ", "ρ (0 < ρ < 1)", "A above B")):
         choose(page, "Lesson", option)
         wait_for(lambda: page.locator(".tsmc-taught").count() >= 2, what=f"lesson {option}'s controls outlined")
         wait_for(lambda: seen(page, label), what=f"{label} in view for lesson {option}")
-        # A / B (lessons 3, 5) or each value with its ▼▲ % (lesson 6) fit the 480 px column: side
+        # A above B (lessons 3, 5) or each value with its ▼▲ % (lesson 6) fit the 480 px column: side
         # by side they took 553 and 538 px
         wait_for(lambda: marks in row.inner_text(), what=f"lesson {option}'s metric row with '{marks}'")
         wait_for(fits, what=f"lesson {option}'s metric row within the results column")
@@ -316,32 +292,51 @@ def test_same_gains_on_every_joint_for_a_seven_joint_arm(app_page):
     shot(page, "app_panda.png", settle=2.0)
 
 
-def test_a_rejected_value_is_said_and_left_in_its_box(app_page):
-    """A value outside the slider's range is not run and the status says why at once; the box
-    keeps it (the server never writes into a box being typed in, issue 24) until a valid value
-    is typed."""
+def test_a_value_is_sent_when_committed_and_a_refused_one_runs_nothing(app_page):
+    """Issue 31: "8", "0" and Enter in β1 (maximum 50) ran β1 = 8 under a box reading 80. The keys
+    stay in the page until the value is committed: "80" + Enter runs nothing, says why and puts
+    the box back to what ran; "2", ".", "5" + Enter runs 2.5; keys without a commit send nothing."""
     app, page, session = app_page
     shown = session.result.scenario
-    type_number(page, "β1", "999")
-    wait_for(lambda: "not run: β1: 999 is outside the slider's range" in page.inner_text("body"), what="the refusal")
-    assert number_box(page, "β1").input_value() == "999" and session.runs.wanted == shown
-    type_number(page, "β1", "20")
-    wait_for(lambda: session.runs.idle() and session.result.scenario.beta == (20.0, 15.0), what="β1 = 20 run")
-    assert "not run" not in session.results.status.content
+    started = session.scheduler.by_kind[("main", "started")]
+    box = number_box(page, "β1")
+    box.click()
+    box.press("Control+a")
+    type_key_by_key(page, "80")
+    time.sleep(1.0)  # (waits for something that must not come: a run of 8 or 80)
+    assert session.scheduler.by_kind[("main", "started")] == started and session.runs.wanted == shown
+    box.press("Enter")
+    wait_for(lambda: "not run: β1 is at most 50 (got 80)" in page.inner_text("body"), what="the refusal")
+    wait_for(lambda: box.input_value() == "15", what="the box back to what ran")
+    assert session.runs.wanted == shown and session.scheduler.by_kind[("main", "started")] == started
+    box.click()
+    box.press("Control+a")
+    type_key_by_key(page, "2.5")
+    box.press("Enter")
+    wait_for(lambda: session.runs.idle() and session.result.scenario.beta == (2.5, 15.0), what="β1 = 2.5 run")
+    assert box.input_value() == "2.5" and "not run" not in session.results.status.content
+    assert session.scheduler.by_kind[("main", "started")] == started + 1  # one run: 2.5, nothing on the way
     shown = session.result.scenario
-    type_number(page, "k1 joint 2", "-1")
-    wait_for(lambda: "not run: k1 joint 2: -1" in page.inner_text("body"), what="the second refusal")
+    type_number(page, "k1 joint 2", "-1")  # leaving the box by Tab commits too
+    wait_for(lambda: "not run: k1 joint 2 is at least 0 (got -1)" in page.inner_text("body"), what="the second refusal")
+    wait_for(lambda: number_box(page, "k1 joint 2").input_value() == "5", what="k1 joint 2 back to 5")
     assert session.runs.wanted == shown
 
 
 def test_text_that_is_not_a_number_gives_the_box_its_value_back_and_says_so(app_page):
-    """Issue 24: "abc" typed into a number box left it blank (the page sends nothing for text that
-    is not a number, so the server never knew); now the box shows its last valid value again,
-    and a line under it says why, on Enter or when the box loses the focus."""
+    """Issue 24: "abc" typed into a number box left it blank; issue 31: letters were dropped
+    without a word. A letter is kept out of the box with a note that says so; a commit of text that
+    is not a number ("-", an emptied box) puts the box's last value back, with a note."""
     app, page, session = app_page
     shown = session.result.scenario
     box = number_box(page, "k1 joint 1")
-    for text, leave in (("abc", "Enter"), ("-", "Tab"), ("", "Tab")):
+    box.click()
+    box.press("Control+a")
+    page.keyboard.type("abc", delay=50)
+    wait_for(lambda: "“c”: a number box takes digits" in page.inner_text("body"), what="the note on letters")
+    box.press("Enter")
+    assert box.input_value() == "5"
+    for text, leave in (("-", "Tab"), ("", "Tab")):
         box.click()
         box.press("Control+a")
         if text:
@@ -350,7 +345,7 @@ def test_text_that_is_not_a_number_gives_the_box_its_value_back_and_says_so(app_
             box.press("Backspace")
         box.press(leave)
         wait_for(lambda: box.input_value() == "5", what=f"k1 joint 1 back to 5 after {text!r}")
-        said = "“-” is not a number" if text == "-" else "not a number"  # the box drops letters as they are typed
+        said = "“-” is not a number" if text == "-" else "not a number"
         wait_for(lambda: f"{said}: back to 5 (not run)" in page.inner_text("body"), what="the note")
     type_number(page, "k1 joint 1", "7")  # a valid value runs as before
     wait_for(lambda: session.runs.idle() and session.result.scenario.k1[0] == 7.0, what="k1 = 7 run")
@@ -362,7 +357,7 @@ def test_a_seed_with_a_fraction_is_refused_not_rounded(app_page):
     (the "." key was dropped), pasted as 1. The box takes the fraction and the run is refused,
     saying the seed must be a whole number."""
     app, page, session = app_page
-    page.get_by_text("Situation: model error, noise, actuators").click()
+    page.get_by_text("Situation: uncertainty, noise, actuators").click()
     box = number_box(page, "Noise seed")
     wait_for(lambda: box.is_visible(), what="the seed box")
     box.click()
@@ -370,16 +365,17 @@ def test_a_seed_with_a_fraction_is_refused_not_rounded(app_page):
     page.keyboard.type("1.5", delay=120)
     box.press("Enter")
     wait_for(lambda: "not run: seed: must be a whole number, got 1.5" in page.inner_text("body"), what="the refusal")
-    assert box.input_value() == "1.5" and session.runs.wanted.seed in (0, 1)  # the "1" on the way may have run; not 15
+    wait_for(lambda: box.input_value() == "0", what="the box back to the seed that ran")
+    assert session.runs.wanted.seed == 0  # nothing on the way ran (no "1", no 15)
     type_number(page, "Noise seed", "2")
     wait_for(lambda: session.runs.idle() and session.result.scenario.seed == 2, what="seed 2 run")
     assert box.input_value() == "2"
 
 
 def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
-    """A teacher types ρ = 0.7 key by key: the page sends "0" first, outside 0 < ρ < 1. That "0"
-    is not run, and the box is left alone (resetting it to 0.4 under the typing hand made 0.7
-    impossible to type; found in a review at 1280x720). A value left invalid stays refused."""
+    """A teacher types ρ = 0.7 key by key: the "0" on the way (outside 0 < ρ < 1) is never sent
+    (issue 24 had to refuse it and leave the box alone). A "0" left in the box is refused when the
+    box is left, and the box shows the ρ that ran."""
     app, page, session = app_page
     box = number_box(page, "ρ (0 < ρ < 1)")
     box.click()
@@ -391,9 +387,13 @@ def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
     assert "not run" not in session.results.status.content
     box.click()
     box.press("Control+a")
-    page.keyboard.type("0", delay=150)  # and stops there
+    page.keyboard.type("0", delay=150)  # and stops there: nothing is sent
+    time.sleep(1.0)  # (waits for something that must not come)
+    assert "not run" not in session.results.status.content and box.input_value() == "0"
+    box.press("Tab")
     wait_for(lambda: "not run: ρ" in page.inner_text("body"), timeout=DEADLINE, what="the refusal of ρ = 0")
-    assert box.input_value() == "0" and session.runs.wanted.rho == 0.7
+    wait_for(lambda: box.input_value() == "0.7", what="the box back to the ρ that ran")
+    assert session.runs.wanted.rho == 0.7
 
 
 # issue 24: the server wrote the value on show back into a box 1.5 s after a key it refused ("1"
@@ -403,8 +403,10 @@ def test_typing_a_decimal_key_by_key_is_not_refused_half_way(app_page):
 # keys landed in that text (γ 1.75 ran as 1.7522222, ρ 0.65 as 0.55). STALL makes the page that
 # busy after the first key, so the write (if any) comes between two keys every time.
 STALL = 1.6  # s the page's main thread is busy after the first key (longer than the old 1.5 s grace)
-DECIMALS = (("γ (1 < γ < 2)", "gamma", ("1.75", "1.35", "1.05", "1.5")),
-            ("ρ (0 < ρ < 1)", "rho", ("0.65", "0.25", "0.05", "0.85")))
+# two per box (a leading digit then a decimal, and a zero after the point): the page test takes
+# ≈ 10 s a decimal on a busy 2-core machine, and four per box added nothing the two do not catch
+DECIMALS = (("γ (1 < γ < 2)", "gamma", ("1.75", "1.05")),
+            ("ρ (0 < ρ < 1)", "rho", ("0.65", "0.05")))
 
 
 def type_key_by_key(page, text, stall=0.0, delay=0.12):
@@ -418,7 +420,7 @@ def type_key_by_key(page, text, stall=0.0, delay=0.12):
 
 @pytest.mark.parametrize("stall", [0.0, STALL], ids=["idle page", "busy page"])
 def test_decimals_typed_key_by_key_run_as_typed(app_page, stall):
-    """Eight decimals typed key by key (120 ms per key, then Enter) into γ and ρ: each runs as
+    """Four decimals typed key by key (120 ms per key, then Enter) into γ and ρ: each runs as
     typed and its box keeps the typed text, whether the page handles the keys at once or late."""
     app, page, session = app_page
     for label, field, texts in DECIMALS:
@@ -432,7 +434,7 @@ def test_decimals_typed_key_by_key_run_as_typed(app_page, stall):
                      what=f"{field} = {text} run, or the box rewritten")
             assert box.input_value() == text, f"typed {text}, the box shows {box.input_value()}"
             assert getattr(session.result.scenario, field) == float(text), f"typed {text}, ran {getattr(session.result.scenario, field)}"
-    assert session.result.scenario.gamma == 1.5 and session.result.scenario.rho == 0.85
+    assert session.result.scenario.gamma == 1.05 and session.result.scenario.rho == 0.05
     assert "not run" not in session.results.status.content
 
 
@@ -457,7 +459,7 @@ def test_a_lesson_is_one_click(app_page):
 
 
 def test_closing_the_tab_releases_its_session(browser):
-    from app.ui.server import App
+    from app.ui.server.app import App
 
     app = App(port=0)
     try:
@@ -485,8 +487,8 @@ def test_the_page_is_there_before_the_first_result(browser):
     Every worker is held busy by a job of another tab, so the tab's first run cannot finish: its
     page must be there all the same (an ordering, not a stopwatch: it holds on a busy machine)."""
     from app.core import opening_scenario
-    from app.ui.scheduler import Job
-    from app.ui.server import App
+    from app.ui.jobs.scheduler import Job
+    from app.ui.server.app import App
 
     app = App(port=0)
     gate = threading.Event()
@@ -514,8 +516,8 @@ def test_a_share_link_opens_the_prepared_case(browser):
 
     from app.core import paper_scenario
     from app.core.scenario.presets import encode
-    from app.ui.links import share_link
-    from app.ui.server import App
+    from app.ui.web.links import share_link
+    from app.ui.server.app import App
 
     case = dataclasses.replace(paper_scenario("puma560"), surface="inverse", k2=[7, 8, 9])
     app = App(port=0)
@@ -537,12 +539,12 @@ def test_compare_mode_in_the_page(app_page):
     page.get_by_text("Compare A with B", exact=True).click()
     choose(page, "B controller", "SMC, linear surface")
     wait_for(lambda: session.result_b is not None, what="case B")
-    wait_for(lambda: " / " in page.locator(".tsmc-metrics").inner_text(), what="the A / B metric row")
+    wait_for(lambda: page.locator(".tsmc-metrics .vs").count() >= 8, what="the A / B metric row (B under A)")
     shot(page, "app_compare.png", settle=2.0)
     title = page.get_by_text("Phase portrait, joint 1", exact=False)
     title.scroll_into_view_if_needed()
     legend = page.locator(".uplot", has=title).inner_text()
-    assert "σ = 0 (A)" in legend and "σ = 0 (B)" in legend  # the compare-mode phase portrait
+    assert "σ = 0 (A)" in legend and "s = 0 (B)" in legend  # the compare-mode phase portrait: each law's own surface
 
 
 def test_an_example_robot_data_arm_loads_with_its_meshes(app_page):

@@ -107,12 +107,19 @@ def test_the_batch_through_the_compiled_kernel_is_simulate_run_by_run(monkeypatc
     for sc, status, metrics, m2 in zip(scs, batch.status, batch.metrics, threaded.metrics):
         res = simulate(sc)
         assert status == res.status and metrics == res.metrics == m2
-    monkeypatch.setenv(ENV, "python")  # the NumPy engine agrees to round-off
+    monkeypatch.setenv(ENV, "python")  # the NumPy engine agrees to round-off, amplified where the loop chatters
     numpy_batch = simulate_batch(scs)
-    for m_c, m_p in zip(batch.metrics, numpy_batch.metrics):
+    for sc, m_c, m_p in zip(scs, batch.metrics, numpy_batch.metrics):
         for row_c, row_p in zip(m_c, m_p):
-            for key in ("iae", "tv", "l2", "max_tau"):
-                assert row_c[key] == pytest.approx(row_p[key], rel=1e-7), key
+            for key, rel in CHATTER_TOLERANCE.items() if sc.k2[0] >= 120 else dict.fromkeys(CHATTER_TOLERANCE, 1e-10).items():
+                assert row_c[key] == pytest.approx(row_p[key], rel=rel), (sc.k2, sc.beta, key)
+
+
+# k2 = 120 with β = 12 at 1 kHz: the sampled loop chatters (k2·Ts·|σ|^(ρ−1) is not small near σ = 0),
+# and the NumPy batch, which orders its sums otherwise than the compiled loop, sees its round-off
+# grown step by step: measured (2-link, 1 s) IAE 6e-11, ‖τ‖₂ 1.2e-7, TV 1.2e-4 relative (TV adds
+# |Δτ| of every step, the chatter's included); the five other cases agree to 1.1e-13 in every metric.
+CHATTER_TOLERANCE = {"iae": 1e-9, "tv": 1e-3, "l2": 1e-6, "max_tau": 1e-12}
 
 
 def test_live_mode_steps_the_compiled_loop(monkeypatch):
@@ -182,19 +189,27 @@ def test_rodas4_default_tolerance_gives_the_converged_torque_variation():
         assert a["tv"] == pytest.approx(b["tv"], rel=1e-3)
 
 
-def test_without_a_compiler_the_python_kernel_serves(tmp_path):
+@pytest.mark.parametrize("cxx, why", [("/nonexistent/c++", "CXX='/nonexistent/c++' is not a C++ compiler this machine has"),
+                                       (None, "no C++ compiler (g++, c++ or clang++) on the PATH")])
+def test_without_a_compiler_the_python_kernel_serves(tmp_path, cxx, why):
     """A machine with no C++ compiler and an empty cache: the run is made, by the Python kernel,
-    and the app's banner line says so (a fresh process: nothing loaded before)."""
-    code = ("import dataclasses; from app.core import opening_scenario, simulate, kernel_info; "
+    and the app's banner line says so, once (a fresh process: nothing loaded before). Issue 35:
+    the start printed the line twice (the background build said it again), and a ``CXX`` that
+    names no compiler was told "no C++ compiler on the PATH"."""
+    code = ("import dataclasses; from app.core import build_kernel_in_background, opening_scenario, simulate, kernel_info; "
             "r = simulate(dataclasses.replace(opening_scenario('planar_rr'), duration=0.3)); "
-            "print(r.status, r.kernel); print(kernel_info())")
-    env = {**os.environ, "CXX": "/nonexistent/c++", "PATH": str(tmp_path), "TSMC_LAB_KERNEL_CACHE": str(tmp_path / "cache")}
+            "said = []; print(r.status, r.kernel); print(kernel_info()); print(build_kernel_in_background(said.append), said)")
+    env = {**os.environ, "PATH": str(tmp_path), "TSMC_LAB_KERNEL_CACHE": str(tmp_path / "cache")}
     env.pop(ENV, None)
+    env.pop("CXX", None)
+    if cxx is not None:
+        env["CXX"] = cxx
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=DEADLINE)
     assert out.returncode == 0, out.stderr
-    status, info = out.stdout.splitlines()
+    status, info, background = out.stdout.splitlines()
     assert status == "ok python"
-    assert info.startswith("kernel: Python") and "no C++ compiler" in info, info
+    assert info.startswith("kernel: Python — the compiled one cannot be built: " + why), info
+    assert background == "None []"  # nothing more is said: the banner's line is the one
 
 
 def test_the_compiled_kernel_is_what_the_library_path_names(monkeypatch):

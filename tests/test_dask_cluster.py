@@ -24,9 +24,9 @@ from deadlines import DEADLINE
 from serving import READY, ROOT, Served, free_port
 
 from app.core.run.isolated import IsolatedSimulator
-from app.ui.runs import predictions
-from app.ui.server import App
-from app.ui.session import Session
+from app.ui.jobs.runs import predictions
+from app.ui.server.app import App
+from app.ui.tab.session import Session
 
 COMPOSE = yaml.safe_load((ROOT / "compose.yaml").read_text())
 BIN = pathlib.Path(sys.executable).parent
@@ -42,16 +42,17 @@ def command(service: str, swap: dict[str, str], extra: tuple[str, ...] = ()) -> 
 
 def test_compose_runs_the_app_a_scheduler_and_workers_from_the_projects_image():
     services = COMPOSE["services"]
-    assert set(services) == {"scheduler", "worker", "app"}
-    for name, service in services.items():
-        assert service["build"] == "." and service["image"] == "tsmc-lab", name  # the Dockerfile's image
+    assert set(services) == {"scheduler", "worker", "app", "proxy"}
+    for name in ("scheduler", "worker", "app"):
+        assert services[name]["build"] == "." and services[name]["image"] == "tsmc-lab", name  # the Dockerfile's image
     published = {name: service.get("ports", []) for name, service in services.items()}
-    assert published == {"scheduler": [], "worker": [], "app": ["8080:8080"]}  # dask's ports stay inside
+    assert published == {"scheduler": [], "worker": [], "app": [], "proxy": ["8080:8080"]}  # only the proxy's port (test_proxy.py)
     scheduler, worker, app = (services[n]["command"] for n in ("scheduler", "worker", "app"))
     assert scheduler[:2] == ["dask", "scheduler"] and "--no-dashboard" in scheduler
     assert scheduler[scheduler.index("--port") + 1] == "8786"
     assert worker[:3] == ["dask", "worker", "tcp://scheduler:8786"] and worker[worker.index("--nthreads") + 1] == "1"
-    assert app == ["python", "-m", "app", "--host", "0.0.0.0", "--port", "8080", "--scheduler", "tcp://scheduler:8786"]
+    assert app == ["python", "-m", "app", "--host", "0.0.0.0", "--port", "8080", "--scheduler", "tcp://scheduler:8786",
+                   "--trusted-proxy", services["proxy"]["networks"]["default"]["ipv4_address"]]
     assert services["worker"]["deploy"]["replicas"] >= 2
     assert "TSMC_LAB_TOKEN" in services["app"]["environment"]
 
@@ -97,6 +98,18 @@ def same_map(a, b) -> bool:
     return all(np.array_equal(a.maps[k], b.maps[k]) for k in a.maps) and np.array_equal(a.status, b.status)
 
 
+def cluster_state(cluster, s, x) -> str:
+    """What a failed wait on the cluster prints: the tab's status, the executor's counts, the
+    tasks each worker holds and whether each process of the cluster is alive."""
+    try:
+        processing = cluster.client.processing()
+    except Exception as exc:  # noqa: BLE001 (a diagnostic: the scheduler itself may be the trouble)
+        processing = repr(exc)
+    alive = [proc.poll() is None for proc in cluster.procs]
+    return (f"status {s.results.status.content!r}, counts {dict(x.counts)}, in flight {x._in_flight}, "
+            f"processing {processing}, alive {alive}, scheduler failed {s.scheduler.failed}")
+
+
 def until(cond, timeout=DEADLINE, what=""):
     end = time.monotonic() + timeout
     while not cond():
@@ -119,11 +132,12 @@ def test_the_cluster_listens_on_loopback_only_without_a_dashboard(cluster):
 def test_runs_maps_and_studies_on_the_cluster_equal_the_embedded_ones(cluster):
     app = App(port=0, scheduler_address=cluster.address)
     embedded = IsolatedSimulator()  # what the default executor runs a call in
+    s = None
     try:
         x = app.executor
         assert app.scheduler.workers == 2 and app.study_client() is x.client  # threads follow the cluster's
         s = Session(app.server, scheduler=app.scheduler, study_client=app.study_client)
-        assert s.wait_idle(DEADLINE)
+        assert s.wait_idle(DEADLINE), cluster_state(cluster, s, x)
 
         # a change: the run, its check and its predictions come from the cluster
         s.controls.k2[0].value = 30.0
@@ -167,10 +181,13 @@ def test_runs_maps_and_studies_on_the_cluster_equal_the_embedded_ones(cluster):
         rb.run.value = True
         until(lambda: rb.study is not None, 180, "the study")
         assert rb.study.rows == here(lambda f: None, lambda: False).rows
-        s.close()
     finally:
-        embedded.close()
-        app.stop()
+        try:
+            if s is not None:  # also when an assertion failed: its threads are not the next test's
+                s.close()
+        finally:
+            embedded.close()
+            app.stop()
 
 
 @pytest.mark.slow
@@ -191,9 +208,12 @@ def test_the_apps_compose_command_serves_from_the_cluster(cluster):
 
 @pytest.mark.slow
 def test_a_tuning_on_the_cluster_splits_its_generations_and_gives_the_embedded_answer(cluster):
-    """Tune for me through the cluster (each generation's population split across both workers)
-    = through an embedded child process, for the same seed (issue 20)."""
+    """Tune for me through the cluster (each call's population split across both workers: a
+    generation, or one case of a racing generation) = through an embedded child process = in
+    this process, for the same seed (issue 20), racing included (issue 33): the same runs stopped
+    at the same steps, the same history, the same steps in all."""
     import dataclasses
+    import math
 
     from app.core import Constraints, DaskExecutor, Objective, opening_scenario, tune
     from app.core.studies.tune import evaluate_with
@@ -206,11 +226,16 @@ def test_a_tuning_on_the_cluster_splits_its_generations_and_gives_the_embedded_a
         kwargs = dict(objective=Objective("iae"), constraints=Constraints(peak=150.0), cases=cases, free=("k1", "k2", "beta"),
                       budget=30, seed=5)
         before, calls, on_cluster = x.counts["submitted"], [], evaluate_with(x.runner())
-        there = tune(base, evaluate=lambda *a: calls.append(1) or on_cluster(*a), **kwargs)
+        there = tune(base, evaluate=lambda groups, *a: calls.append([len(g) for g in groups]) or on_cluster(groups, *a), **kwargs)
         here = tune(base, evaluate=evaluate_with(embedded), **kwargs)
     finally:
         embedded.close()
-    generations = len(calls)  # the panel's gains, then DE's generations
-    assert generations >= 3 and x.counts["submitted"] - before >= 2 * generations  # each generation in parts, both workers
-    assert there.chosen.gains == here.chosen.gains and np.array_equal(there.history["fitness"], here.history["fitness"])
-    assert there.feasible and there.evaluations == 30
+    local = tune(base, **kwargs)
+    parts = sum(min(math.ceil(2 / len(call)), runs) for call in calls for runs in call)  # 2 workers: each group in up to 2 parts
+    assert len(calls) >= 4 and x.counts["submitted"] - before == parts
+    assert any(len(call) == 1 and call[0] >= 2 for call in calls)  # a racing call (one case) split across both workers
+    assert there.history["bound"].any() and there.feasible and there.evaluations == 30
+    for r in (there, here):
+        assert r.chosen == local.chosen and r.steps == local.steps
+        for key, values in local.history.items():
+            assert np.array_equal(r.history[key], values), key

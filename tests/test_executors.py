@@ -142,7 +142,7 @@ def test_a_gain_map_splits_over_the_free_workers_and_equals_the_whole_batch(dask
 
 @pytest.mark.slow
 def test_the_scheduler_follows_the_clusters_threads(dask2):
-    from app.ui.scheduler import Job, Scheduler
+    from app.ui.jobs.scheduler import Job, Scheduler
 
     sched = Scheduler(executor=dask2)
     try:

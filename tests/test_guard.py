@@ -1,4 +1,4 @@
-"""The request guard (app/ui/guard.py): Host, Origin and token checks, security headers, the
+"""The request guard (app/ui/web/guard.py): Host, Origin and token checks, security headers, the
 public URL and the share links that carry it; through a running server with a browserless
 websocket client, and in Chromium (the page must still work under the CSP)."""
 import dataclasses
@@ -16,10 +16,10 @@ from websockets.datastructures import Headers
 
 from app.core import paper_scenario
 from app.core.scenario.presets import encode
-from app.ui.cli import main
-from app.ui.guard import CSP, Policy, decide, response_headers, websockets_server
-from app.ui.links import Origin, check_token, page_url, parse_origin, share_link
-from app.ui.server import App
+from app.ui.server.cli import main
+from app.ui.web.guard import CSP, Policy, decide, response_headers, websockets_server
+from app.ui.web.links import MAX_PATH, Origin, check_token, page_url, parse_origin, share_link
+from app.ui.server.app import App
 
 TOKEN = "s3cret-token_42"
 LAN = Policy(port=8080, loopback=False)
@@ -82,7 +82,20 @@ def test_share_links_carry_scheme_host_and_token():
         "http://10.0.0.5:9000/?websocket=ws://10.0.0.5:9000/preset/abc"
 
 
+def test_a_share_link_the_server_would_not_read_is_not_made():
+    """Issue 35: a link over 8 KB failed at the handshake without a word; the tab says why instead."""
+    assert len(share_link("example.org:8080", "a" * (MAX_PATH - 60))) < MAX_PATH + 40
+    with pytest.raises(ValueError, match=f"more than the {MAX_PATH} a server reads; copy the preset code"):
+        share_link("example.org:8080", "a" * MAX_PATH)
+
+
 # ---- decide(): one rule at a time ---------------------------------------------------------------
+
+def test_an_over_long_path_is_answered_414_saying_how_long():
+    answer = decide(LOCAL, "/" + "a" * 9999, h(Host="127.0.0.1:8080"))
+    assert status(answer) == 414 and "10000 characters after the host, at most 8192" in answer.text
+    assert status(decide(LOCAL, "/?websocket=" + "a" * (MAX_PATH - 12), h(Host="127.0.0.1:8080"))) is None
+
 
 def test_a_foreign_origin_is_refused_and_the_pages_own_accepted():
     assert status(decide(LAN, "/", h(Host="10.0.0.5:8080", Origin="http://evil.example"))) == 403
@@ -183,7 +196,7 @@ def test_the_server_finds_vipers_websockets_server_or_refuses_to_start(monkeypat
     def missing(_server):
         raise RuntimeError("cannot find viser's websockets server (found 0): viser's internals changed")
 
-    monkeypatch.setattr("app.ui.server.install", lambda server, policy, stopping: missing(server))
+    monkeypatch.setattr("app.ui.server.app.install", lambda server, policy, stopping: missing(server))
     assert main(["--port", "0"]) == 2
 
 
@@ -211,7 +224,7 @@ def test_an_oversized_websocket_message_closes_its_connection_unread(guarded):
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed
 
-    from app.ui.guard import MAX_MESSAGE
+    from app.ui.web.guard import MAX_MESSAGE
 
     part = FileTransferPart(source_component_uuid=None, transfer_uuid="no-such-transfer", part_index=0, content=b"x" * 2**19)
     part_bytes = msgspec.msgpack.encode(part.as_serializable_dict())
@@ -235,6 +248,20 @@ def test_an_oversized_websocket_message_closes_its_connection_unread(guarded):
     code, alive = asyncio.run(attempt())
     assert alive and len(part_bytes) < MAX_MESSAGE
     assert code == 1009
+
+
+def test_an_over_long_address_gets_a_414_page_and_handshake(guarded):
+    """Issue 35: a 10 000-character path got nothing (websockets dropped the connection: its
+    request lines are at most 8192 bytes), so did a share link over 8 KB; both get a 414 that
+    says why, a page request as a websocket handshake (which the page's script sees)."""
+    conn = http.client.HTTPConnection("127.0.0.1", guarded.port, timeout=DEADLINE)
+    conn.request("GET", "/" + "a" * 10_000 + f"?token={TOKEN}")
+    answer = conn.getresponse()
+    assert answer.status == 414 and b"characters after the host, at most 8192" in answer.read()
+    conn.close()
+    ws = f"ws://127.0.0.1:{guarded.port}/preset/{'a' * 9000}?token={TOKEN}"  # (by hand: share_link would refuse it)
+    assert handshake_status(ws, {"Origin": f"http://127.0.0.1:{guarded.port}"}) == 414
+    assert handshake_status(f"ws://127.0.0.1:{guarded.port}/?token={TOKEN}", {"Origin": f"http://127.0.0.1:{guarded.port}"}) == 101
 
 
 def test_page_answers_carry_the_headers(guarded):

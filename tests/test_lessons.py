@@ -82,8 +82,7 @@ def test_no_lesson_quotes_an_integrator_artefact(index):
     lesson = LESSONS[index]
     runs = lesson.run()
     keys = {"t_e", "iae"} | {h.split(":", 1)[1] for h in lesson.highlight if h.startswith("metric:")}
-    keys |= {"tv"} if any("TV" in c.text for c in lesson.claims) else set()
-    keys |= {"max_tau"} if lesson.equal_effort == "peak" else set()
+    keys |= {"tv"} if any("TV" in c.text and "artefact" not in c.text for c in lesson.claims) else set()  # (lesson 5 shows one as one)
     for res in (runs.a, runs.b):
         if res is None:
             continue
@@ -91,3 +90,71 @@ def test_no_lesson_quotes_an_integrator_artefact(index):
         flags = agreement(res.metrics, acc.metrics, res.scenario.dt)
         bad = [(j + 1, k, res.metrics[j][k], acc.metrics[j][k]) for j in range(len(flags)) for k in keys if not flags[j][k]]
         assert not bad, (lesson.key, bad)
+        if lesson.equal_effort:  # the effort matched (max over the joints, or their RMS) agrees too
+            from app.core.studies.compare import effort
+
+            fixed, true = effort(res.metrics, 10.0, lesson.equal_effort), effort(acc.metrics, 10.0, lesson.equal_effort)
+            assert fixed == pytest.approx(true, rel=0.02), lesson.key
+
+
+# ---- what each win cost (issue 32) ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def runs():
+    return {lesson.key: lesson.run() for lesson in LESSONS}
+
+
+def test_every_lesson_says_what_its_win_cost_with_the_numbers_of_its_runs(runs):
+    """Each cost sentence quotes the TV and a torque of its own runs (continuous-time for continuous
+    control, the fixed step's for sampled control), formatted as the sentence formats them."""
+    from app.core.studies.lessons import _n
+
+    for lesson in LESSONS:
+        r = runs[lesson.key]
+        line = lesson.cost_line(r)
+        assert line.startswith("What ") and line.endswith("."), lesson.key
+        sides = [r.true_a] + ([r.true_b] if r.b is not None else [])
+        for ms in sides:
+            assert " / ".join(_n(m["tv"]) for m in ms) in line, (lesson.key, line)
+        a = r.true_a[0]
+        assert _n(a["peak_transient"]) in line or _n(a["max_tau"]) in line, (lesson.key, line)
+        if lesson.a.control == "continuous":  # the continuous-time solution's, not the fixed step's
+            for mine, theirs in zip(r.true_a, lesson_accurate(lesson.a)):
+                assert mine["tv"] == pytest.approx(theirs["tv"], rel=1e-9), lesson.key
+
+
+def lesson_accurate(sc):
+    from app.core import simulate_accurate
+
+    return simulate_accurate(sc).metrics
+
+
+def test_a_cost_sentence_follows_its_runs_numbers(runs):
+    """Change a run's numbers and the sentence changes with them: nothing in it is written by hand."""
+    import copy
+
+    for lesson in LESSONS:
+        r = copy.deepcopy(runs[lesson.key])
+        before = lesson.cost_line(r)
+        for m in r.true_a:
+            m["tv"] *= 3.0
+            m["peak_transient"] *= 3.0
+            m["max_tau"] *= 3.0
+        after = lesson.cost_line(r)
+        assert after != before, lesson.key
+        assert f"{r.true_a[0]['tv']:.3g}".replace("e+0", "e").replace("e+", "e") in after, lesson.key
+
+
+def test_the_cost_of_chattering_and_of_a_small_rho_in_numbers(runs):
+    """Issue 32's re-solve: lesson 2's sampled TV is 1330-1950× A's and its B peaks at 342 N·m
+    against A's 70.6 (t = 0); lesson 5's ρ = 0.2 run has a fixed-step TV of 4.35e4 / 1.26e5 N·m and
+    peak 138 N·m against 95 / 75 and 32 (here: its continuous-time TV 354 / 317 and peak 117 N·m are
+    what the sentence quotes, the fixed-step TV said as the artefact it is)."""
+    r = runs["chattering"]
+    ratios = [b["tv"] / a["tv"] for a, b in zip(r.true_a, r.true_b)]
+    assert 1300 < ratios[0] < 1360 and 1900 < ratios[1] < 2000
+    line = next(x for x in LESSONS if x.key == "chattering").cost_line(r)
+    assert f"{ratios[0]:.0f} / {ratios[1]:.0f}×" in line and "342 (0.11 s)" in line and "70.6 (t = 0)" in line
+    r = runs["rho"]
+    line = next(x for x in LESSONS if x.key == "rho").cost_line(r)
+    assert "4.35e4 / 1.26e5" in line and "354 / 317" in line and "94.9 / 74.7" in line and "117 (0.146 s)" in line
+    assert r.a.metrics[0]["max_tau"] == pytest.approx(138, abs=0.5) and r.true_a[0]["max_tau"] == pytest.approx(117, abs=0.5)

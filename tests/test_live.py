@@ -133,7 +133,7 @@ def test_the_drag_torque_is_the_jacobian_transpose_of_the_force():
 
 @pytest.mark.parametrize("robot", ["planar_rr", "puma560", "panda"])
 def test_a_joints_axis_and_origin_move_the_tool_as_its_jacobian_column_says(robot):
-    """Where a kick's mark goes (app.ui.live): joint j turns the tool about its axis through its
+    """Where a kick's mark goes (app.ui.live.mode): joint j turns the tool about its axis through its
     origin, so ∂p/∂q_j = axis × (p − origin), the Jacobian column (itself checked by finite
     differences above); a unit axis, and a joint that is not the arm's refused."""
     kin = ToolKinematics(load_arm(robot))

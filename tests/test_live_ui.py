@@ -1,4 +1,4 @@
-"""Live mode in a tab (app.ui.live): browserless sessions on the server's own GUI and scene, and
+"""Live mode in a tab (app.ui.live.mode): browserless sessions on the server's own GUI and scene, and
 one test in Debian's chromium (marked ``browser``)."""
 import asyncio
 import dataclasses
@@ -8,16 +8,20 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import viser.transforms as tf
 from deadlines import DEADLINE, wait  # (the browserless tab, `session`, is a fixture of conftest.py)
 from test_browser import app_page, box_of, browser, row, settled, shot, wait_for  # noqa: F401 (the browser test's fixtures and helpers)
 
 from app.core.sim.live import LiveRun
-from app.ui import live as live_view
-from app.ui.controls import ROBOT_MENU
-from app.ui.plots import Overlay, with_overlay
-from app.ui.server import App
-from app.ui.session import Session
-from app.ui.style import SIZES
+from app.ui.live import budget as live_budget
+from app.ui.live import handles as live_handles
+from app.ui.live import mode as live_view
+from app.ui.live import plots as live_plots
+from app.ui.tab.controls import ROBOT_MENU
+from app.ui.views.series import Overlay, with_overlay
+from app.ui.server.app import App
+from app.ui.tab.session import Session
+from app.ui.views.style import SIZES
 
 
 def live_threads():
@@ -84,8 +88,8 @@ def test_a_gain_change_applies_to_the_running_arm_and_is_marked(session):
     assert wait(lambda: f"t = {change[0].t:.2f} s: changed k1" in s.live.plots.text.content)  # the row says what changed
     assert wait(lambda: np.isfinite(s.live.plots.handles["e"].data[1 + 2]).sum() == 2)  # the marker on the e plot
     s.controls.beta[0].value = 999.0  # a bad value is refused as in batch mode, and the live status says so
-    assert wait(lambda: "live · t =" in s.results.status.content and "not run: β1: 999 is outside" in s.results.status.content)
-    assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 999.0  # the box left as typed
+    assert wait(lambda: "live · t =" in s.results.status.content and "not run: β1 is at most 50 (got 999)" in s.results.status.content)
+    assert s.live.run is run and run.sc.beta[0] == 15.0 and s.controls.beta[0].value == 15.0  # the box put back to what runs
 
 
 def test_a_refusal_ends_when_the_value_is_corrected(session, monkeypatch):
@@ -135,7 +139,7 @@ def test_a_kick_is_marked_from_the_tool_along_its_circle_about_the_joint_and_the
             tool = run.kinematics.position(run.q)
             kick_end = run.kicks[-1].end * run.h
         assert nodes.sign == np.sign(size) and nodes.frame.visible
-        rotation = live_view.tf.SO3(np.asarray(nodes.frame.wxyz)).as_matrix()
+        rotation = tf.SO3(np.asarray(nodes.frame.wxyz)).as_matrix()
         assert abs(float(rotation[:, 2] @ axis)) == pytest.approx(1.0, abs=0.02)  # about the joint's axis
         assert np.linalg.norm(np.cross(np.asarray(nodes.frame.position) - origin, axis)) < 0.02  # on it
         start = rotation @ nodes.arc._impl.props.points[0][0] + np.asarray(nodes.frame.position)
@@ -143,7 +147,7 @@ def test_a_kick_is_marked_from_the_tool_along_its_circle_about_the_joint_and_the
         tail, tip = nodes.head._impl.props.points[0]  # the arrow's head, at the arc's end, tangent to it
         assert np.sign(np.cross(tail, tip - tail)[2]) == np.sign(size)  # counter-clockwise about z for a positive torque
         assert wait(lambda: joint - 1 not in view.kick_nodes)
-        assert time.monotonic() - clicked >= live_view.KICK_SHOWN and run.t >= kick_end
+        assert time.monotonic() - clicked >= live_handles.KICK_SHOWN and run.t >= kick_end
         assert nodes.frame._impl.removed and nodes.arc._impl.removed and nodes.head._impl.removed  # gone from the scene
     s.live.controls.switch.value = False
     assert not s.live.on and not view.kick_nodes
@@ -238,11 +242,11 @@ def test_closing_the_tab_ends_its_loop_and_frees_its_slot():
         before = {t.ident for t in threading.enumerate()}
         s = Session(app.server, scheduler=app.scheduler)
         assert s.wait_idle(DEADLINE)
-        used = live_view.BUDGET.used
+        used = live_budget.BUDGET.used
         turn_on(s)
-        assert len(live_threads()) == 1 and live_view.BUDGET.used == pytest.approx(used + live_view.live_cost(2))
+        assert len(live_threads()) == 1 and live_budget.BUDGET.used == pytest.approx(used + live_budget.live_cost(2))
         s.close()
-        assert live_threads() == [] and live_view.BUDGET.used == pytest.approx(used)
+        assert live_threads() == [] and live_budget.BUDGET.used == pytest.approx(used)
         assert wait(lambda: {t.ident for t in threading.enumerate()} <= before, 10)  # the thread count is back
     finally:
         app.stop()
@@ -250,7 +254,7 @@ def test_closing_the_tab_ends_its_loop_and_frees_its_slot():
 
 def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
     app = App(port=0)
-    fits = int(live_view.LIVE_BUDGET // live_view.live_cost(2))  # planar arms that fit at once
+    fits = int(live_budget.LIVE_BUDGET // live_budget.live_cost(2))  # planar arms that fit at once
     sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(fits + 1)]
     try:
         for s in sessions:
@@ -266,7 +270,7 @@ def test_live_arms_share_a_budget_and_a_bigger_arm_needs_more_of_it():
         last.controls.robot.value = ROBOT_MENU["panda"]
         assert wait(lambda: not last.live.on)
         assert last.wait_idle(DEADLINE) and last.result.scenario.robot == "panda"
-        assert live_view.BUDGET.used == pytest.approx((fits - 1) * live_view.live_cost(2))
+        assert live_budget.BUDGET.used == pytest.approx((fits - 1) * live_budget.live_cost(2))
     finally:
         for s in sessions:
             s.close()
@@ -300,14 +304,14 @@ def test_live_mode_in_the_page(app_page):
     before_plot, before_canvas = pictures()
     shot(page, "live_before_kick.png", settle=0.0)
     row(page, "Kick joint").get_by_role("button", name="1", exact=True).click()
-    wait_for(lambda: any(e.kind == "kick" for e in session.live.run.recent_events()), what="the kick")
+    kicks: list = []  # (kept: on a busy machine the screenshots below may outlast the event's window)
+    wait_for(lambda: kicks.extend(e for e in session.live.run.recent_events() if e.kind == "kick") or kicks, what="the kick")
     time.sleep(0.6)
     after_plot, after_canvas = pictures()
     shot(page, "live_after_kick.png", settle=0.0)
     assert before_plot != after_plot, "the live e plot did not change"
     assert before_canvas != after_canvas, "the 3D view did not change"
-    kick = next(e for e in session.live.run.recent_events() if e.kind == "kick")
-    assert session.live.plots.handles["e"].data[0][-1] > kick.t  # the plot has scrolled past the kick
+    assert session.live.plots.handles["e"].data[0][-1] > kicks[0].t  # the plot has scrolled past the kick
     view, run = session.live.view, session.live.run  # a drag of the tool handle, as the page's gizmo sends it
     with session.live.lock:
         tool = run.kinematics.position(run.q)
@@ -346,8 +350,8 @@ def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budge
     """The page's clicks arrive as parallel callbacks (viser's thread pool): many threads toggle
     the switch at once; afterwards the tab holds its share once while on, and none when off."""
     s = session
-    used = live_view.BUDGET.used
-    cost = live_view.live_cost(2)
+    used = live_budget.BUDGET.used
+    cost = live_budget.live_cost(2)
     go = threading.Barrier(4)
 
     def toggle(first: bool) -> None:
@@ -362,16 +366,17 @@ def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budge
         t.join(DEADLINE)
     s.live.controls.switch.value = True
     assert wait(lambda: s.live.on)
-    assert live_view.BUDGET.used == pytest.approx(used + cost) and len(live_threads()) == 1
+    assert live_budget.BUDGET.used == pytest.approx(used + cost) and len(live_threads()) == 1
     s.live.controls.switch.value = False
     assert not s.live.on and live_threads() == []
-    assert live_view.BUDGET.used == pytest.approx(used)
+    assert live_budget.BUDGET.used == pytest.approx(used)
     s.live.stop(resume=False)  # a second stop gives nothing back twice
-    assert live_view.BUDGET.used == pytest.approx(used)
+    assert live_budget.BUDGET.used == pytest.approx(used)
 
 
 def _overlay_one_marker_at_a_time(t, curves, labels, events):
-    """The oracle: each marker inserted on its own in time order (with_overlay before it was linear)."""
+    """The oracle: each marker inserted on its own in time order (with_overlay before it was
+    linear), three samples each: its low end, its high end, and a NaN that cuts it from the next."""
     finite = np.concatenate([c[np.isfinite(c)] for c in curves])
     lo, hi = float(finite.min()), float(finite.max())
     times = sorted(((label, m) for label in labels for m in events.get(label, []) if t[0] <= m <= t[-1]),
@@ -381,10 +386,10 @@ def _overlay_one_marker_at_a_time(t, curves, labels, events):
     for label, m in times:
         k = int(np.searchsorted(x, m, side="right"))
         vals = [y[-1] if k >= len(y) else y[k - 1] + (y[k] - y[k - 1]) * (m - x[k - 1]) / (x[k] - x[k - 1]) for y in ys]
-        x = np.insert(x, k, [m, m])
-        ys = [np.insert(y, k, [v, v]) for y, v in zip(ys, vals)]
+        x = np.insert(x, k, [m, m, m])
+        ys = [np.insert(y, k, [v, v, v]) for y, v in zip(ys, vals)]
         for name in marks:
-            marks[name] = np.insert(marks[name], k, [np.nan, np.nan])
+            marks[name] = np.insert(marks[name], k, [np.nan, np.nan, np.nan])
         marks[label][k], marks[label][k + 1] = lo, hi
     return (x, *ys, *(marks[label] for label in labels))
 
@@ -396,7 +401,7 @@ def test_many_live_markers_are_merged_in_one_pass(monkeypatch):
     t = np.linspace(5.0, 15.0, 400)
     curves = [np.sin(t), np.cos(3 * t)]
     curves[1][17] = np.nan
-    labels = [label for label, _ in live_view.MARKERS]
+    labels = [label for label, _ in live_plots.MARKERS]
     events = {label: list(rng.uniform(5.0, 15.0, 100)) for label in labels}
     events["change"] += [5.0, 15.0, events["push"][0], 20.0]  # the window's ends, a tie, one outside
     expected = _overlay_one_marker_at_a_time(t, curves, labels, events)
@@ -406,6 +411,6 @@ def test_many_live_markers_are_merged_in_one_pass(monkeypatch):
 
     monkeypatch.setattr(np, "insert", no_insert)
     got = with_overlay(t, curves, labels, Overlay([], [], None, [], events=events), False)
-    assert len(got) == len(expected) and len(got[0]) == 400 + 2 * 303
+    assert len(got) == len(expected) and len(got[0]) == 400 + 3 * 303
     for a, b in zip(got, expected):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -1,4 +1,4 @@
-"""app/ui/logs.py: a websocket handshake that fails (a tab closing while it connects) is one line
+"""app/ui/web/logs.py: a websocket handshake that fails (a tab closing while it connects) is one line
 on the console, not three chained tracebacks."""
 import logging
 import subprocess
@@ -6,11 +6,11 @@ import sys
 
 from deadlines import DEADLINE
 
-from app.ui.logs import OneLine
+from app.ui.web.logs import OneLine
 
 CLIENT = """
 import logging, socket, sys, threading
-from app.ui.logs import one_line_handshakes
+from app.ui.web.logs import one_line_handshakes
 if sys.argv[1] == "one-line":
     one_line_handshakes()
 logged = threading.Event()
@@ -19,7 +19,7 @@ class Told(logging.StreamHandler):  # prints as the console would, and says it d
         super().emit(record)
         logged.set()
 logging.getLogger("websockets").addHandler(Told(sys.stderr))
-from app.ui.server import App
+from app.ui.server.app import App
 app = App(port=0, workers="1")
 s = socket.create_connection(("127.0.0.1", app.server.get_port()))
 s.sendall(b"GET / HTTP/1.1\\r\\nHost: 127.0.0.1\\r\\nUpgrade: websocket\\r\\n")  # and closes mid-headers

@@ -61,8 +61,8 @@ def test_scheduler_address_is_checked():
 def test_the_app_sends_a_study_to_its_dask_cluster():
     import time
 
-    from app.ui.server import App
-    from app.ui.session import Session
+    from app.ui.server.app import App
+    from app.ui.tab.session import Session
 
     app = App(port=0)
     try:

@@ -32,4 +32,4 @@ def test_dependencies_are_declared():
         assert name in deps, name
     assert 'requires-python = ">=3.10"' in text
     test = re.search(r"^test = \[(.*?)\]", text, re.M).group(1)
-    assert all(name in test for name in ("pytest", "hypothesis", "playwright", "nbclient", "ipykernel"))
+    assert all(name in test for name in ("pytest", "hypothesis", "playwright", "nbclient", "ipykernel", "mkdocs", "mkdocs-material"))

@@ -1,9 +1,9 @@
-"""What the plots draw besides the signals (app/ui/plots.py): each joint's predicted bound."""
+"""What the plots draw besides the signals (app/ui/views/plots.py): each joint's predicted bound."""
 import math
 
 import numpy as np
 
-from app.ui.plots import Overlay, with_overlay
+from app.ui.views.series import Overlay, with_overlay
 
 LABELS = ["bound 1 +", "bound 1 −", "bound 2 +", "bound 2 −"]
 
@@ -43,3 +43,17 @@ def test_the_curves_per_joint_are_told_not_guessed_from_their_count():
     inside, outside = np.full(11, 0.001), np.full(11, 0.5)
     data = with_overlay(t, [outside, inside, outside, outside], ["bound 1", "bound 2"], Overlay([], [], 0.01, [0.01, 0.01]), False)
     assert np.all(np.isnan(data[5])) and np.all(data[6] == 0.01)
+
+
+def test_markers_close_together_are_drawn_apart_not_joined():
+    """Issue 31: two joints' predicted times 1 ms apart were drawn as a zigzag (lo, hi, lo, hi in a
+    row, joined by uPlot). Each marker's samples are followed by a NaN in its series."""
+    t = np.linspace(0.0, 1.0, 11)
+    curves = [np.linspace(0.2, 0.0, 11), np.linspace(-0.2, 0.0, 11)]
+    data = with_overlay(t, curves, ["t_e measured", "t_e predicted"], Overlay([0.9, 0.9], [0.301, 0.302], None, []), False)
+    x, predicted = data[0], data[4]
+    finite = np.flatnonzero(np.isfinite(predicted))
+    assert len(finite) == 4 and np.all(np.diff(x) >= 0)  # two markers, x still sorted
+    first, second = finite[:2], finite[2:]
+    assert second[0] - first[1] >= 2 and np.isnan(predicted[first[1] + 1])  # a gap between them
+    assert predicted[first[0]] < predicted[first[1]] and np.allclose(x[first], 0.301)

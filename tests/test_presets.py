@@ -10,9 +10,9 @@ from deadlines import DEADLINE
 from app.core import paper_scenario
 from app.core.scenario.presets import decode, encode, from_preset_json, to_preset_json
 from app.core.studies.notes import holds, notes
-from app.ui.links import code_from_path, share_link
-from app.ui.server import App
-from app.ui.session import Session
+from app.ui.web.links import code_from_path, share_link
+from app.ui.server.app import App
+from app.ui.tab.session import Session
 
 CASE = dataclasses.replace(paper_scenario("puma560"), surface="inverse", control=200.0, k1=[3, 4, 5], seed=9)
 

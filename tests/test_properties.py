@@ -8,8 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from app.core import CONTROLLERS, Scenario, simulate
-from app.ui.plots import thin
-from app.ui.table import full_table, metric_row_html
+from app.ui.views.series import thin
+from app.ui.views.table import full_table, metric_row_html
 
 
 def gains(lo, hi):

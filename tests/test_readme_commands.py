@@ -60,7 +60,7 @@ def test_the_readme_commands_work_in_a_fresh_checkout(tmp_path):
     served = Served(["bash", "-c", f". .venv/bin/activate && exec {start_app} --port {port}"], cwd=repo)
     try:
         served.wait_for(READY)
-        assert f"http://127.0.0.1:{port}/" in served.stdout
+        served.wait_for(f"http://127.0.0.1:{port}/")  # (the banner's next line: read by another thread)
         assert b"<html" in wait_http(f"http://127.0.0.1:{port}/", served).lower()
     finally:
         assert served.stop() == 0, served.stderr

@@ -1,4 +1,4 @@
-"""app/reproduce.py: the tables of the README, with a line of progress per case."""
+"""app/reproduce.py: the tables of docs/science.md ("Reproduced tables"), with a line of progress per case."""
 from app.reproduce import markdown, run_all
 
 

@@ -4,9 +4,9 @@ import pathlib
 import pytest
 
 from app.core import ROBOT_NAMES, robot_spec
-from app.ui.cli import main
-from app.ui.controls import ROBOT_MENU
-from app.ui.server import App
+from app.ui.server.cli import main
+from app.ui.tab.controls import ROBOT_MENU
+from app.ui.server.app import App
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -37,7 +37,7 @@ def test_a_robot_is_a_name_from_the_fixed_list_never_a_path(name):
 def test_the_browser_chooses_among_titles_only():
     """Each menu has one distinct entry per robot and per controller (the page maps the text back)."""
     from app.core import CONTROLLERS
-    from app.ui.controls import CONTROLLER_MENU
+    from app.ui.tab.controls import CONTROLLER_MENU
     assert set(ROBOT_MENU) == set(ROBOT_NAMES) and len(set(ROBOT_MENU.values())) == len(ROBOT_NAMES)
     assert set(CONTROLLER_MENU) == set(CONTROLLERS) and len(set(CONTROLLER_MENU.values())) == len(CONTROLLERS)
 

@@ -9,10 +9,10 @@ import time
 import pytest
 from deadlines import DEADLINE, wait
 
-import app.ui.scheduler as scheduler_mod
+import app.ui.jobs.scheduler as scheduler_mod
 from app.core import paper_scenario
 from app.core.run.isolated import IsolatedSimulator
-from app.ui.scheduler import Job, Scheduler
+from app.ui.jobs.scheduler import Job, Scheduler
 
 SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)
 
@@ -323,7 +323,7 @@ def test_resize_adds_workers_at_once_and_retires_surplus_ones_after_their_job():
 
 
 class Recorder:
-    """A fake tab display for app.ui.runs.Runs: every status and progress call, in order."""
+    """A fake tab display for app.ui.jobs.runs.Runs: every status and progress call, in order."""
 
     def __init__(self, cost=0.0):
         self.events, self.lock, self.done, self.cost = [], threading.Lock(), threading.Event(), cost
@@ -354,7 +354,7 @@ class Recorder:
 
 def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
     """Issue 10: a started run said "queued (next)" until its first progress (or its end)."""
-    from app.ui.runs import Runs
+    from app.ui.jobs.runs import Runs
 
     sched = Scheduler(workers=1)
     release = threading.Event()
@@ -382,7 +382,7 @@ def test_a_queued_run_says_it_runs_as_soon_as_a_worker_takes_it():
 def test_tabs_submitting_at_once_never_deadlock_and_each_gets_its_last_change():
     """Real parallel threads, one per tab, on one worker (so that every submit tells the other
     tabs their queue positions): each submit thread ends, and each tab gets its last change."""
-    from app.ui.runs import Runs
+    from app.ui.jobs.runs import Runs
 
     sched = Scheduler(workers=1)
     try:
@@ -405,4 +405,75 @@ def test_tabs_submitting_at_once_never_deadlock_and_each_gets_its_last_change():
         for runs, _ in tabs:
             assert runs.wait_for(lambda runs=runs: runs.result is not None and runs.result.scenario == runs.wanted, DEADLINE)
     finally:
+        sched.close()
+
+
+def test_a_tab_that_stopped_changing_runs_before_tabs_still_dragging():
+    """Final results first (issue 37): with the one worker busy, tab A keeps replacing its pending
+    run (a drag) and B's last change waits unreplaced: B's runs next, though A is ahead in the queue."""
+    s = Scheduler(workers=1, isolate=False)
+    try:
+        assert s.wait_ready(DEADLINE)
+        release, started = threading.Event(), []
+
+        def job(key, run=lambda progress, cancel: None):
+            return Job(key, "main", SHORT, lambda j, r: None, run=run, on_started=lambda j: started.append(j.key))
+
+        s.submit(job("blocker", lambda progress, cancel: release.wait(DEADLINE)))
+        wait_running(s)
+        s.submit(job("A"))
+        s.submit(job("B"))
+        end = time.monotonic() + 2 * scheduler_mod.SETTLED
+        while time.monotonic() < end:  # A drags: a new change every 50 ms
+            s.submit(job("A"))
+            time.sleep(0.05)
+        release.set()
+        assert wait(lambda: len(started) == 3)
+        assert started == ["blocker", "B", "A"]
+    finally:
+        s.close()
+
+
+def test_long_jobs_are_capped_per_address_and_fair_across_them():
+    """Issue 35: one long job runs at a time server-wide, with no cap per tab or client: five tabs
+    of one person clicking "Run tuning" made a sixth person's gain map wait 4 × 5 min. Now one
+    address has at most MAX_LONG_PER_OWNER long jobs queued or running (the next is told "queue
+    full" and how many are ahead), the server queue is bounded, and waiting long jobs start
+    round-robin across addresses, the one served longest ago first: a newcomer waits for the
+    running job, not for another person's queue."""
+    sched = Scheduler(workers=2, isolate=False)
+    release = threading.Event()
+    started, queued = [], {}
+
+    def job(key, owner):
+        def run(progress, cancel):
+            started.append(key)
+            wait(lambda: release.is_set() or cancel(), DEADLINE)
+        return Job(key, "sweep", SHORT, lambda j, r: None, on_queued=lambda j, ahead: queued.__setitem__(key, ahead),
+                   run=run, owner=owner)
+
+    try:
+        assert sched.submit(job("a0", "10.0.0.1")) is None
+        assert wait(lambda: started == ["a0"])
+        assert sched.submit(job("a1", "10.0.0.1")) is None  # a second tab of the same person: queued
+        refusal = sched.submit(job("a2", "10.0.0.1"))  # a third: refused, and told where it stands
+        assert refusal is not None and refusal.startswith("queue full: 2 long jobs ahead, 2 of them from your address")
+        assert sched.long_refusal("a2", "10.0.0.1") == refusal and sched.long_refusal("a0", "10.0.0.1") is None
+        for i in range(2, 6):  # four more people: six tabs with a long job
+            assert sched.submit(job(f"p{i}", f"10.0.1.{i}")) is None
+        assert queued["p5"] == 4 and queued["a1"] == 5  # the sixth is told its place; a1 waits last (a0 runs)
+        assert sched.submit(job("b0", "10.0.0.2")) is None  # a seventh person's gain map
+        assert queued["b0"] == 5 and queued["a1"] == 6
+        release.set()
+        assert wait(lambda: len(started) == 7)
+        assert started == ["a0", "p2", "p3", "p4", "p5", "b0", "a1"]
+        assert wait(lambda: sched.running() == 0)
+        release.clear()  # the server's queue is bounded
+        assert sched.submit(job("q0", "10.0.2.0")) is None and wait(lambda: started[-1] == "q0")
+        for i in range(1, scheduler_mod.MAX_LONG_WAITING + 1):
+            assert sched.submit(job(f"q{i}", f"10.0.2.{i}")) is None
+        last = sched.submit(job("q9", "10.0.2.9"))
+        assert last == "queue full: 9 long jobs ahead (at most 8 wait on this server): try again when one ends"
+    finally:
+        release.set()
         sched.close()

@@ -16,9 +16,10 @@ import pytest
 from deadlines import DEADLINE
 from serving import ROOT, open_tabs, start_app, wait_for
 
-from app.ui import cli, links, server
-from app.ui.cli import main
-from app.ui.server import App, check_bind
+from app.ui.server import app as server, cli
+from app.ui.web import links
+from app.ui.server.cli import main
+from app.ui.server.app import App, check_bind
 
 UNASSIGNED = "203.0.113.77"  # TEST-NET-3 (RFC 5737): an address no machine of ours has
 
@@ -446,11 +447,24 @@ def test_an_open_server_without_a_token_says_so():
 def test_the_command_line_answers_before_the_heavy_imports():
     """Issue "newcomer": `--help` and a bad option are answered before viser, Pinocchio and dask are
     imported (seconds idle, tens of seconds on a busy machine): parsing them imports none."""
-    code = ("import sys\nfrom app.ui import cli\ntry:\n    cli.parser().parse_args(['--port', '99999'])\nexcept SystemExit:\n    pass\n"
+    code = ("import sys\nfrom app.ui.server import cli\ntry:\n    cli.parser().parse_args(['--port', '99999'])\nexcept SystemExit:\n    pass\n"
             "print(sorted(m for m in ('viser', 'pinocchio', 'distributed', 'trimesh', 'app.core.sim') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr
     assert "expected a port number 0 to 65535, got 99999" in out.stderr
+
+
+def test_a_taken_port_or_a_foreign_host_is_said_before_the_heavy_imports():
+    """Issue 35: a taken port or an address of another machine was said only once the whole stack
+    had been imported (5 s idle): the address is checked first, and nothing heavy is imported."""
+    code = ("import socket, sys\nfrom app.ui.server import cli\nbusy = socket.socket(); busy.bind(('127.0.0.1', 0)); busy.listen()\n"
+            "codes = [cli.main(['--port', str(busy.getsockname()[1])]), cli.main(['--host', sys.argv[1], '--port', '0'])]\n"
+            "print(codes, sorted(m for m in ('viser', 'pinocchio', 'distributed', 'trimesh', 'app.core.sim') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, UNASSIGNED], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert out.stdout.strip().splitlines()[-1] == "[2, 2] []", out.stdout + out.stderr
+    first, second = out.stderr.strip().splitlines()
+    assert first.startswith("error: port ") and "is already in use" in first
+    assert second.startswith(f"error: cannot bind {UNASSIGNED}: not an address of this machine")
 
 
 class Broken(Exception):
@@ -472,7 +486,7 @@ def test_a_session_whose_build_raises_closes_what_it_built(monkeypatch, where):
             def decode(code):
                 raise Broken("int too large to convert to float")
 
-            monkeypatch.setattr("app.ui.session.decode", decode)
+            monkeypatch.setattr("app.ui.tab.session.decode", decode)
         else:
             apply = server.Session.apply
 
@@ -517,3 +531,49 @@ def test_a_tab_whose_session_raises_keeps_no_thread_and_the_server_serves_on(mon
                  and animate_threads() == baseline, DEADLINE, "the next tab's Session, built and closed")
     finally:
         app.stop()
+
+
+def test_the_banner_gives_the_teachers_address_first_and_the_students_last():
+    served = start_app(["--teacher-token", "teacher-secret-1"])
+    try:
+        served.wait_for(f"http://127.0.0.1:{served.port}/\n")
+        lines = served.stdout.splitlines()
+        teacher = next(line for line in lines if line.startswith("The teacher's address"))
+        assert teacher.endswith(f"http://127.0.0.1:{served.port}/?teacher=teacher-secret-1")
+        assert lines.index(teacher) < lines.index(next(line for line in lines if line.startswith("tsmc-lab is running")))
+        assert lines[-1].strip() == f"http://127.0.0.1:{served.port}/"
+    finally:
+        assert served.stop() == 0, served.stderr
+
+
+def test_a_tabs_address_is_the_trusted_proxys_word_and_nobody_elses():
+    """Behind a reverse proxy every websocket comes from the proxy (issue 35: the whole class
+    shared one long-job cap): from a --trusted-proxy the address is its X-Real-IP; from anyone
+    else the header is not read (a student cannot name another address to escape the cap)."""
+    from types import SimpleNamespace
+
+    from app.ui.web.links import check_proxies, peer_of
+
+    from websockets.datastructures import Headers
+
+    def server(peer, headers):
+        given = Headers()
+        for name, value in (headers.items() if isinstance(headers, dict) else headers):
+            given[name] = value  # (Headers appends: a repeated header is two values)
+        connection = SimpleNamespace(remote_address=(peer, 50000), request=SimpleNamespace(path="/", headers=given))
+        return SimpleNamespace(_websock_server=SimpleNamespace(_live_connections={7: connection})), SimpleNamespace(client_id=7)
+
+    trusted = check_proxies(["127.0.0.1", "172.28.0.0/24"])
+    assert peer_of(*server("127.0.0.1", {"X-Real-IP": "10.1.2.3"}), trusted) == "10.1.2.3"
+    assert peer_of(*server("172.28.0.2", {"X-Real-IP": "10.1.2.4"}), trusted) == "10.1.2.4"
+    assert peer_of(*server("::ffff:127.0.0.1", {"X-Real-IP": "10.1.2.5"}), trusted) == "10.1.2.5"
+    assert peer_of(*server("10.9.9.9", {"X-Real-IP": "10.1.2.3"}), trusted) == "10.9.9.9"  # not a proxy: its own address
+    assert peer_of(*server("127.0.0.1", {"X-Real-IP": "not an address"}), trusted) == "127.0.0.1"
+    assert peer_of(*server("127.0.0.1", {"X-Real-IP": "10.1.2.3"})) == "127.0.0.1"  # no proxy trusted
+    assert peer_of(*server("127.0.0.1", {"x-real-ip": " 10.1.2.6 "}), trusted) == "10.1.2.6"  # any case, trimmed
+    two = [("X-Real-IP", "10.1.2.3"), ("X-Real-IP", "10.1.2.4")]  # a proxy that appended to a browser's: not taken
+    assert peer_of(*server("127.0.0.1", two), trusted) == "127.0.0.1"
+    assert peer_of(*server("127.0.0.1", {}), trusted) == "127.0.0.1"
+    assert peer_of(*server("10.0.0.9", {"X-Real-IP": "10.1.2.7"}), check_proxies(["::ffff:10.0.0.9"])) == "10.1.2.7"
+    with pytest.raises(ValueError, match="--trusted-proxy: expected the proxy's IP address or network"):
+        check_proxies(["proxy.example"])

@@ -5,8 +5,8 @@ import threading
 import pytest
 from deadlines import DEADLINE
 
-from app.ui.server import App
-from app.ui.session import Session
+from app.ui.server.app import App
+from app.ui.tab.session import Session
 
 
 def rss_mb() -> float:
@@ -25,6 +25,7 @@ def live(prefix):
 def test_soak_five_sessions_two_hundred_changes_each():
     app = App(port=0)
     try:
+        others = set(live("animate"))  # another test's leftover thread is that test's failure, not this one's
         sessions = [Session(app.server, scheduler=app.scheduler) for _ in range(5)]
         for s in sessions:
             assert s.wait_idle(DEADLINE)
@@ -41,7 +42,8 @@ def test_soak_five_sessions_two_hundred_changes_each():
             assert s.result.scenario.k1[0] == round(1.0 + 0.1 * ((199 * 7 + j) % 97), 3)
             assert s.result.status == "ok"
         assert len(live("sim-")) == app.scheduler.workers <= len(sessions)
-        assert len(live("animate")) == len(sessions)
+        mine = {s.playback.thread for s in sessions}
+        assert set(live("animate")) - others == mine and len(mine) == len(sessions)  # one each, no more
         assert app.scheduler.peak_running <= app.scheduler.workers
         assert app.scheduler.failed == 0
         gc.collect()
@@ -52,6 +54,6 @@ def test_soak_five_sessions_two_hundred_changes_each():
             s.close()
             assert not app.scheduler.busy(s) and not app.scheduler.busy(s, "check")
             assert s.scene.robot is None  # its scene nodes are gone
-        assert live("animate") == []
+        assert not any(t.is_alive() for t in mine)
     finally:
         app.stop()

@@ -196,7 +196,7 @@ def test_on_the_arm_s_settles_in_finite_time_and_e_then_decays_exponentially():
 
 def test_the_integrator_holds_the_load_that_leaves_the_tsm_an_offset():
     """Joint 2 of the 2-link arm at u = 1 without noise: the paper's k2 = 5 leaves the TSM a steady
-    offset of 0.0345 rad (README, "Why they differ": predicted 0.0345, 0.0345 in a 30 s run; at 4 s
+    offset of 0.0345 rad (docs/science.md, "Why they differ": predicted 0.0345, 0.0345 in a 30 s run; at 4 s
     it is still creeping up to it, 0.029); the STA's z supplies the gravity mismatch: e → 0."""
     sc = arm_case(noise_power=0.0, duration=4.0)
     res = simulate(sc)

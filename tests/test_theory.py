@@ -117,7 +117,7 @@ def test_the_sliding_phase_lasts_even_when_e_settles_while_reaching():
 def test_no_bound_is_predicted_for_sampled_control():
     """The hold adds an error the continuous-time bound does not cover (the discontinuous TSM at
     200 Hz: 1e-23 predicted, |e| ~ 1e-3 measured): NaN, and the table says why."""
-    from app.ui.table import full_table
+    from app.ui.views.table import full_table
 
     sc = switch_controller(dataclasses.replace(opening_scenario("planar_rr"), control=200.0), "tsm_discontinuous")
     pred = predict(sc)

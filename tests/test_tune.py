@@ -12,7 +12,8 @@ import pytest
 from app.core import Constraints, Objective, opening_scenario, robust_cases, simulate, tune
 from app.core.run.executors import InThread, Runner
 from app.core.run.isolated import IsolatedSimulator
-from app.core.studies.tune import PENALTY, evaluate_with, free_gains, run_generation, run_objective
+from app.core.studies.tune import (HISTORY, PENALTY, Race, _limits, _selected, evaluate_with, free_gains, run_generation,
+                                   run_objective)
 
 # the 2-link arm's opening case at the paper's u = 1 with its noise, on a 3 s horizon (the
 # transient is over by 0.4 s; a short run keeps the test quick)
@@ -36,7 +37,7 @@ def test_tuned_gains_beat_the_opening_case_and_hold_the_limit_in_every_case(tune
     for case in NOISY:  # each case re-run on its own, through simulate, not the batch
         res = simulate(dataclasses.replace(tuned.best, **case))
         assert res.status == "ok"
-        assert max(m["max_tau"] for m in res.metrics) <= PEAK
+        assert max(m["peak_transient"] for m in res.metrics) <= PEAK  # the default: the transient peak
         worst = max(worst, sum(m["iae"] for m in res.metrics))
     assert worst == pytest.approx(tuned.chosen.objective, rel=1e-9)
     assert tuned.best.k1[0] == tuned.best.k1[1] == tuned.chosen.gains["k1"]  # linked: every joint
@@ -53,10 +54,28 @@ def test_the_same_seed_gives_the_same_result_and_another_seed_another_search(tun
     assert not np.array_equal(other.history["fitness"][:30], tuned.history["fitness"][:30])
 
 
+def test_the_peak_limit_holds_the_transient_peak_by_default_or_the_whole_run_with_its_step():
+    """The opening case's step at t = 0 is 70.65 N·m, its transient peak 63.0 (tests/test_metrics.py):
+    a 66 N·m limit on the transient peak passes the panel's gains, on the whole run it does not."""
+    from app.core.studies.tune import run_violation
+
+    res = simulate(dataclasses.replace(BASE, **NOISY[0]))
+    limits = ((1000.0,) * 2, (100.0,) * 2)
+    assert run_violation(res.metrics, "ok", Constraints(peak=66.0), *limits) == 0.0
+    whole = run_violation(res.metrics, "ok", Constraints(peak=66.0, peak_of="all"), *limits)
+    assert whole == pytest.approx(max(m["max_tau"] for m in res.metrics) / 66.0 - 1.0)
+    assert Constraints(peak=66.0).label() == "transient peak |τ| ≤ 66 N·m"
+    assert Constraints(peak="urdf", peak_of="all").label() == "peak |τ| incl. t = 0 ≤ the URDF effort limits"
+    r = tune(BASE, Objective("iae"), Constraints(peak=PEAK, peak_of="all"), NOISY[:1], ("k1", "k2"), budget=20, seed=0)
+    for case in NOISY[:1]:
+        assert max(m["max_tau"] for m in simulate(dataclasses.replace(r.best, **case)).metrics) <= PEAK
+    assert np.all(r.history["peak"][r.history["violation"] == 0.0] <= PEAK)
+
+
 def test_a_constraint_no_gains_can_meet_is_said_not_a_silent_best():
     r = tune(BASE, Objective("iae"), Constraints(peak=1.0), NOISY[:1], ("k1", "k2"), budget=20, seed=0)
     assert not r.feasible and r.chosen.fitness >= PENALTY and r.chosen.violation > 0
-    assert r.message.startswith("no gains met peak |τ| ≤ 1 N·m")
+    assert r.message.startswith("no gains met transient peak |τ| ≤ 1 N·m")
     # the least violating of those evaluated
     assert r.chosen.violation == min(r.history["violation"])
 
@@ -75,6 +94,128 @@ def test_the_robust_objective_is_the_worst_case_and_a_dominating_case_decides_it
     loud_run = simulate(dataclasses.replace(worst.best, **loud))  # the case re-run on its own
     assert worst.chosen.objective == pytest.approx(sum(m["iae"] for m in loud_run.metrics), rel=1e-9)
     assert mean.chosen.objective == pytest.approx(np.mean([c["objective"] for c in mean.chosen.cases]), rel=1e-12)
+
+
+RACES = {  # what racing must not change: each objective, the mean, Deb's rule between infeasible gains, screening
+    "iae, peak limit": (Objective("iae"), Constraints(peak=PEAK), {}),
+    "t_e, no limit (its own bound races)": (Objective("t_e"), Constraints(peak=None), {}),
+    "iae + λ·tv, mean, tv limit": (Objective("iae_tv", weight=1e-4, over="mean"), Constraints(peak=PEAK, tv=3000.0), {}),
+    "nothing feasible": (Objective("iae"), Constraints(peak=1.0), {}),
+    "iae, peak limit, screened": (Objective("iae"), Constraints(peak=PEAK), {"budget": 120}),
+}
+
+
+@pytest.mark.parametrize("objective, constraints, more", RACES.values(), ids=RACES.keys())
+def test_racing_gives_the_same_selections_and_tuned_gains_bit_for_bit_for_fewer_steps(objective, constraints, more):
+    """Issue 33: each trial's runs stop once it cannot beat its target. The same trials are
+    evaluated in the same order (each trial is made from the population: every selection was the
+    same), the result is the same to the bit, the best-so-far too; a stopped trial's row holds
+    lower bounds of its exact numbers (flagged), above the best so far; fewer steps."""
+    kwargs = {**dict(objective=objective, constraints=constraints, cases=NOISY, free=("k1", "k2"), budget=60, seed=3), **more}
+    on, off = tune(BASE, **kwargs), tune(BASE, race=False, **kwargs)
+    budget, members = kwargs["budget"], 10
+    assert on.race and not off.race and on.evaluations == off.evaluations == budget and on.status == off.status
+    assert np.array_equal(on.history["gains"], off.history["gains"])
+    assert on.chosen == off.chosen and on.best == off.best and on.baseline == off.baseline and not on.chosen.bound
+    assert np.array_equal(on.history["best"], off.history["best"])
+    stopped = on.history["bound"]
+    assert stopped.any() and not off.history["bound"].any() and not stopped[:members].any()  # (the first population: no targets)
+    for key in (k for k in HISTORY if k != "bound"):
+        assert np.array_equal(on.history[key][~stopped], off.history[key][~stopped]), key
+        assert np.all(on.history[key][stopped] <= off.history[key][stopped] * (1 + 1e-9)), key
+    h, screened = on.history, on.history["screen"]
+    best = np.where(screened, np.minimum.accumulate(np.where(screened, h["fitness"], np.inf)), h["best"])  # (per DE run)
+    assert np.all(h["fitness"][stopped] > best[stopped])  # each lost: never the best so far
+    if on.history["screen"].any():  # 60 screened on one case, 10 (the second first population: one case more,
+        # no targets), 50 on both
+        assert on.history["screen"].sum() == 60 and not stopped[60:70].any() and off.steps == (2 + 60 + 10 + 50 * 2) * 3000
+    else:
+        assert off.steps == off.full_steps == 61 * 2 * 3000
+    assert on.steps < 0.85 * off.steps  # (0.44 to 0.80 measured; the mean with a TV limit races least)
+
+
+def test_racing_costs_the_trials_de_keeps_and_little_more():
+    """Where the steps go: the panel's gains, the first population and every trial DE keeps run
+    in full; here (Σ IAE under a peak limit, a 10 s horizon) nearly every trial DE rejects was
+    stopped, early, so racing costs little more than that floor. It cannot do better without
+    changing the search: a kept trial's exact fitness enters the population."""
+    base = dataclasses.replace(BASE, duration=10.0)
+    r = tune(base, Objective("iae"), Constraints(peak=PEAK), NOISY[:1], ("k1", "k2"), budget=40, seed=1)
+    h, steps = r.history, 10_000
+    energies, kept = _selected(None, h["fitness"][:10]), 0  # DE's selections, replayed from the history
+    for g in range(10, 40, 10):
+        trials = np.where(h["bound"][g:g + 10], np.inf, h["fitness"][g:g + 10])
+        kept += int(np.sum(trials <= energies))
+        energies = _selected(energies, trials)
+    assert kept > 0 and h["bound"].sum() >= 0.9 * (30 - kept)  # (a trial that loses by a hair may run to its end)
+    floor = (1 + 10 + kept) * steps
+    assert floor < r.steps < 1.25 * floor
+
+
+def test_screening_runs_the_first_generations_on_the_worst_case_and_checks_the_answer_on_every_case():
+    """The default screen (half the budget): DE first on the case worst for the panel's gains
+    only, then from that population (the panel's gains back in) on every case; the answer is
+    gains evaluated on every case (re-run here on their own), the best-so-far leaves the screened
+    rows out, and the screened runs of the second run's first population are not made again."""
+    loud = {"uncertainty": 1.0, "seed": 0, "q0": tuple(q + 0.2 for q in BASE.q0)}  # the panel's worst case
+    cases = [NOISY[1], loud]
+    kwargs = dict(objective=Objective("iae"), constraints=Constraints(peak=PEAK), free=("k1", "k2"), seed=3, population=6)
+    r = tune(BASE, cases=cases, budget=72, **kwargs)  # 6 per generation: 6 generations screened, then 6 on every case
+    h = r.history
+    assert h["screen"][:36].all() and not h["screen"][36:].any() and r.evaluations == 72
+    assert r.baseline.cases[1]["objective"] > r.baseline.cases[0]["objective"]
+    assert not r.chosen.bound and [c["case"] for c in r.chosen.cases] == cases  # evaluated on every case
+    worst = max(sum(m["iae"] for m in simulate(dataclasses.replace(r.best, **c)).metrics) for c in cases)
+    assert worst == pytest.approx(r.chosen.objective, rel=1e-9)
+    assert any(np.array_equal(h["gains"][k], [r.chosen.gains[g.name] for g in r.free]) for k in range(36, 72))
+    assert np.all(np.isinf(h["best"][:36])) and h["best"][-1] == r.chosen.fitness == min(h["fitness"][36:][~h["bound"][36:]])
+    assert any(np.array_equal(h["gains"][0], x) for x in h["gains"][36:42])  # the panel's gains, in the second first population
+    # each screened run made once: the baseline (2), 36 screened (1 each), the second first population (1 more each), …
+    assert tune(BASE, cases=cases, budget=72, race=False, **kwargs).steps == (2 + 36 + 6 + 30 * 2) * 3000
+    # no screening with one case, or with fewer than 6 generations a run
+    for alone in (tune(BASE, cases=cases[:1], budget=72, **kwargs), tune(BASE, cases=cases, budget=66, **kwargs)):
+        assert not alone.history["screen"].any()
+
+
+@pytest.mark.slow
+def test_the_apps_default_tuning_of_the_opening_case_costs_a_third_of_the_steps_and_beats_the_opening_gains():
+    """Issue 33's acceptance, counted in steps (the seconds are bench/bench_tune.py's): the Tune
+    tab's default (200 evaluations × u = 0 and 1 × 2 noise seeds, 10 s, β, k1, k2, worst-case Σ
+    IAE under the URDF limits, seed 0) simulates at most a third of the steps of every
+    evaluation in full, and beats the opening gains."""
+    base = opening_scenario("planar_rr")
+    r = tune(base, Objective("iae"), Constraints("urdf"), robust_cases(base, (0.0, 1.0), 2), ("beta", "k1", "k2"),
+             budget=200, seed=0)
+    assert r.status == "done" and r.evaluations == 200 and r.feasible and r.improved
+    assert r.steps <= r.full_steps / 3 and r.full_steps == 201 * 4 * 10_000
+    assert r.chosen.objective < 0.5 * r.baseline.objective
+
+
+def test_the_result_says_whether_the_search_found_better_gains_and_what_they_trade(tuned):
+    assert tuned.improved and "beats the panel's" in tuned.message
+    trade = tuned.trade()
+    peak = tuned.constraints.peak_key  # the peak the limit holds (the transient one by default)
+    for key, metric in (("iae", "iae"), ("peak", peak), ("peak_all", "max_tau"), ("tv", "tv"), ("t_e", "t_e")):
+        combine = max if metric in (peak, "max_tau", "t_e") else sum
+        for side, sc in ((0, BASE), (1, tuned.best)):  # each worst case re-run on its own
+            worst = max(combine(m[metric] for m in simulate(dataclasses.replace(sc, **c)).metrics) for c in NOISY)
+            assert trade[key][side] == pytest.approx(worst, rel=1e-9), (key, side)
+    assert trade["iae"][1] < trade["iae"][0] and trade["peak"][1] <= PEAK
+    # k2 = 30 at the top of its range: more k2 would help, none in range does; the result says so
+    none = tune(BASE, Objective("iae"), Constraints(peak=None), NOISY[:1], ("k2",), {"k2": (1.0, 30.0)}, budget=10, seed=0)
+    assert not none.improved and none.feasible
+    assert none.message.startswith("no better gains than the panel's found in 10 evaluations")
+    assert none.trade()["iae"][1] >= none.trade()["iae"][0]
+
+
+def test_the_panels_gains_are_run_as_they_are_per_joint():
+    """The PUMA's panel has β = 21, 9, 20: the start is those three values and the baseline runs
+    them (not β = 21 on every joint)."""
+    puma = dataclasses.replace(opening_scenario("puma560"), duration=0.5)
+    r = tune(puma, Objective("iae"), Constraints(peak=None), [{"uncertainty": 1.0}], ("beta", "k1[1]"), budget=10, seed=0)
+    assert puma.beta == (21.0, 9.0, 20.0) and r.start() == {"beta": (21.0, 9.0, 20.0), "k1[1]": (20.0,)}
+    panel = sum(m["iae"] for m in simulate(dataclasses.replace(puma, uncertainty=1.0)).metrics)
+    assert r.baseline.objective == pytest.approx(panel, rel=1e-12)
 
 
 def test_objectives_t_e_and_chattering_price():
@@ -103,15 +244,19 @@ def test_cancel_stops_the_search_with_the_best_so_far():
 
 
 def test_an_executor_runners_path_gives_the_in_process_answer():
-    """The app's path (each generation through a runner: a child process here) = the in-process path."""
-    here = tune(BASE, Objective("iae"), Constraints(peak=PEAK), NOISY[:1], ("k1", "beta"), budget=20, seed=2)
+    """The app's path (each call through a runner: a child process here) = the in-process path,
+    racing included: the same runs stopped at the same steps, the same bounds recorded."""
+    here = tune(BASE, Objective("iae"), Constraints(peak=PEAK), NOISY, ("k1", "beta"), budget=30, seed=2)
     child = IsolatedSimulator()
     try:
-        there = tune(BASE, Objective("iae"), Constraints(peak=PEAK), NOISY[:1], ("k1", "beta"), budget=20, seed=2,
+        there = tune(BASE, Objective("iae"), Constraints(peak=PEAK), NOISY, ("k1", "beta"), budget=30, seed=2,
                      evaluate=evaluate_with(child))
     finally:
         child.close()
-    assert there.chosen.gains == here.chosen.gains and np.array_equal(there.history["fitness"], here.history["fitness"])
+    assert here.history["bound"].any() and there.steps == here.steps < here.full_steps
+    assert there.chosen == here.chosen and there.baseline == here.baseline
+    for key, values in here.history.items():
+        assert np.array_equal(there.history[key], values), key
 
 
 def test_a_split_generation_equals_the_whole(monkeypatch):
@@ -121,6 +266,24 @@ def test_a_split_generation_equals_the_whole(monkeypatch):
     assert len(job.parts) == 4
     joined = job.join([fn(*args) for fn, args, _ in job.parts], 0.0)
     assert joined == whole
+
+
+def test_a_split_racing_call_stops_the_same_runs_as_the_whole():
+    """A racing call (one case, each run with its target) cut in parts (a dask cluster's workers):
+    each part gets its runs' rows of the rule, so the same runs stop at the same steps."""
+    group = [dataclasses.replace(BASE, **NOISY[0], k1=(k, k)) for k in (0.5, 2.0, 5.0, 9.0, 20.0)]
+    (full,) = run_generation([group])
+    ends = [run_objective(m, st, Objective("iae"), BASE.duration) for m, st in zip(full[0], full[1])]
+    targets = tuple(0.9 * j for j in ends[:2]) + tuple(1.1 * j for j in ends[2:])  # the first two cannot win
+    rule = Race(Objective("iae"), Constraints(peak=None), _limits(BASE), BASE.duration, 1, targets, (0.0,) * 5, (0.0,) * 5)
+    (whole,) = run_generation([group], rule)
+    assert whole[1] == ["stopped", "stopped", "ok", "ok", "ok"] and whole[2][2:] == full[2][2:]
+    assert whole[0][2:] == full[0][2:] and all(n < BASE.duration / BASE.dt for n in whole[2][:2])
+    job = run_generation.split([group], rule, parts=3)
+    assert len(job.parts) == 3
+    assert job.join([fn(*args) for fn, args, _ in job.parts], 0.0) == [whole]
+    with pytest.raises(ValueError, match="a racing call runs one case"):
+        run_generation([group, group], rule)
 
 
 def test_per_joint_gains_and_bounds():
@@ -147,6 +310,7 @@ def test_per_joint_gains_and_bounds():
     ({"objective": Objective("speed")}, "objective: must be one of"),
     ({"objective": Objective("iae_tv", weight=-1.0)}, "λ must be finite"),
     ({"constraints": Constraints(peak=-5.0)}, "peak: must be"),
+    ({"constraints": Constraints(peak_of="t0")}, "peak_of: must be one of transient, all"),
 ])
 def test_bad_input_is_refused_naming_the_field(kwargs, says):
     args = dict(base=BASE, free=("k1",), budget=10)
@@ -197,7 +361,7 @@ def test_the_optimiser_notes_gains_are_what_the_tuning_finds():
     (note,) = notes("planar_rr")
     how = raw["tuned"]
     base = note.base
-    r = tune(base, Objective(how["objective"], over=how["over"]), Constraints(how["peak"]),
+    r = tune(base, Objective(how["objective"], over=how["over"]), Constraints(how["peak"], peak_of=how["peak_of"]),
              robust_cases(base, how["u"], how["seeds"]), how["free"], budget=how["budget"], seed=how["seed"])
     assert r.feasible and r.status == "done"
     for field in how["free"]:

@@ -8,7 +8,7 @@ import pytest
 from deadlines import DEADLINE, wait
 
 from app.core import Constraints, Objective, robust_cases, tune
-from app.ui.tuning import bounds_around, parse_u
+from app.ui.jobs.tuning import bounds_around, parse_u
 
 
 def test_a_tuning_from_the_tab_runs_shows_its_checks_and_loads_and_compares(session):
@@ -34,11 +34,12 @@ def test_a_tuning_from_the_tab_runs_shows_its_checks_and_loads_and_compares(sess
     assert "Tuned" in view.summary.content and "beats the panel's" in view.summary.content
     table = view.checks.content
     assert table.count("<tr") == 1 + 4 and table.count('class="bad"') == 1  # a row per case, the worst in red
-    assert view.box.visible and len(view._plots) == 2
-    conv, cloud = (p.data for p in view._plots)
+    assert view.box.visible  # the two plots, built once and fed (issue 31: rebuilt at every redraw, they never drew)
+    conv, cloud = view.convergence.data, view.cloud.data
     best = conv[1][np.isfinite(conv[1])]
     assert np.all(np.diff(best) <= 0) and best[-1] == pytest.approx(r.chosen.objective)
-    assert len(cloud[0]) == np.isfinite(r.history["iae"]).sum()
+    exact = ~r.history["bound"] & ~r.history["screen"]  # racing's lower bounds and one-case screens are not drawn
+    assert len(cloud[0]) == (np.isfinite(r.history["iae"]) & exact).sum() and r.history["bound"].any()
     view.load_best.value = True  # "Load the tuned gains"
     assert session.wait_idle(DEADLINE) and session.result.scenario == r.best
     view.compare_best.value = True  # A tuned, B what was there
@@ -127,3 +128,20 @@ def test_parse_u_and_bounds_around_the_panel():
     assert b["k1"] == (0.5, 50.0) and b["beta[1]"] == (1.5, 150.0)
     assert 1.05 <= b["gamma"][0] < sc.gamma < b["gamma"][1] <= 1.95 and not math.isnan(b["gamma"][0])
     assert bounds_around(sc, ["k1"], None) is None
+
+
+def test_a_tuning_that_finds_nothing_better_says_so_without_load_or_compare(session):
+    """Issue 33: a small budget returned the panel's own gains under "Tuned: …" with Load and
+    Compare buttons. The tab says outright that nothing better was found, and offers neither."""
+    import dataclasses
+
+    base = dataclasses.replace(session.runs.wanted, duration=1.0)
+    r = tune(base, Objective("iae"), Constraints(peak=None), robust_cases(base, (1.0,), 1), ("k2",), {"k2": (1.0, 30.0)},
+             budget=10, seed=0)  # k2 = 30 at the top of its range: nothing in range beats it
+    view = session.longjobs.tuner
+    view.started()
+    view.show(r)
+    assert not r.improved
+    assert view.summary.content.startswith("**no better gains than the panel's found in 10 evaluations")
+    assert "raise the budget" in view.summary.content and "Tuned" not in view.summary.content
+    assert not view.load_best.visible and not view.compare_best.visible

@@ -1,6 +1,7 @@
 """App logic without a browser: a Session built on the server's own GUI and scene."""
 import dataclasses
 import json
+import re
 import math
 import threading
 import time
@@ -11,9 +12,9 @@ from deadlines import DEADLINE, wait
 
 from app.core import from_preset_json, paper_scenario
 from app.core.scenario.cases import opening_scenario
-from app.ui.plots import thin
-from app.ui.server import App
-from app.ui.session import Session
+from app.ui.views.series import thin
+from app.ui.server.app import App
+from app.ui.tab.session import Session
 
 
 def test_first_run_is_the_opening_case_with_a_line_on_why(session):
@@ -92,24 +93,24 @@ def test_same_gains_on_every_joint_drives_all_joints(session):
     assert c.k2[1].visible
 
 
-def test_an_invalid_value_is_refused_at_once_and_its_box_left_to_the_typing_hand(session):
-    """Issue 24: the refusal used to write the value on show back into the box 1.5 s later, under
-    the typing hand when the page was slow. It is said at once, nothing runs, the box keeps what
-    was typed; when another control changes, the box returns to the run's value and it is said."""
+def test_an_invalid_value_is_refused_at_once_and_its_box_put_back(session):
+    """Issue 31: a box sends its value when it is committed (the page keeps the keys), so a
+    refused value is a finished one: it is said at once, nothing runs, and the box is put back to
+    the value in force at once (issue 24 had to leave it to the typing hand until the user moved
+    on, since the page sent every key)."""
     shown = session.result.scenario
     started = session.scheduler.by_kind[("main", "started")]
     c = session.controls
     c.k1[1].value = -1.0
-    assert "not run: k1 joint 2: -1 is outside the slider's range [0, 100]" in session.results.status.content
-    assert c.k1[1].value == -1.0 and session.runs.wanted == shown
+    status = session.results.status.content
+    assert f"not run: k1 joint 2 is at least 0 (got -1) — k1 joint 2 back to {shown.k1[1]:g}" in status
+    assert c.k1[1].value == shown.k1[1] and session.runs.wanted == shown
     assert session.scheduler.by_kind[("main", "started")] == started  # (the accuracy check may start meanwhile)
     session.wait_checked(DEADLINE)  # a later background update does not hide the refusal
-    assert "not run" in session.results.status.content and c.k1[1].value == -1.0
-    c.k2[0].value = 25.0  # the user moved on
-    assert c.k1[1].value == shown.k1[1]
+    assert "not run" in session.results.status.content
+    c.k2[0].value = 25.0  # the user moves on: a valid change runs, with the box's value in force
     assert session.wait_idle(DEADLINE) and session.result.scenario.k2 == (25.0, shown.k2[1])
     assert session.result.scenario.k1 == shown.k1
-    assert wait(lambda: f"k1 joint 2 back to {shown.k1[1]:g} (-1 was not run)" in session.results.status.content)
 
 
 def test_a_nan_seed_is_refused_with_a_message(session):
@@ -119,11 +120,11 @@ def test_a_nan_seed_is_refused_with_a_message(session):
     assert wait(lambda: "not run: seed: must be a whole number, got 2.5" in session.results.status.content)
 
 
-def test_a_value_typed_on_is_run(session):
-    """Key by key, 0.7 reaches the server as 0 then 0.7: the 0 is refused (said) without touching
-    the box, the 0.7 runs."""
+def test_a_refused_value_then_a_valid_one_runs_the_valid_one(session):
+    """ρ = 0 is refused (said, the box put back), then ρ = 0.7 runs and the refusal is gone."""
+    shown = session.result.scenario
     session.controls.rho.value = 0.0
-    assert "not run: ρ" in session.results.status.content and session.controls.rho.value == 0.0
+    assert "not run: ρ" in session.results.status.content and session.controls.rho.value == shown.rho  # put back
     session.controls.rho.value = 0.7
     assert session.wait_idle(DEADLINE) and session.result.scenario.rho == 0.7
     assert "not run" not in session.results.status.content and session.controls.rho.value == 0.7
@@ -139,14 +140,16 @@ def test_a_nan_replay_time_leaves_the_replay_where_it_was(session):
     assert math.isfinite(pb.t) and 0.0 <= pb.t <= session.runs.result.t_end
 
 
-def test_a_value_the_page_clamped_is_said(session):
+def test_a_value_beyond_a_sliders_end_is_refused_with_the_end(session):
+    """The page no longer clamps a typed value to the slider's end (issue 31: "80" in β1 ran 50
+    on leaving the box): the server refuses it, naming the end, and the box shows what ran."""
     c = session.controls
-    c.beta[0].value = 999.0  # typed beyond the slider's maximum: refused
-    time.sleep(0.2)
-    assert "outside the slider's range" in session.results.status.content
-    c.beta[0].value = 50.0  # the page then clamps the box to its maximum: run, and say so
+    shown = session.result.scenario
+    c.beta[0].value = 999.0
+    assert f"not run: β1 is at most 50 (got 999) — β1 back to {shown.beta[0]:g}" in session.results.status.content
+    assert c.beta[0].value == shown.beta[0] and session.runs.wanted == shown
+    c.beta[0].value = 50.0  # the end itself runs
     assert session.wait_idle(DEADLINE) and session.result.scenario.beta[0] == 50.0
-    assert wait(lambda: "β1 is 50, the slider's maximum (you typed 999)" in session.results.status.content, 10)
 
 
 def test_preset_fields_the_panel_does_not_show_survive_a_change(session):
@@ -169,10 +172,14 @@ def test_partial_results_stream_and_the_arm_is_replayed(session):
 
 
 def test_downloads_are_the_run_on_show(session):
+    """Each file downloads at once (one click, issue 31) and is named after its case."""
+    from app.ui.tab.files import case_name
+
     sent = {}
 
     class Client:
-        def send_file_download(self, name, content):
+        def send_file_download(self, name, content, save_immediately=False):
+            assert save_immediately  # no notification with a link to click
             sent[name] = content
 
     class Event:
@@ -181,18 +188,20 @@ def test_downloads_are_the_run_on_show(session):
     session.wait_checked(DEADLINE)
     session.download(Event(), "csv")
     session.download(Event(), "json")
-    csv = sent["tsmc_planar_rr_tsm.csv"].decode().splitlines()
+    name = case_name(session.result.scenario)
+    assert re.fullmatch(r"tsmc_planar_rr_tsm_[0-9a-f]{6}", name)
+    csv = sent[f"{name}.csv"].decode().splitlines()
     assert csv[0].startswith("t,q1,q2,v1,v2") and len(csv) == 10002
-    doc = json.loads(sent["tsmc_planar_rr_tsm.json"])
+    doc = json.loads(sent[f"{name}.json"])
     assert doc["scenario"] == json.loads(json.dumps(session.result.scenario.to_dict()))
     assert doc["metrics"][0]["iae"] == pytest.approx(session.result.metrics[0]["iae"]) and len(doc["predictions"]) == 2
     session.download(Event(), "py")  # the case as code: its preset is the scenario on show
-    script = sent["tsmc_planar_rr_tsm.py"].decode()
+    script = sent[f"{name}.py"].decode()
     assert "continuous TSM" in script.splitlines()[0] and "from app.core import" in script
     preset = script.split('PRESET = r"""', 1)[1].split('"""', 1)[0]
     assert from_preset_json(preset) == session.result.scenario
     session.download(Event(), "ipynb")  # the case as a notebook: the same cells, the same preset
-    notebook = json.loads(sent["tsmc_planar_rr_tsm.ipynb"])
+    notebook = json.loads(sent[f"{name}.ipynb"])
     assert "".join(notebook["cells"][0]["source"]).startswith("# tsmc-lab case: 2-link planar")
     code = ["".join(c["source"]) for c in notebook["cells"] if c["cell_type"] == "code"]
     assert code[0] in script and from_preset_json(code[0].split('PRESET = r"""', 1)[1].split('"""', 1)[0]) == session.result.scenario
@@ -227,20 +236,20 @@ def test_the_json_export_agrees_with_the_table(session):
     """Issue 24: the JSON held only the fixed-step metrics, so it could disagree with the table's ≈
     values. With the check in, it holds the accurate metrics, the flags, the artefacts and the
     values as shown (the PUMA's printed paper case: joint 1's TV is an artefact)."""
-    from app.ui.table import shown
+    from app.ui.views.table import shown
 
     sent = {}
 
     class Event:
         class client:
             @staticmethod
-            def send_file_download(name, content):
-                sent[name] = json.loads(content)
+            def send_file_download(name, content, save_immediately=False):
+                sent[name.rsplit("_", 1)[0]] = json.loads(content)  # (the case's hash after the last "_")
 
     session.apply(paper_scenario("puma560"))
     assert session.wait_checked(DEADLINE)
     session.download(Event(), "json")
-    check = sent["tsmc_puma560_tsm.json"]["accuracy_check"]
+    check = sent["tsmc_puma560_tsm"]["accuracy_check"]
     r = session.runs
     assert check["run"] and check["agrees"] == r.flags and "tv joint 1" in check["artefacts"]
     for j in range(3):
@@ -271,7 +280,7 @@ def test_log_scale_shows_magnitudes(session):
     data = session.results.plots.handles["e"].data
     e = session.result.e[thin(len(session.result.t)), 0]
     assert np.allclose(data[1][:10], np.log10(np.maximum(np.abs(e), 1e-10))[:10])  # before the first marker
-    assert session.results.plots.handles["e"].axes[1]["label"] == "log₁₀ |e| (rad)"
+    assert session.results.plots.handles["e"].axes[1]["label"] == "log₁₀|e|"  # short enough for the plot's height (issue 31: "log₁₀|e| (ra")
 
 
 def test_only_the_gains_a_controller_uses_are_shown(session):
@@ -289,7 +298,7 @@ def test_only_the_gains_a_controller_uses_are_shown(session):
 
 
 def test_super_twisting_for_a_shows_its_gains_and_runs_as_b(session):
-    from app.ui.controls import CONTROLLER_MENU
+    from app.ui.tab.controls import CONTROLLER_MENU
 
     c = session.controls
     c.duration.value = 2.0  # (its continuous-time check is scipy's: short runs keep the test fast)
@@ -316,7 +325,7 @@ def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
     b = session.result_b
     assert b.scenario.controller == "ctc" and b.scenario.uncertainty == session.result.scenario.uncertainty
     assert wait(lambda: "**Compare**" in session.results.table.content and "Better values: A" in session.results.table.content)
-    assert " / " in session.results.metrics.content and "<b>" in session.results.metrics.content
+    assert '<span class="vs">' in session.results.metrics.content and "<b>" in session.results.metrics.content  # B under A
     plots = session.results.plots
     assert plots.compare and len(plots.handles["e"].data) == 1 + 2 * 2 + len(plots.extra["e"])
     a, ph = session.result, plots.handles["phase0"]
@@ -331,27 +340,27 @@ def test_compare_mode_runs_b_in_a_situation_and_marks_the_better(session):
 
 def test_the_metric_row_says_b_is_computing_until_it_arrives(session):
     """Compare mode (a lesson's A/B) before B's run is back: the row must not read as the answer."""
-    from app.ui.table import metric_row_html
+    from app.ui.views.table import metric_row_html
 
     assert "B: computing…" in metric_row_html(session.result, b_pending=True)
     assert "B: computing…" not in metric_row_html(session.result)
     session.controls.b_controller.value = "computed torque PD"
-    assert wait(lambda: session.result_b is not None and " / " in session.results.metrics.content)
+    assert wait(lambda: session.result_b is not None and '<span class="vs">' in session.results.metrics.content)
     assert "B: computing…" not in session.results.metrics.content
 
 
 def test_compare_at_equal_peak_torque(session):
     c = session.controls
-    c.effort.value = "equal peak |τ|"
+    c.effort.value = "equal transient peak"
     c.b_controller.value = "SMC, linear surface"
     assert wait(lambda: session.result_b is not None, 120)
-    peak = lambda r: max(m["max_tau"] for m in r.metrics)  # noqa: E731
+    peak = lambda r: max(m["peak_transient"] for m in r.metrics)  # noqa: E731  (the transient peak: app.core.sim.metrics)
     assert peak(session.result_b) == pytest.approx(peak(session.result), rel=0.02)
     assert session.result_b.scenario.k2 != session.runs.wanted.k2  # B's gains were scaled
     match = session.runs.match_b  # the target and the effort reached, said in the compare table
     assert match is not None and match.met and match.measure == "continuous-time"
-    assert wait(lambda: "**Effort**: equal peak |τ| (continuous-time)" in session.results.table.content)
-    from app.ui.table import describe  # the panel's summary of B is what B ran (it said the gains as set)
+    assert wait(lambda: "**Effort**: equal transient peak |τ| (continuous-time)" in session.results.table.content)
+    from app.ui.views.table import describe  # the panel's summary of B is what B ran (it said the gains as set)
     assert wait(lambda: session.controls.b_summary.content.startswith(f"**B**: {describe(session.result_b.scenario)} — its gains"))
 
 
@@ -368,6 +377,25 @@ def test_a_lesson_sets_up_its_case_its_b_and_its_highlight(session):
     assert session.results.plots.order[0] == "tau" and session.result_b.scenario.switching == "sign"
     session.lessons.pick.value = session.lessons.pick.options[0]  # back to free tuning
     assert not session.results.lesson.visible
+
+
+def test_free_tuning_after_the_lessons_gives_back_what_the_tab_had_before_them(session):
+    """A reviewer found "free tuning" kept the last lesson's setup (its B, the log scale, noise
+    off, effort matching): the case, B, log scale, zoom and effort matching before come back."""
+    session.controls.k1[0].value = 7.0
+    assert session.wait_idle(DEADLINE)
+    before, zoom, effort = session.runs.wanted, session.results.zoom.value, session.controls.effort.value
+    assert session.runs.b_side is None and not session.results.log.value
+    session.lessons.go(1)  # lesson 1: B = the SMC, log scale
+    assert wait(lambda: session.result_b is not None, 120) and session.results.log.value
+    session.lessons.go(1)  # lesson 2: B sampled at 200 Hz, effort matched
+    assert wait(lambda: session.result_b is not None and session.result_b.scenario.control == 200.0, 120)
+    session.lessons.pick.value = session.lessons.pick.options[0]  # back to free tuning
+    assert wait(lambda: session.runs.b_side is None and session.result is not None and session.result.scenario == before, 120)
+    assert session.wait_idle(DEADLINE) and session.result_b is None and session.lesson is None
+    assert not session.results.log.value and session.results.zoom.value == zoom and session.controls.effort.value == effort
+    assert session.controls.k1[0].value == 7.0 and "Back to free tuning" in session.controls.case_line.content
+    assert not session.results.plots.compare and not session.results.lesson.visible
 
 
 def test_a_diverged_run_shows_where_it_stopped_and_no_metrics(session):
@@ -543,7 +571,7 @@ def test_parallel_callbacks_never_lose_a_tabs_last_change():
                 sent = {}
 
                 class Client:
-                    def send_file_download(self, name, content):
+                    def send_file_download(self, name, content, save_immediately=False):
                         sent["doc"] = json.loads(content)
 
                 class Event:
@@ -560,7 +588,7 @@ def test_parallel_callbacks_never_lose_a_tabs_last_change():
 def test_the_deltas_compare_with_the_run_on_show_before_a_burst_of_changes(session, monkeypatch):
     """Typing k2 = 120 key by key runs k2 = 1, 12, 120: the ▼▲ of 120 must be against the run on
     show before (the opening case), not against the 12 shown for a fraction of a second."""
-    import app.ui.results as results
+    import app.ui.views.results as results
 
     base = session.result
     monkeypatch.setattr(results, "SETTLED", 60.0)  # every run of the burst is on show < 60 s
@@ -582,7 +610,7 @@ def test_the_deltas_compare_like_with_like(monkeypatch):
     run's value as it was on show; before its check, fixed step with fixed step."""
     import re
 
-    import app.ui.results as results
+    import app.ui.views.results as results
     from app.core import simulate
 
     monkeypatch.setattr(results, "SETTLED", 0.0)
@@ -653,9 +681,9 @@ def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(sess
     for i in range(300):
         session.controls.k1[1].value = -1.0 - i
     assert threading.active_count() <= before + 1
-    assert wait(lambda: "not run: k1 joint 2: -300 is outside the slider's range [0, 100]" in session.results.status.content)
-    # the box keeps what was typed (never rewritten under the typing hand); the run is the valid one
-    assert session.controls.k1[1].value == -300.0 and session.result.scenario.k1[1] == 5.0
+    assert wait(lambda: "not run: k1 joint 2 is at least 0 (got -300)" in session.results.status.content)
+    # the box is put back to the value in force; the run is the valid one
+    assert session.controls.k1[1].value == 5.0 and session.result.scenario.k1[1] == 5.0
 
 
 @pytest.mark.parametrize("kind, name, said", [("check", "simulate_accurate", "accuracy check failed"),
@@ -663,8 +691,8 @@ def test_a_burst_of_refused_values_costs_one_thread_and_the_last_is_refused(sess
 def test_a_failed_check_or_prediction_keeps_the_runs_status_and_says_what_failed(monkeypatch, kind, name, said):
     """Issue 25: a dead accuracy-check child said "error inside the simulation" of a fine run, and
     the tab said it was checking for good."""
-    import app.ui.runs as runs_module
-    from app.ui.scheduler import Scheduler
+    import app.ui.jobs.runs as runs_module
+    from app.ui.jobs.scheduler import Scheduler
 
     def dies(*args, **kwargs):
         raise RuntimeError("the simulation's child process died")
@@ -719,20 +747,138 @@ def test_a_burst_of_changes_from_one_tab_costs_a_bounded_number_of_reads_and_sub
     assert session.result.scenario.k1[0] == values[-1] == session.runs.wanted.k1[0]
 
 
-def test_notifications_do_not_pile_up(session, monkeypatch):
-    """Nine errors in a row stacked nine notifications over the results (issue 24); a tab keeps
-    the newest two, the older ones are removed."""
-    shown = []
+def test_alerts_do_not_pile_up_and_go_away(session, monkeypatch):
+    """Nine errors in a row stacked nine notifications over the results (issue 24), and over the 3D
+    view, cutting their text (issue 31): errors are said in the results column, the newest two,
+    and each goes after its time."""
+    from app.ui.tab import alerts
 
-    class Note:
-        def __init__(self, title):
-            self.title, self.removed = title, False
-            shown.append(self)
-
-        def remove(self):
-            self.removed = True
-
-    monkeypatch.setattr(session, "target", type("Client", (), {"add_notification": lambda self, t, *a, **k: Note(t)})())
+    monkeypatch.setattr(alerts, "ALERT_SECONDS", 0.5)
     for i in range(9):
-        session.on_error(f"Error {i}", "text")
-    assert [n.title for n in shown if not n.removed] == ["Error 7", "Error 8"]
+        session.on_error(f"Error {i}", f"text {i}")
+    content = session.results.alerts.content
+    assert "Error 7" in content and "Error 8" in content and "Error 6" not in content and session.results.alerts.visible
+    assert wait(lambda: not session.results.alerts.visible and session.results.alerts.content == "")
+
+
+def test_a_lesson_says_what_its_win_cost_from_its_runs(session):
+    """Issue 32: a lesson's win hid its cost (lesson 2's B: 5× the peak torque, 1330–1950× the TV).
+    The callout says it, with the numbers of the runs on show and their accuracy checks."""
+    import html as html_module
+
+    from app.core import Runs as LessonRuns
+    from app.core import lessons
+
+    session.start_lesson(1)  # lesson 2: chattering
+    assert wait(lambda: "What it cost" in session.results.lesson.content and "computing" not in session.results.lesson.content,
+                DEADLINE)
+    r = session.runs
+    lesson = lessons()[1]
+    true = lambda res, check: res.metrics if res.scenario.control != "continuous" else check.metrics  # noqa: E731
+    expected = lesson.cost_line(LessonRuns(r.result, r.result_b, r.predicted or [], None,
+                                           true(r.result, r.accurate), true(r.result_b, r.accurate_b)))
+    assert expected and html_module.escape(expected) in session.results.lesson.content
+
+
+def test_a_live_speed_out_of_range_never_reaches_the_pacer(session):
+    """Issue 35: a refused speed stayed in the slider and Restart built the Pacer from it (50×
+    real time, past the live budget; NaN killed the loop thread). The speed is checked where it
+    is used: the slider goes back to 1×, and the tab says so."""
+    live = session.live
+    live.controls.switch.value = True
+    assert wait(lambda: live.on and live.frames > 2)
+    for bad in (50.0, float("nan")):
+        live.controls.speed._impl.value = bad  # what the slider holds (no callback ran for it)
+        live.controls.restart.value = True  # a click on Restart
+        assert wait(lambda: live.pacer is not None and live.pacer.speed == 1.0 and live.frames > 2)
+        assert live.controls.speed.value == 1.0 and live.on
+    assert wait(lambda: "Speed (× real time): nan is not in [0.1, 1]" in session.results.alerts.content)
+    live.controls.switch.value = False
+
+
+def test_a_live_loop_that_raises_ends_live_mode_and_frees_its_budget(session, monkeypatch):
+    """Issue 35: an exception in the live loop killed its thread silently, while the tab kept its
+    share of the live budget (other tabs were told 'Live mode is busy') until it was closed."""
+    from app.ui.live.budget import BUDGET
+
+    live = session.live
+    live.controls.switch.value = True
+    assert wait(lambda: live.on and live.frames > 2) and BUDGET.held(live) > 0
+
+    def broken(steps):
+        raise ValueError("cannot convert float NaN to integer")
+
+    monkeypatch.setattr(live.run, "advance", broken)
+    assert wait(lambda: not live.on and BUDGET.held(live) == 0.0)
+    assert not live.controls.switch.value
+    assert wait(lambda: "Live mode stopped" in session.results.alerts.content)
+    assert session.wait_idle(DEADLINE) and session.result.scenario == session.runs.wanted  # a batch run again
+
+
+def test_a_refusal_stays_over_an_older_runs_result(session):
+    """Issue 35: a valid change, then NaN 0.12 s later: 3 s later the status read "ok: …" (the
+    older run's result overwrote the refusal). It stands until a newer valid value runs."""
+    k1 = session.controls.k1[0]
+    k1.value = 20.0
+    time.sleep(0.12)
+    k1.value = float("nan")
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k1[0] == 20.0
+    time.sleep(0.5)
+    assert "not run: " in session.results.status.content and "ok: " in session.results.status.content
+    k1.value = 7.0  # a newer valid value ends it
+    assert session.wait_idle(DEADLINE) and session.result.scenario.k1[0] == 7.0
+    assert wait(lambda: "not run" not in session.results.status.content)
+
+
+def test_six_runs_pinned_are_drawn_with_a_legend_and_survive_a_share_link(session):
+    """Issue 34: a β sweep made by hand kept on the same axes, each pinned run in its own dash with
+    a legend line saying what it changes of the first; unpin one, clear all; a share link keeps them."""
+    from app.core import decode
+    from app.ui.tab.pins import split_code
+
+    c, pins = session.controls, session.pins
+    betas = (15.0, 5.0, 8.0, 11.0, 20.0, 25.0)
+    for b in betas:
+        c.beta[0].value = b
+        assert session.wait_idle(DEADLINE) and session.result.scenario.beta[0] == b
+        session._pin()
+    assert [p.scenario.beta[0] for p in pins.runs] == list(betas)
+    c.beta[0].value = 30.0
+    assert session.wait_idle(DEADLINE)
+    session._pin()  # a seventh: refused, said
+    assert len(pins.runs) == 6 and "unpin one first" in session.results.alerts.content
+    labels = [s["label"] for s in session.results.plots.handles["e"].series]
+    assert "pin 6 e₂" in labels or any(lab.startswith("pin 6") for lab in labels)
+    assert sum(lab.startswith("pin ") for lab in labels) == 6 * 2  # six runs × two joints
+    legend = session.results.legend.content
+    assert "pin 1: the first pinned run: β 15" in legend and "pin 6:" in legend and "β" in legend and "25" in legend
+    session._share()  # the link carries the case and its six pinned cases
+    case, codes = split_code(c.code.value)
+    assert decode(case).beta[0] == 30.0 and [decode(k).beta[0] for k in codes] == list(betas)
+    other = Session(session.target, scheduler=session.scheduler, preset_code=c.code.value)
+    try:
+        deadline = time.monotonic() + DEADLINE
+        while len(other.pins.runs) < 6 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert sorted(p.scenario.beta[0] for p in other.pins.runs) == sorted(betas)
+        assert other.result.scenario.beta[0] == 30.0
+    finally:
+        other.close()
+    pins.pinned.value = pins.pinned.options[2]  # pin 2 (β 5) unpinned
+    pins.drop(pins._index())
+    assert [p.scenario.beta[0] for p in pins.runs] == [15.0, 8.0, 11.0, 20.0, 25.0]
+    pins.drop(None)
+    assert pins.runs == [] and not any(s["label"].startswith("pin ") for s in session.results.plots.handles["e"].series)
+    assert "pin 1" not in session.results.legend.content
+
+
+def test_presenter_mode_off_gives_back_the_text_size_it_found(session):
+    """The reviewer's find: after 'Back to the lab bench' the projector text stayed on."""
+    session.controls.text_size.value = "present"  # (a click)
+    assert session.presenting and session.results.size == "projector"
+    session.presenter(False)
+    assert not session.presenting and session.results.size == "normal"
+    session.controls.text_size.value = "projector"
+    session.presenter(True)
+    session.presenter(False)
+    assert session.results.size == "projector"  # chosen before presenting: kept

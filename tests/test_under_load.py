@@ -1,7 +1,7 @@
 """The suite on a busy machine (a student's laptop with a browser and a video call): tests that
 once waited on a wall clock, run in a child pytest while two busy processes per core compete for
 the CPU. They wait on events with one deadline (tests/deadlines.py), so load makes them slower,
-never red. The README says how to run the whole suite this way."""
+never red. docs/install.md ("The tests") says how to run the whole suite this way."""
 import os
 import subprocess
 import sys

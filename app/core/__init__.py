@@ -37,7 +37,7 @@ for _module, _names in {
                       "with_noise_level",
     "scenario.presets": "MAX_JSON decode encode from_preset_json to_notebook to_preset_json to_script",
     "sim.kernel": "build_kernel_in_background kernel_info",
-    "sim.metrics": "METRIC_KEYS comparable manifold_for over_joints",
+    "sim.metrics": "EFFORT_KEYS METRIC_KEYS TIME_KEYS TRANSIENT_FALL comparable manifold_for over_joints transient_start",
     "sim.result": "Result thin",
     "sim.setup": "prepare",
     "sim.simulate": "simulate",
@@ -50,12 +50,13 @@ for _module, _names in {
     "run.executors": "DaskExecutor EmbeddedExecutor Executor InThread Runner make_executor parse_workers",
     "run.cluster": "local_client",
     "studies.theory": "predict",
-    "studies.compare": "EffortMatch better effort match_effort matched same_conditions",
+    "studies.compare": "EFFORTS EffortMatch better effort match_effort matched same_conditions search_factor",
     "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map pareto_front",
     "studies.montecarlo": "Study check_study equal_effort study",
-    "studies.lessons": "Lesson lessons",
+    "studies.lessons": "Lesson Runs lessons true_metrics",
     "studies.notes": "notes",
-    "studies.tune": "OBJECTIVES Constraints Objective TuneResult check_tune evaluate_with free_gains robust_cases tune",
+    "studies.challenge": "GOALS Challenge Score display_name entry_case score",
+    "studies.tune": "OBJECTIVES PEAK_OF Constraints Objective TuneResult check_tune evaluate_with free_gains robust_cases tune",
 }.items():
     _EXPORTS.update(dict.fromkeys(_names.split(), _module))
 

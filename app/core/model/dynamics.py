@@ -209,6 +209,16 @@ class Arm:
             out[k] = data.oMf[fid].translation
         return out
 
+    def feedforward(self, t: np.ndarray) -> np.ndarray:
+        """τ_ff(t) = M̂(q_d)q̈_d + Ĉ(q_d, q̇_d)q̇_d + Ĝ(q_d), N·m, rows (len(t), dof): the nominal
+        inverse dynamics (RNEA on the controller's model, armature included) along the reference
+        eq. (16)/(18), what a law commands at e = ė = 0 (the effort metrics' feed-forward,
+        :mod:`app.core.sim.metrics`)."""
+        qd, vd, ad = self.reference(np.asarray(t, dtype=float))
+        model = self.nominal.model
+        pool = pin.ModelPool(model, 1)  # one call for every sample (C++), not one per sample
+        return pin.rneaInParallel(1, pool, qd.T.copy(), vd.T.copy(), ad.T.copy()).T.copy()
+
     def plant(self, uncertainty: float = 1.0, mix: tuple[float, ...] | None = None) -> ArmDynamics:
         """The true arm with the paper's uncertainty scaled by ``uncertainty`` (≥ 0); ``mix``
         (one factor in [0, 1] per :func:`uncertain_parameters`, default all 1) says how far

@@ -65,6 +65,7 @@ class RobotSpec:
     floor_z: float
     saturate: bool  # default of Scenario.saturate: clip τ at the URDF effort limits
     friction: dict[str, Any] | None  # the joint friction model (motor side, see robot.json), or None
+    limits: dict[str, Any]  # where the URDF's effort and velocity limits come from ("source"; None: no source)
     raw: dict[str, Any]
 
     @property
@@ -125,5 +126,6 @@ def robot_spec(name: str) -> RobotSpec:
         floor_z=float(raw.get("floor_z", 0.0)),
         saturate=bool(raw.get("saturate", False)),
         friction=raw.get("friction"),
+        limits=raw["limits"],
         raw=raw,
     )

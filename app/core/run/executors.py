@@ -1,7 +1,7 @@
 """Where simulations run: one interface, two implementations.
 
 A :class:`Runner` runs one call at a time for one worker thread of the server's scheduler
-(:mod:`app.ui.scheduler`)::
+(:mod:`app.ui.jobs.scheduler`)::
 
     runner.call(fn, *args, progress=None, cancel=None, priority=0) -> fn's value
 
@@ -140,7 +140,7 @@ class EmbeddedExecutor:
         return IsolatedSimulator() if self.isolate else InThread()
 
     def study_client(self) -> Any:
-        """None: studies get their own LocalCluster from the server (:mod:`app.ui.server`)."""
+        """None: studies get their own LocalCluster from the server (:mod:`app.ui.server.app`)."""
         return None
 
     def close(self) -> None:

@@ -79,6 +79,11 @@ def switch_controller(sc: Scenario, controller: str) -> Scenario:
     return dataclasses.replace(sc, controller=controller)
 
 
+def arm_name(robot: str) -> str:
+    """The arm ``robot`` (a name of ROBOT_NAMES) as a menu names it ("2-link planar (§4.1)")."""
+    return robot_spec(robot).short
+
+
 def controller_label(sc: Scenario) -> str:
     """What the scenario's controller is, in words that hold for its settings (e.g. the
     discontinuous TSM is "eq. 10-11" only with sign switching and k1 = 0)."""

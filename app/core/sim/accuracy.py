@@ -13,9 +13,12 @@ step to step near σ = 0): the table marks it and shows the accurate value.
 from __future__ import annotations
 
 import math
+from typing import Sequence
+
+from .metrics import METRIC_KEYS, TIME_KEYS
 
 TOLERANCE = 0.02
-TIMES = ("t_sigma", "t_e")
+TIMES = ("t_sigma", "t_e") + TIME_KEYS
 SHARES = ("at_limit",)
 
 
@@ -31,6 +34,10 @@ def agrees(key: str, fixed: float, accurate: float, dt: float, tol: float = TOLE
     return diff <= tol * max(abs(accurate), 1e-12)
 
 
-def agreement(fixed: list[dict], accurate: list[dict], dt: float, tol: float = TOLERANCE) -> list[dict[str, bool]]:
-    """Per joint: metric name -> True when the fixed-step value agrees with the accurate one."""
-    return [{k: agrees(k, f[k], a[k], dt, tol) for k in f} for f, a in zip(fixed, accurate)]
+def agreement(fixed: list[dict], accurate: list[dict], dt: float, tol: float = TOLERANCE,
+              keys: Sequence[str] = METRIC_KEYS) -> list[dict[str, bool]]:
+    """Per joint: metric name -> True when the fixed-step value agrees with the accurate one, for
+    the metrics ``keys`` (default: the table's, :data:`~app.core.sim.metrics.METRIC_KEYS`; add
+    :data:`~app.core.sim.metrics.EFFORT_KEYS` for the effort measures, and the peaks' times of
+    :data:`~app.core.sim.metrics.TIME_KEYS` are settling-like times: within two steps agree)."""
+    return [{k: agrees(k, f[k], a[k], dt, tol) for k in keys if k in f and k in a} for f, a in zip(fixed, accurate)]

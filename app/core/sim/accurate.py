@@ -53,7 +53,7 @@ Method (:func:`simulate_accurate`), two implementations of one problem:
 The result is recorded on the fixed-step grid t_k = k·dt (dense output), with τ evaluated by the
 same law at the recorded state, so :mod:`app.core.sim.metrics` applies unchanged: TV is then the
 sampled total variation of the continuous-time torque. Cost (bench/bench_accurate.py): with
-scipy about 2–5 s for the paper cases, against 0.15 s for RK4 in Python; compiled, see the README.
+scipy about 2–5 s for the paper cases, against 0.15 s for RK4 in Python; compiled, see docs/speed.md.
 """
 from __future__ import annotations
 
@@ -290,7 +290,7 @@ def _finish(setup: Setup, rec: dict[str, np.ndarray], status: str, message: str,
     count = steps + 1 if status == "ok" else k
     arrays = {name: rec[name][:count] for name in FIELDS}
     return build_result(sc, setup.reference, arrays, status, message, time.perf_counter() - start, True, setup.limits,
-                        "accurate")
+                        "accurate", feedforward=setup.feedforward(count))
 
 
 def _sample(law: Callable, setup: Setup, t: float, x: np.ndarray, est: np.ndarray, index: int,

@@ -26,9 +26,10 @@ here: without the compiled kernel its batch goes run after run through the Pytho
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 import time
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -37,21 +38,31 @@ from ..control.laws import STATEFUL, ctc_accel, sig_array, smc_accel, tsm_accel,
 from ..model.dynamics import ArmDynamics
 from ..model.noise import step_sample
 from ..scenario.definition import CONDITIONS, Scenario
-from .kernel import choice, compiled_available, loop_for
+from .kernel import Records, choice, compiled_available, loop_for
 from .kernel.build import Unavailable
 from .metrics import Accumulator, joint_metrics
 from .result import Result
-from .setup import make_controller, prepare
+from .setup import Setup, make_controller, prepare
 from .simulate import CHUNK, Q_LIMIT, V_LIMIT, ReferenceRows, run_setup
+
+
+class StopRule(Protocol):
+    """A per-run stop rule: ``rule(run, bounds)`` is asked at chunk boundaries (:func:`checks`) of
+    run ``run`` (its index in the batch) with ``bounds``, per joint, lower bounds of the metrics
+    the run will have once finished (:meth:`~app.core.sim.metrics.Accumulator.bounds`); True stops that run
+    there (status ``stopped``, its metrics those bounds) and the others go on."""
+
+    def __call__(self, run: int, bounds: list[dict]) -> bool: ...
 
 
 @dataclasses.dataclass
 class BatchResult:
     scenarios: list[Scenario]
-    status: list[str]  # "ok", "diverged" or "cancelled" per run
+    status: list[str]  # "ok", "diverged", "cancelled" or "stopped" (by the stop rule) per run
     t_end: np.ndarray  # s, per run
-    metrics: list[list[dict]]  # per run, per joint (app.core.sim.metrics)
+    metrics: list[list[dict]]  # per run, per joint (app.core.sim.metrics; a stopped run's: lower bounds)
     elapsed: float
+    steps: np.ndarray  # per run: the RK4 steps simulated
 
 
 def _law(scenarios: list[Scenario]) -> Callable:
@@ -101,26 +112,29 @@ def simulate_batch(
     progress: Callable[[float], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     threads: int = 1,
+    stop: StopRule | None = None,
 ) -> BatchResult:
     """Run all ``scenarios`` together; metrics per run as :func:`app.core.sim.simulate` gives them
-    (no time series is kept beyond the run in progress: memory O(runs × dof + one run))."""
+    (no time series is kept beyond the run in progress: memory O(runs × dof + one run)).
+    ``stop``: a :class:`StopRule`, asked for every run at the chunk boundaries of :func:`checks`
+    in either engine; the runs it stops cost no more steps and leave every other run's floats as
+    they are (each run's arithmetic is its own)."""
     start = time.perf_counter()
     check_batch(scenarios)
     if choice() != "python" and compiled_available():
         try:
-            return _batch_runs(scenarios, progress, cancel, threads, start)
+            return _batch_runs(scenarios, progress, cancel, threads, start, stop=stop)
         except Unavailable:  # an arm or a law the compiled kernel does not model
             if choice() == "compiled":
                 raise
     sc0 = scenarios[0]
     if sc0.controller in STATEFUL:  # no NumPy form of the integrator state: run by run, Python kernel
-        return _batch_runs(scenarios, progress, cancel, 1, start, kernel="python")
+        return _batch_runs(scenarios, progress, cancel, 1, start, kernel="python", stop=stop)
     runs, n, h = len(scenarios), sc0.dof, sc0.dt
     setup = prepare(sc0)
     nominal, plant, traj = setup.nominal, setup.plant, setup.reference
     nom_pool = pin.ModelPool(nominal.model, threads)
     plant_pool = pin.ModelPool(plant.model, threads) if plant.state_hook is None else None
-    law = _law(scenarios)
     steps = setup.steps
     noise = setup.noise
     per_noise = sc0.noise_sample_time / h
@@ -152,23 +166,39 @@ def simulate_batch(
         _, net = act.applied_arrays(tau, w[None, :], V)
         return plant_accel(Q, V, net)
 
+    asked = checks(steps)
+    # the runs still simulated are the rows ``live`` of the full arrays (runs, dof); Q, V, held and
+    # the law hold those rows only (each row's arithmetic is its own: dropping rows changes no float)
+    live = np.arange(runs)
+    law = _law(scenarios)
     sampled, hold = sc0.control != "continuous", sc0.hold_steps
     held = np.zeros((runs, n))
     Q = np.tile(np.array(sc0.q0), (runs, 1))
     V = np.tile(np.array(sc0.v0), (runs, 1))
-    acc = Accumulator(runs, n, h, sc0.band, setup.limits)
+    acc = Accumulator(runs, n, h, sc0.band, setup.limits, setup.feedforward())
     alive = np.ones(runs, dtype=bool)
     ended = np.full(runs, steps)  # last good sample per run
     status = ["ok"] * runs
     h2, h6 = 0.5 * h, h / 6.0
+
+    def record(k: int, E, S, tau, V) -> None:
+        """Sample k of the live rows into the accumulator (the dropped rows are not alive)."""
+        if len(live) == runs:
+            acc.add(k, E, S, tau, V, alive)
+            return
+        full = [np.zeros((runs, n)) for _ in range(4)]
+        for f, x in zip(full, (E, S, tau, V)):
+            f[live] = x
+        acc.add(k, *full, alive)
+
     k = 0
     with np.errstate(all="ignore"):
         while k < steps:
-            stop = min(steps, k + CHUNK)
-            t0 = np.arange(k, stop + 1) * h
+            stop_at = min(steps, k + CHUNK)
+            t0 = np.arange(k, stop_at + 1) * h
             qd0, vd0, ad0 = traj(t0)
             qdm, vdm, adm = traj(t0[:-1] + h2)
-            for i in range(stop - k):
+            for i in range(stop_at - k):
                 w = noise[step_sample(k + i, per_noise)]
                 if sampled:  # σ at every step, τ every ``hold`` steps and held through the stages
                     A_cmd, S = law(Q - qd0[i], V - vd0[i], ad0[i])
@@ -181,7 +211,7 @@ def simulate_batch(
                 else:
                     f = lambda Qs, Vs, qd, vd, ad: stage(Qs, Vs, qd, vd, ad, w)[0]  # noqa: E731
                     a1, S, tau = stage(Q, V, qd0[i], vd0[i], ad0[i], w)
-                acc.add(k + i, Q - qd0[i], S, tau, V, alive)
+                record(k + i, Q - qd0[i], S, tau, V)
                 Q2, V2 = Q + h2 * V, V + h2 * a1
                 a2 = f(Q2, V2, qdm[i], vdm[i], adm[i])
                 Q3, V3 = Q + h2 * V2, V + h2 * a2
@@ -190,38 +220,52 @@ def simulate_batch(
                 a4 = f(Q4, V4, qd0[i + 1], vd0[i + 1], ad0[i + 1])
                 Qn = Q + h6 * (V + 2.0 * V2 + 2.0 * V3 + V4)
                 Vn = V + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                bad = alive & ~(np.all(np.abs(Qn) <= Q_LIMIT, axis=1) & np.all(np.abs(Vn) <= V_LIMIT, axis=1))
+                up = alive[live]
+                bad = up & ~(np.all(np.abs(Qn) <= Q_LIMIT, axis=1) & np.all(np.abs(Vn) <= V_LIMIT, axis=1))
                 if bad.any():  # freeze diverged runs at their last good state
-                    for r in np.flatnonzero(bad):
+                    for r in live[bad]:
                         alive[r], ended[r], status[r] = False, k + i, "diverged"
-                Q = np.where(alive[:, None], Qn, Q)
-                V = np.where(alive[:, None], Vn, V)
-            k = stop
+                    up = alive[live]
+                Q = np.where(up[:, None], Qn, Q)
+                V = np.where(up[:, None], Vn, V)
+            k = stop_at
             if cancel is not None and cancel():
-                status = [s if s == "diverged" else "cancelled" for s in status]
+                status = [s if s in ("diverged", "stopped") else "cancelled" for s in status]
                 ended = np.minimum(ended, k)
                 break
+            if stop is not None and k in asked:
+                for r in live[alive[live]]:
+                    if stop(int(r), acc.bounds(int(r), steps + 1)):
+                        alive[r], ended[r], status[r] = False, k, "stopped"
+            if not alive[live].all():  # drop the runs that ended (diverged or stopped) from the arrays
+                keep = alive[live]
+                live, Q, V, held = live[keep], Q[keep], V[keep], held[keep]
+                if not len(live):
+                    break
+                law = _law([scenarios[r] for r in live])
             if progress is not None:
                 progress(k / steps)
-    if k >= steps:  # the final sample t = T (sampled: a fresh τ only when a sample is due)
+    if k >= steps and len(live):  # the final sample t = T (sampled: a fresh τ only when a sample is due)
         qd, vd, ad = (x[0] for x in traj(np.array([steps * h])))
         A_cmd, S = law(Q - qd, V - vd, ad)
         tau = held
         if not sampled or steps % hold == 0:
             tau = pin.rneaInParallel(threads, nom_pool, Q.T.copy(), V.T.copy(), A_cmd.T.copy()).T
             tau = act.applied_arrays(tau, np.zeros(n)[None, :], V)[0]
-        acc.add(steps, Q - qd, S, tau, V, alive)
-    metrics = [acc.metrics(r, status[r]) for r in range(runs)]
-    return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start)
+        record(steps, Q - qd, S, tau, V)
+    metrics = [acc.bounds(r, steps + 1) if status[r] == "stopped" else acc.metrics(r, status[r]) for r in range(runs)]
+    return BatchResult(list(scenarios), status, np.minimum(ended, steps) * h, metrics, time.perf_counter() - start,
+                       np.minimum(ended, steps))
 
 
 def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | None, cancel: Callable[[], bool] | None,
-                threads: int, start: float, kernel: str = "compiled") -> BatchResult:
+                threads: int, start: float, kernel: str = "compiled", stop: StopRule | None = None) -> BatchResult:
     """The batch run after run through one kernel (``compiled``, or ``python`` for a law the NumPy
     engine has no form of): each :func:`~app.core.sim.simulate.run_setup` of the situation
     prepared once (the arm, the plant, the noise and the reference rows are shared; each run gets
     its controller), on ``threads`` threads (ctypes releases the GIL for the C++ loop, so they use
-    as many cores), each with C++ models of its own."""
+    as many cores), each with C++ models of its own. ``stop`` reads each run's bounds from its
+    records, a chunk at a time (:func:`_watcher`)."""
     from .kernel.compiled import CArm, supported
 
     sc0 = scenarios[0]
@@ -233,10 +277,11 @@ def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | N
     rows = ReferenceRows(base.reference, sc0.dt, keep=True)
     runs = len(scenarios)
     results: list[Result | None] = [None] * runs
+    bounds: list[list[dict] | None] = [None] * runs  # a stopped run's metrics
     fractions = [0.0] * runs
     stopped = threading.Event()
 
-    def stop() -> bool:
+    def cancelled() -> bool:
         if not stopped.is_set() and cancel is not None and cancel():
             stopped.set()
         return stopped.is_set()
@@ -246,6 +291,13 @@ def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | N
         if progress is not None:
             progress(sum(fractions) / runs)
 
+    def told(i: int, b: list[dict]) -> bool:
+        """``stop`` for run ``i``; the bounds it stopped at become the run's metrics."""
+        if stop is not None and stop(i, b):
+            bounds[i] = b
+            return True
+        return False
+
     def work(indices: range) -> None:
         arm = dataclasses.replace(base.arm, nominal=ArmDynamics(base.nominal.model))  # a Data of this thread's own
         arms = (CArm(base.nominal), CArm(base.plant)) if compiled else None
@@ -254,8 +306,9 @@ def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | N
                 break
             sc = scenarios[i]
             setup = dataclasses.replace(base, scenario=sc, arm=arm, controller=make_controller(sc))
-            results[i] = run_setup(setup, lambda f, _snapshot, i=i: report(i, f), stop,
-                                   loop_for(setup, kernel=kernel, arms=arms), rows)
+            watch = None if stop is None else _watcher(setup, rows, functools.partial(told, i))
+            results[i] = run_setup(setup, lambda f, _snapshot, i=i: report(i, f), cancelled,
+                                   loop_for(setup, kernel=kernel, arms=arms), rows, watch=watch)
             report(i, 1.0)
 
     threads = max(1, min(threads, runs))
@@ -269,7 +322,39 @@ def _batch_runs(scenarios: list[Scenario], progress: Callable[[float], None] | N
             t.join()
     empty = np.zeros((0, sc0.dof))
     status = [r.status if r is not None else "cancelled" for r in results]
-    metrics = [r.metrics if r is not None else joint_metrics(np.zeros(0), empty, empty, empty, sc0.band, status="cancelled")
-               for r in results]
+    metrics = [bounds[i] if status[i] == "stopped" else r.metrics if r is not None
+               else joint_metrics(np.zeros(0), empty, empty, empty, sc0.band, status="cancelled") for i, r in enumerate(results)]
     t_end = np.array([r.t_end if r is not None else 0.0 for r in results])
-    return BatchResult(list(scenarios), status, t_end, metrics, time.perf_counter() - start)
+    steps = np.array([0 if r is None else len(r.t) - (r.status == "ok") for r in results])
+    return BatchResult(list(scenarios), status, t_end, metrics, time.perf_counter() - start, steps)
+
+
+def checks(steps: int) -> set[int]:
+    """The steps before the end at which a stop rule is asked: the ends of chunks 1, 2, 3, 4, 6,
+    9, 13, 19, … (each a half more than the last): every boundary early, where most runs that
+    lose show it, ever fewer later (a run checked at every one of a 10 s run's 40 boundaries spent
+    a tenth of its time on the checks; a run stopped late runs at most half as long again)."""
+    out, c = set(), 1
+    while c * CHUNK < steps:
+        out.add(c * CHUNK)
+        c += max(1, c // 2)
+    return out
+
+
+def _watcher(setup: Setup, rows: ReferenceRows, stop: Callable[[list[dict]], bool]) -> Callable[[int, Records], bool]:
+    """A :func:`~app.core.sim.simulate.run_setup` ``watch`` that, at the steps of :func:`checks`,
+    feeds the run's records since the last to an :class:`~app.core.sim.metrics.Accumulator` (the
+    errors against the chunks' reference rows) and asks ``stop`` with its bounds."""
+    sc = setup.scenario
+    acc = Accumulator(1, sc.dof, sc.dt, sc.band, setup.limits)
+    samples, asked = setup.steps + 1, checks(setup.steps)
+
+    def watch(k: int, records: Records) -> bool:
+        if k not in asked:
+            return False
+        a, k0 = records.arrays(), int(acc.count[0])
+        qd = np.concatenate([rows.chunk(b, min(b + CHUNK, k))[0][0][:-1] for b in range(k0, k, CHUNK)])
+        acc.add_block(k0, *(x[:, None, :] for x in (a["q"][k0:k] - qd, a["sigma"][k0:k], a["tau"][k0:k], a["v"][k0:k])))
+        return stop(acc.bounds(0, samples))
+
+    return watch

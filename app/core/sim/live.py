@@ -528,6 +528,10 @@ class Pacer:
     _anchor: tuple[float, float] | None = None  # (wall time, simulated time)
     _marks: list[tuple[float, float]] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        if not 0.1 <= self.speed <= 1.0:  # (NaN too: due() would raise in the loop)
+            raise ValueError(f"speed: must be in [0.1, 1], got {self.speed!r}")
+
     def set_speed(self, speed: float, now: float, sim_t: float) -> None:
         if not 0.1 <= speed <= 1.0:
             raise ValueError(f"speed: must be in [0.1, 1], got {speed!r}")

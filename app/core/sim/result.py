@@ -6,6 +6,7 @@ plots of long records.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -18,12 +19,14 @@ from .metrics import joint_metrics
 FIELDS = ("q", "v", "sigma", "tau", "w")  # what a run records per step (tau = τ_cmd after saturation)
 
 
+@lru_cache(maxsize=64)
 def thin(k: int, max_points: int) -> np.ndarray:
     """Indices of at most ``max_points`` samples out of ``k``, evenly spread, first and last
-    included (what a plot draws of a long record)."""
-    if k <= max_points:
-        return np.arange(k)
-    return np.unique(np.linspace(0, k - 1, max_points).astype(int))
+    included (what a plot draws of a long record). Read-only and kept per (k, max_points): a live
+    plot asks for the same ones ten times a second."""
+    out = np.arange(k) if k <= max_points else np.unique(np.linspace(0, k - 1, max_points).astype(int))
+    out.flags.writeable = False
+    return out
 
 
 @dataclass
@@ -115,12 +118,14 @@ class Snapshot:
 
 
 def build_result(sc: Scenario, reference: ExpTrajectory, arrays: dict[str, np.ndarray], status: str, message: str,
-                 elapsed: float, final: bool, limits: Limits | None = None, method: str = "rk4", kernel: str = "") -> Result:
+                 elapsed: float, final: bool, limits: Limits | None = None, method: str = "rk4", kernel: str = "",
+                 feedforward: np.ndarray | None = None) -> Result:
     """A :class:`Result` from the recorded ``arrays`` (:data:`FIELDS`, on the grid t_k = k·dt);
-    with ``final``, its metrics too (the predictions of :mod:`app.core.studies.theory` are separate)."""
+    with ``final``, its metrics too (``feedforward``: the rows τ_ff(t_k) of the effort metrics;
+    the predictions of :mod:`app.core.studies.theory` are separate)."""
     tau_cmd = arrays["tau"]
     res = result_from(sc, reference, {"q": arrays["q"], "v": arrays["v"], "sigma": arrays["sigma"], "tau_cmd": tau_cmd,
                                       "tau": tau_cmd + arrays["w"]}, status, message, elapsed, method, kernel)
     if final and len(res.t) > 0:
-        res.metrics = joint_metrics(res.t, res.e, res.sigma, tau_cmd, sc.band, res.v, limits, status)
+        res.metrics = joint_metrics(res.t, res.e, res.sigma, tau_cmd, sc.band, res.v, limits, status, feedforward)
     return res

@@ -37,6 +37,9 @@ def make_controller(sc: Scenario, power: Callable[[float, float], float] = sig) 
     return ComputedTorquePD(sc.kp, sc.kd)  # type: ignore[arg-type]
 
 
+_FEEDFORWARD: dict[tuple[str, float, int], np.ndarray] = {}  # (robot, dt, samples) -> τ_ff rows (Setup.feedforward)
+
+
 @dataclass
 class Setup:
     """Everything a run of ``scenario`` is made of, built once by :func:`prepare`."""
@@ -57,6 +60,21 @@ class Setup:
     @property
     def reference(self) -> ExpTrajectory:
         return self.arm.reference
+
+    def feedforward(self, count: int | None = None) -> np.ndarray:
+        """τ_ff(t_k) on the run's grid t_k = k·dt, k < ``count`` (default: the whole run, steps + 1),
+        N·m (:meth:`~app.core.model.dynamics.Arm.feedforward`): the same for every run of the robot
+        at that step, so kept (read-only) for the next."""
+        steps = self.steps + 1
+        key = (self.arm.spec.name, float(self.scenario.dt), steps)
+        rows = _FEEDFORWARD.get(key)
+        if rows is None:
+            rows = self.arm.feedforward(np.arange(steps) * self.scenario.dt)
+            rows.flags.writeable = False
+            while len(_FEEDFORWARD) >= 8:
+                _FEEDFORWARD.pop(next(iter(_FEEDFORWARD)), None)
+            _FEEDFORWARD[key] = rows
+        return rows if count is None else rows[:count]
 
     @property
     def limits(self) -> Limits:

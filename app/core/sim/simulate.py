@@ -19,8 +19,9 @@ progress between them. What the run is made of comes from :func:`~app.core.sim.s
 its record is a :class:`~app.core.sim.result.Result`.
 
 A run stops early, cleanly, when the state leaves |q| ≤ 1e3 rad, |q̇| ≤ 1e4 rad/s or becomes
-non-finite ("diverged"), when ``cancel()`` returns True ("cancelled") or when Pinocchio raises
-("error"). The records then end at the last good sample.
+non-finite ("diverged"), when ``cancel()`` returns True ("cancelled"), when Pinocchio raises
+("error") or, in a batch, when its stop rule says so ("stopped"). The records then end at the
+last good sample.
 """
 from __future__ import annotations
 
@@ -104,9 +105,12 @@ def simulate(
 
 
 def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[], bool] | None = None,
-              loop: Loop | None = None, rows: ReferenceRows | None = None, start: float | None = None) -> Result:
+              loop: Loop | None = None, rows: ReferenceRows | None = None, start: float | None = None,
+              watch: Callable[[int, Records], bool] | None = None) -> Result:
     """:func:`simulate` of a prepared run (a batch prepares its situation once); ``loop`` and
-    ``rows`` may be given (a batch's thread reuses its C++ arms, its runs share the rows)."""
+    ``rows`` may be given (a batch's thread reuses its C++ arms, its runs share the rows).
+    ``watch(k, records)`` is asked after every chunk before the end (``k`` steps recorded):
+    True ends the run there with status ``stopped`` (a batch's stop rule)."""
     start = time.perf_counter() if start is None else start
     sc = setup.scenario
     n, h, steps = sc.dof, sc.dt, setup.steps
@@ -128,6 +132,9 @@ def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[
             if stopped:
                 status, message = stopped
                 break
+            if watch is not None and k < steps and watch(k, rec):
+                status, message = "stopped", f"stopped by its rule at t = {k * h:.3f} s"
+                break
     except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
         status, message = "diverged", f"arithmetic overflow ({exc})"
     except (RuntimeError, ValueError) as exc:  # Pinocchio raises these on bad input
@@ -135,12 +142,13 @@ def run_setup(setup: Setup, progress: Callable | None = None, cancel: Callable[[
 
     if status == "ok":
         rec.append(**_final_sample(setup, state))
-    else:
+    elif status != "stopped":  # (a stopped run's records are all good: its last chunk passed the checks)
         _trim_bad(rec)
         if status == "diverged":
             message = f"diverged at t = {len(rec) * h:.3f} s: {message}"
-    return build_result(sc, setup.reference, rec.arrays(), status, message, time.perf_counter() - start, True, setup.limits,
-                        kernel=loop.kernel)
+    arrays = rec.arrays()
+    return build_result(sc, setup.reference, arrays, status, message, time.perf_counter() - start, True, setup.limits,
+                        kernel=loop.kernel, feedforward=setup.feedforward(len(arrays["q"])))
 
 
 def _final_sample(setup: Setup, state: State) -> dict[str, Any]:

@@ -171,16 +171,15 @@ def kernel_info() -> str:
 def build_kernel_in_background(done: Callable[[str], None] | None = None) -> threading.Thread | None:
     """Start building the compiled kernel in a daemon thread if it is wanted and missing (the
     Python kernel serves meanwhile; runs switch at their next start); ``done`` gets one line on
-    the outcome. None when there is nothing to build."""
+    the outcome of that build. None when there is nothing to build, also when it cannot be built
+    (no compiler: :func:`kernel_info`, the banner's line, says so; issue 35: it was said twice)."""
     from .build import Unavailable, build, library_path
 
     if choice() == "python" or compiled_available():
         return None
     try:
         library_path()
-    except Unavailable as exc:
-        if done:
-            done(f"kernel: Python — the compiled one cannot be built: {exc}")
+    except Unavailable:
         return None
 
     def work() -> None:

@@ -119,8 +119,18 @@ def library_path() -> pathlib.Path:
     version)."""
     cxx = compiler()
     if cxx is None:
-        raise Unavailable("no C++ compiler (g++, c++ or clang++) on the PATH; set CXX or install g++")
+        raise Unavailable(no_compiler())
     return _library_path(cxx, cache_dir())
+
+
+def no_compiler() -> str:
+    """Why there is no compiler: ``$CXX`` names none (a path that is not a program, a name not on
+    the PATH), or none of g++, c++, clang++ is on the PATH."""
+    given = os.environ.get("CXX")
+    if given:
+        return (f"CXX={given!r} is not a C++ compiler this machine has (no such program, or not on the PATH); "
+                "fix CXX, or unset it to use g++, c++ or clang++")
+    return "no C++ compiler (g++, c++ or clang++) on the PATH; set CXX or install g++"
 
 
 @functools.lru_cache(maxsize=8)
