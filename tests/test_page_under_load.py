@@ -1,13 +1,14 @@
 """What a student sees while the page loads on a busy laptop (issue 31): Chromium beside two busy
 processes per core, the app as ``python -m app`` in its own process, the page sampled every second
 from inside it (its own clock, so a sample is what the page showed at that moment) for 40 s after it
-connected. After the first 5 s no sample may show a plot narrower than 250 px, the 3D view
+connected, and on until it has 10 samples after the first 5 s (a starved page samples less often). After the first 5 s no sample may show a plot narrower than 250 px, the 3D view
 uncovered on less than a fifth of the screen, or, at 1280 px, two results columns (the layouts the
 old canvas-report negotiation passed through for 20–50 s). The screenshots at 3 s and 10 s go to
 test-output/ for a person to look at."""
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 from deadlines import DEADLINE
@@ -19,6 +20,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 SECONDS = 40.0
 GRACE = 5.0  # s after connect before a sample counts
 MIN_PLOT = 250  # px
+MIN_SAMPLES = 10  # after GRACE: fewer cannot tell a layout that settles from one that flickers
 MIN_VIEW = 0.2  # of the screen: the 3D canvas is what a point of a 32 × 18 grid hits
 # In the page, every second from its first frame: the time since the page first showed its status
 # line (connected and built), the widths of the plots on screen, the share of grid points on the
@@ -73,16 +75,22 @@ def test_the_page_shows_its_layout_at_once_on_a_busy_machine(browser, size):  # 
         shots: set[int] = set()
 
         def enough() -> bool:
-            samples = page.evaluate("window.__tsmcSamples || []")
-            t = samples[-1]["t"] if samples else 0.0
+            # A light question (two numbers, once a second: each evaluate takes the page's main
+            # thread, which the busy machine already starves); the page's own clock says when.
+            n, t = page.evaluate(
+                "(() => { const s = window.__tsmcSamples || []; "
+                f"return [s.filter(x => x.t >= {GRACE}).length, s.length ? s[s.length - 1].t : 0]; }})()")
             for mark in (3, 10):
                 if t >= mark and mark not in shots:
                     OUT.mkdir(exist_ok=True)
                     page.screenshot(path=str(OUT / f"under_load_{width}x{height}_{mark}s.png"))
                     shots.add(mark)
-            return t >= SECONDS
+            time.sleep(1.0)
+            # 40 s of the page's time, and enough samples in them to tell (a starved page samples
+            # less often than once a second: it then samples on until it has MIN_SAMPLES)
+            return t >= SECONDS and n >= MIN_SAMPLES
 
-        wait_for(enough, timeout=4 * DEADLINE, what=f"{SECONDS:g} s of samples after the page connected")
+        wait_for(enough, timeout=4 * DEADLINE, what=f"{SECONDS:g} s and {MIN_SAMPLES} samples after the page connected")
         samples = page.evaluate("window.__tsmcSamples")
     finally:
         for p in busy:
@@ -93,7 +101,7 @@ def test_the_page_shows_its_layout_at_once_on_a_busy_machine(browser, size):  # 
         if served is not None:
             served.stop()
     counted = [s for s in samples if s["t"] >= GRACE]
-    assert len(counted) >= 10, f"the page sampled itself {len(counted)} times in {SECONDS - GRACE:g} s (too busy to tell)"
+    assert len(counted) >= MIN_SAMPLES, f"the page sampled itself {len(counted)} times after {GRACE:g} s (too busy to tell)"
     bad = bad_samples(samples, width)
     assert not bad, f"{len(bad)} of {len(counted)} samples after {GRACE:g} s show a broken layout:\n" + "\n".join(bad[:20])
     if width >= 1800:  # the wide layout has its second column once the page has drawn it
