@@ -13,7 +13,8 @@ from app.core import paper_scenario, simulate
 from app.core.run.cluster import local_client
 from app.core.run.executors import DaskExecutor, EmbeddedExecutor, make_executor, parse_workers
 from app.core.sim.batch import simulate_batch
-from app.core.studies.sweep import axis, gain_map, split_map
+from app.core.run.executors import InThread
+from app.core.studies.sweep import axis, gain_map, map_in_slices, split_map
 
 SHORT = dataclasses.replace(paper_scenario("planar_rr"), duration=0.5)
 
@@ -35,6 +36,31 @@ def test_a_split_map_equals_the_whole_batch_bit_for_bit(robot, control):
         assert len(split.parts) == parts and sum(w for *_, w in split.parts) == 15
         joined = split.join([fn(*args) for fn, args, _ in split.parts], 0.0)
         assert same_map(joined, whole), (robot, parts)
+
+
+def test_a_map_in_slices_of_rows_equals_the_whole_batch_and_reports_the_whole_maps_progress():
+    """What a gain map's long job runs (issue 35: its turns end between slices): slices of rows,
+    one runner call each, joined: the map of one batch, bit for bit; progress rises to 1 over the
+    whole map; a cancel between slices gives None."""
+    base = dataclasses.replace(paper_scenario("planar_rr"), duration=0.3)
+    x, y = axis("k2", 1.0, 100.0, 3), axis("beta", 1.0, 30.0, 5)
+    whole = gain_map(base, "k2", x, "beta", y)
+    calls = []
+
+    def call(fn, *args, **kw):
+        calls.append(len(args[4]))  # the rows of the slice
+        return InThread().call(fn, *args, **kw)
+
+    for rows in (1, 2, 5):
+        calls.clear()
+        sliced = map_in_slices(call, base, "k2", x, "beta", y, rows=rows)
+        assert same_map(sliced, whole) and calls == [min(rows, 5 - a) for a in range(0, 5, rows)]
+    ends = []
+    map_in_slices(lambda fn, *a, progress, cancel: (progress(1.0), fn(*a, cancel=cancel))[1], base, "k2", x, "beta", y,
+                  rows=2, progress=ends.append)
+    assert ends == [0.4, 0.8, 1.0]
+    stops = iter([False, True])
+    assert map_in_slices(call, base, "k2", x, "beta", y, rows=2, cancel=lambda: next(stops, True)) is None
 
 
 def test_split_map_checks_the_whole_map_first():

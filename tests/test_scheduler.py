@@ -477,3 +477,96 @@ def test_long_jobs_are_capped_per_address_and_fair_across_them():
     finally:
         release.set()
         sched.close()
+
+
+def logged_step(log, tag, k, progress=None, cancel=None):
+    """A long job's call (in-thread): records who ran, then takes a little time."""
+    log.append(tag)
+    time.sleep(0.03)
+    return 10 * k + len(tag)
+
+
+def test_long_jobs_take_turns_so_a_newcomer_waits_one_slice_not_the_queue():
+    """Issue 35: one long job at a time, each to its end, made a seventh person's gain map wait for
+    every long job queued before it (five tunings: 5 × 5 min). Now long jobs take turns
+    (app.ui.jobs.turns): with a slice of 0 s a job yields at every call while another waits, the
+    newcomer goes next (its owner was never served) and the others resume where they paused, to
+    the values they would have had alone. Fails on the old scheduler: the newcomer's first call
+    came after all of the others' 5 × 12 calls."""
+    sched = Scheduler(workers=2, isolate=False, slice_s=0.0)
+    log, results, queued = [], {}, {}
+
+    def job(tag, calls):
+        def drive(runner, progress, cancel, priority):
+            return [runner.call(logged_step, log, tag, k, priority=priority) for k in range(calls)]
+        return Job(tag, "sweep", SHORT, lambda j, r: results.__setitem__(tag, r), drive=drive, owner=f"10.0.0.{len(tag)}{tag}",
+                   on_queued=lambda j, ahead: queued.setdefault(tag, []).append((j.started, ahead)))
+
+    try:
+        for tag in ("p1", "p2", "p3", "p4", "p5"):
+            assert sched.submit(job(tag, 12)) is None
+        assert wait(lambda: {"p1", "p2", "p3", "p4", "p5"} <= set(log))  # every one has had a turn
+        assert len(log) < 5 * 12 and sched.running() <= 2
+        assert any(started for tag in ("p1", "p2") for started, _ in queued.get(tag, []))  # paused ones are told too
+        before = len(log)
+        assert sched.submit(job("gm", 3)) is None  # the seventh person's gain map
+        assert queued["gm"][0] == (False, 1)  # told: one long job (the turn in progress) ahead
+        assert wait(lambda: "gm" in log)
+        others = [t for t in log[before:log.index("gm")]]
+        assert len(others) <= 1, f"the newcomer waited for {len(others)} calls of others: {others}"
+        assert wait(lambda: len(results) == 6)
+        for tag, calls in [(f"p{i}", 12) for i in range(1, 6)] + [("gm", 3)]:
+            assert results[tag] == [10 * k + len(tag) for k in range(calls)]  # what it gives alone
+        assert sched.by_kind["sweep", "started"] == 6 and sched.by_kind["sweep", "finished"] == 6
+        turns = [b for a, b in zip(log, log[1:]) if a != b]
+        assert len(turns) > 20  # they took turns (alone, each would have run its calls in one go)
+    finally:
+        sched.close()
+
+
+def test_a_long_job_cancelled_between_its_turns_stops_and_the_others_go_on():
+    sched = Scheduler(workers=2, isolate=False, slice_s=0.0)
+    log, results = [], {}
+
+    def job(tag):
+        def drive(runner, progress, cancel, priority):
+            return [runner.call(logged_step, log, tag, k) for k in range(15)]
+        return Job(tag, "sweep", SHORT, lambda j, r: results.__setitem__(tag, r), drive=drive, owner=tag)
+
+    try:
+        for tag in ("a", "b"):
+            sched.submit(job(tag))
+        assert wait(lambda: log.count("a") >= 2 and log.count("b") >= 2)
+        sched.cancel("a", "sweep")
+        assert wait(lambda: "b" in results)
+        assert "a" not in results and log.count("a") < 15
+        assert wait(lambda: sched.by_kind["sweep", "cancelled"] == 1)
+        assert wait(lambda: not sched.busy("a", "sweep") and not sched.busy("b", "sweep"))  # (b's worker lets go after on_done)
+        assert wait(lambda: not any(t.is_alive() for t in sched._drivers))  # no driver thread left behind
+    finally:
+        sched.close()
+
+
+def test_a_study_yields_its_turn_at_its_progress_reports():
+    """A ``run`` long job (a study, which drives dask itself) has its yield points at its progress
+    reports: two of them interleave; alone (the old scheduler) the second started after the first."""
+    sched = Scheduler(workers=2, isolate=False, slice_s=0.0)
+    log, done = [], []
+
+    def job(tag):
+        def run(progress, cancel):
+            for k in range(8):
+                log.append(tag)
+                time.sleep(0.02)
+                progress((k + 1) / 8)
+            return tag
+        return Job(tag, "sweep", SHORT, lambda j, r: done.append(r), run=run, owner=tag)
+
+    try:
+        sched.submit(job("a"))
+        sched.submit(job("b"))
+        assert wait(lambda: len(done) == 2)
+        assert sorted(done) == ["a", "b"] and log.count("a") == log.count("b") == 8
+        assert sum(1 for x, y in zip(log, log[1:]) if x != y) >= 6  # turns, not one after the other
+    finally:
+        sched.close()

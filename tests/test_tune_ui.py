@@ -145,3 +145,47 @@ def test_a_tuning_that_finds_nothing_better_says_so_without_load_or_compare(sess
     assert view.summary.content.startswith("**no better gains than the panel's found in 10 evaluations")
     assert "raise the budget" in view.summary.content and "Tuned" not in view.summary.content
     assert not view.load_best.visible and not view.compare_best.visible
+
+
+def test_six_tabs_tuning_and_a_seventh_tabs_gain_map_take_turns():
+    """Issue 35's acceptance, through the tabs: six people each start a tuning; the sixth is told
+    where it stands; the tunings take turns (all six run before any ends); a seventh person's gain
+    map is done while they all still run (one long job at a time, each to its end, made it wait for
+    all six); a tuning that paused between turns ends with the numbers of the same tuning run alone
+    in this process, bit for bit."""
+    from app.ui.server.app import App
+    from app.ui.tab.session import Session
+
+    app = App(port=0)
+    app.scheduler.slice = 0.5  # s (3 s in the app): short turns keep the test short
+    tabs = []
+    try:
+        tabs = [Session(app.server, scheduler=app.scheduler, owner=f"10.0.0.{i}") for i in range(7)]
+        for s in tabs:
+            s.controls.duration.value = 1.0
+            assert s.wait_idle(DEADLINE)
+        tuners = [s.longjobs.tuner for s in tabs[:6]]
+        tuners[0].budget.value = 40  # the first one ends while the others run (it pauses between its turns)
+        for view in tuners[1:]:
+            view.budget.value = 2000
+        for view in tuners:
+            view.run.value = True
+        assert tuners[5].status.content.startswith("queued: 5 long jobs ahead")  # the sixth is told where it stands
+        assert wait(lambda: all(v.partial is not None for v in tuners[1:])), [v.status.content for v in tuners]
+        assert all(v.result is None for v in tuners[1:])  # all six have run, none of the long ones has ended
+        assert wait(lambda: any("paused at" in v.status.content for v in tuners[1:]))  # and a paused one says so
+        gm = tabs[6].longjobs.gainmap
+        gm.size.value = 4
+        gm.run.value = True  # the seventh person's gain map
+        assert wait(lambda: gm.map is not None), gm.status.content
+        assert all(v.result is None and v.partial is not None for v in tuners[1:])  # it did not wait for them
+        assert wait(lambda: tuners[0].result is not None)
+        first = tuners[0]
+        here = tune(tabs[0].runs.wanted, **first.settings(tabs[0].runs.wanted))  # the same tuning, alone, here
+        assert first.result.chosen.gains == here.chosen.gains
+        assert np.array_equal(first.result.history["fitness"], here.history["fitness"])
+        assert app.scheduler.by_kind["sweep", "failed"] == 0
+    finally:
+        for s in tabs:
+            s.close()
+        app.stop()

@@ -446,23 +446,26 @@ def test_gain_map_runs_in_the_background_and_reads_as_gains(session):
 
 def test_a_gain_map_whose_process_dies_runs_once_more_and_says_so(session, monkeypatch):
     """Issue 25: a child killed mid-map lost the map in embedded mode (dask runs the part again).
-    It runs once more on a fresh child and the tab says so; a second death is its error."""
+    The slice of rows it ran runs once more on a fresh child and the tab says so; a second death
+    in that slice is its error. (The map is one slice here, so that the kills land mid-slice.)"""
     import os
     import signal
 
-    from app.core import gain_map
+    import app.ui.jobs.gainmap as gainmap_mod
     from app.core.run.isolated import IsolatedSimulator
+    from app.core.studies.sweep import map_rows
 
     pids = []  # the child of each call of the map
     call = IsolatedSimulator.call
 
     def recorded(self, fn, *args, **kw):
-        if fn is gain_map:
+        if fn is map_rows:
             self._ensure()
             pids.append(self.pid)
         return call(self, fn, *args, **kw)
 
     monkeypatch.setattr(IsolatedSimulator, "call", recorded)
+    monkeypatch.setattr(gainmap_mod, "MAP_SLICES", 1)
     view = session.longjobs.gainmap
     view.size.value = 12
     assert session.wait_checked(DEADLINE)
@@ -472,11 +475,11 @@ def test_a_gain_map_whose_process_dies_runs_once_more_and_says_so(session, monke
         assert wait(lambda: len(pids) == 1 and view.progress.value > 0)  # mid-map
         os.kill(pids[0], signal.SIGKILL)
         assert wait(lambda: len(pids) == 2 and view.progress.value > 0 or not view.cancel.visible)
-        assert "run again from the start: the simulation process ended mid-run (exit code -9)" in view.status.content
+        assert "a slice of rows ran again: the simulation process ended mid-run (exit code -9)" in view.status.content
         if deaths == 1:
             assert wait(lambda: view.map is not None)
             assert view.map.maps["iae"].shape == (12, 12) and "Best Σ IAE" in view.status.content
-            assert "run again from the start" in view.status.content
+            assert "a slice of rows ran again" in view.status.content
         else:
             os.kill(pids[1], signal.SIGKILL)
             assert wait(lambda: not view.cancel.visible)

@@ -51,7 +51,7 @@ for _module, _names in {
     "run.cluster": "local_client",
     "studies.theory": "predict",
     "studies.compare": "EFFORTS EffortMatch better effort match_effort matched same_conditions search_factor",
-    "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map pareto_front",
+    "studies.sweep": "GAINS MAP_SUMMARY MAX_CELLS GainMap axis check_axes check_map gain_map map_in_slices pareto_front",
     "studies.montecarlo": "Study check_study equal_effort study",
     "studies.lessons": "Lesson Runs lessons true_metrics",
     "studies.notes": "notes",

@@ -93,6 +93,7 @@ class Runner(Protocol):
              cancel: Callable[[], bool] | None = None, priority: int = 0) -> Any: ...
     def abort(self) -> None: ...  # from another thread: what runs now fails at once (a stopping server)
     def close(self) -> None: ...
+    def parts(self) -> int: ...  # how many parts of a split call run at once (1: a call runs as one)
 
 
 class Executor(Protocol):
@@ -116,6 +117,9 @@ class InThread:
     def call(self, fn: Callable[..., Any], *args: Any, progress: Callable | None = None,
              cancel: Callable[[], bool] | None = None, priority: int = 0) -> Any:
         return fn(*args, progress=progress, cancel=cancel)
+
+    def parts(self) -> int:
+        return 1
 
     def abort(self) -> None:
         pass
@@ -274,6 +278,9 @@ class DaskRunner:
 
     def start(self) -> None:
         pass
+
+    def parts(self) -> int:
+        return self.x.parts()
 
     def abort(self) -> None:
         pass

@@ -334,6 +334,10 @@ class IsolatedSimulator:
         self._proc.terminate()
         self._discard()
 
+    def parts(self) -> int:
+        """One: a split call runs as one batch in the child."""
+        return 1
+
     def close(self) -> None:
         """Stop the child (politely, then by force)."""
         with self._lock:

@@ -9,6 +9,7 @@ Runs go through ``dask.distributed``: a ``LocalCluster`` by default, or the sche
 address the user gives (``python -m app --scheduler tcp://host:8786``, or
 :func:`connect`), so a lab can use its own cluster; its workers need tsmc-lab installed.
 Without a client (``client=None``) the cases run in this process, for small studies and tests.
+With a client they are handed over in waves of :data:`WAVE` runs.
 """
 from __future__ import annotations
 
@@ -27,6 +28,10 @@ from .compare import same_conditions
 STUDY_SUMMARY = ("iae", "t_e")
 MAX_CASES = 5_000
 MAX_STUDY_WORK = 200_000_000  # cases × controllers × joint-steps of one study (≈ 15 min on 2 cores for the 2-link arm)
+# runs handed to dask at once: the next wave goes once this one is in, so a study whose long job
+# pauses between turns (app.ui.jobs.turns) stops computing within a wave (the results are the
+# same: every case runs on its own); 40 keeps a cluster of a few dozen workers busy
+WAVE = 40
 
 
 def draw_cases(base: Scenario, count: int, seed: int = 0, u_max: float = 2.0) -> list[Scenario]:
@@ -148,13 +153,15 @@ def _run(jobs: list[tuple[str, int, Scenario]], client: Any, cancel) -> Iterable
         return
     from distributed import as_completed
 
-    futures = client.map(run_case, [sc for _, _, sc in jobs], pure=False)
-    where = {f.key: (label, i) for f, (label, i, _) in zip(futures, jobs)}
-    try:
-        for future in as_completed(futures):
-            if cancel is not None and cancel():
-                return
-            label, i = where[future.key]
-            yield label, i, future.result()
-    finally:
-        client.cancel([f for f in futures if not f.done()])
+    for start in range(0, len(jobs), WAVE):  # in waves: a study whose consumer pauses stops computing
+        wave = jobs[start:start + WAVE]
+        futures = client.map(run_case, [sc for _, _, sc in wave], pure=False)
+        where = {f.key: (label, i) for f, (label, i, _) in zip(futures, wave)}
+        try:
+            for future in as_completed(futures):
+                if cancel is not None and cancel():
+                    return
+                label, i = where[future.key]
+                yield label, i, future.result()
+        finally:
+            client.cancel([f for f in futures if not f.done()])

@@ -13,13 +13,17 @@ its own (element-wise array arithmetic; Pinocchio's parallel calls run each row 
 so a cell's floats do not depend on which other cells share its batch (tests/test_executors.py
 compares a split map with the whole batch). Blocks cost more per cell than one batch (the
 per-step NumPy overhead is shared by fewer runs: 12-cell blocks cost 1.8–2.6× per cell of a 144-cell
-batch, measured), so a map is cut into as few blocks as there are workers to run them.
+batch, measured with the NumPy engine; the compiled kernel's cost per cell does not depend on the
+batch: bench/bench_turns.py), so a map is cut into as few blocks as there are workers to run them.
+A long job of the app runs a map in slices of rows, one call each (:func:`map_in_slices`), so
+that it can yield its turn between slices: the same map.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
 import math
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -172,18 +176,64 @@ def split_map(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, 
     time of the whole)."""
     check_axes(x_field, y_field)
     check_map(base, x_values, y_values)
+    return Split(_row_blocks(base, x_field, x_values, y_field, y_values, parts),
+                 functools.partial(_join_rows, base, x_field, x_values, y_field, y_values))
+
+
+def _row_blocks(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+                parts: int) -> list[tuple[Callable, tuple, float]]:
+    """At most ``parts`` :func:`map_cells` calls of consecutive rows (as even as can be), each
+    weighted by its cells."""
     bounds = np.linspace(0, len(y_values), min(max(1, parts), len(y_values)) + 1).round().astype(int)
-    blocks = [(map_cells, (base, x_field, x_values, y_field, y_values[a:b]), float((b - a) * len(x_values)))
-              for a, b in zip(bounds[:-1], bounds[1:])]
-    return Split(blocks, functools.partial(_join_rows, base, x_field, x_values, y_field, y_values))
+    return [(map_cells, (base, x_field, x_values, y_field, y_values[a:b]), float((b - a) * len(x_values)))
+            for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _split_rows(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+                parts: int) -> Split:
+    """:func:`map_rows` as at most ``parts`` blocks of its rows, joined into one block."""
+    return Split(_row_blocks(base, x_field, x_values, y_field, y_values, parts), _stack_blocks)
+
+
+def _stack_blocks(blocks: list[MapBlock], elapsed: float) -> MapBlock:
+    return MapBlock({key: np.vstack([b.maps[key] for b in blocks]) for key in MAP_SUMMARY},
+                    np.vstack([b.status for b in blocks]), elapsed)
+
+
+@splittable(_split_rows)
+def map_rows(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
+             progress: Callable[[float], None] | None = None, cancel: Callable[[], bool] | None = None) -> MapBlock:
+    """Some rows of a map (a slice of :func:`map_in_slices`, checked with the whole map): one
+    batch, or, on an executor with many workers, :func:`_split_rows`'s blocks (the same block)."""
+    return map_cells(base, x_field, x_values, y_field, y_values, progress, cancel)
 
 
 def _join_rows(base: Scenario, x_field: str, x_values: np.ndarray, y_field: str, y_values: np.ndarray,
                blocks: list[MapBlock], elapsed: float) -> GainMap:
     """The :class:`GainMap` of row blocks in order."""
-    maps = {key: np.vstack([b.maps[key] for b in blocks]) for key in MAP_SUMMARY}
-    return GainMap(x_field, y_field, np.asarray(x_values), np.asarray(y_values), maps,
-                   np.vstack([b.status for b in blocks]), base, elapsed)
+    rows = _stack_blocks(blocks, elapsed)
+    return GainMap(x_field, y_field, np.asarray(x_values), np.asarray(y_values), rows.maps, rows.status, base, elapsed)
+
+
+def map_in_slices(call: Callable[..., object], base: Scenario, x_field: str, x_values: np.ndarray, y_field: str,
+                  y_values: np.ndarray, rows: int, progress: Callable[[float], None] | None = None,
+                  cancel: Callable[[], bool] | None = None) -> GainMap | None:
+    """:func:`gain_map` as consecutive slices of at most ``rows`` rows, one
+    ``call(map_rows, base, …, progress=, cancel=)`` each (a runner's call, so that a long job can
+    yield its turn between slices: :mod:`app.ui.jobs.turns`), joined in order: the same map bit
+    for bit (as :func:`split_map`'s blocks; ``elapsed`` the wall time of all slices). ``progress``
+    is told the fraction of the whole map; None if cancelled."""
+    check_axes(x_field, y_field)
+    check_map(base, x_values, y_values)
+    start, n, blocks = time.perf_counter(), len(y_values), []
+    for a in range(0, n, max(1, rows)):
+        b = min(n, a + max(1, rows))
+        tell = None if progress is None else (lambda f, *_s, a=a, b=b: progress((a + f * (b - a)) / n))
+        part = call(map_rows, base, x_field, x_values, y_field, y_values[a:b], progress=tell, cancel=cancel)
+        if part is None or (cancel is not None and cancel()):
+            return None
+        blocks.append(part)
+    return _join_rows(base, x_field, x_values, y_field, y_values, blocks, time.perf_counter() - start)
 
 
 @splittable(split_map)

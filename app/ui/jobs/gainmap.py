@@ -6,8 +6,8 @@ outlined, the best cell starred and a warning when it lies on the grid's edge ("
 range"). Under them, the trade-off between accuracy and effort: Σ TV against Σ IAE for every
 cell with its Pareto front (uPlot), which also loads a front cell. The map chosen in "Shown in
 3D" is laid out as clickable tiles beside the arm: clicking a tile loads those gains. Computation
-is :func:`app.core.studies.sweep.gain_map` as a long job of the shared scheduler (it waits its turn and
-can be cancelled).
+is :func:`app.core.studies.sweep.gain_map` as a long job of the shared scheduler, in slices of rows
+(:func:`~app.core.studies.sweep.map_in_slices`: it takes turns with other long jobs, and can be cancelled).
 """
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from typing import Any, Callable
 import numpy as np
 import viser.uplot as uplot
 
-from ...core import GAINS, MAP_SUMMARY, MAX_CELLS, GainMap, Scenario, axis, check_axes, check_map, gain_map, robot_spec
+from ...core import (GAINS, MAP_SUMMARY, MAX_CELLS, GainMap, Scenario, axis, check_axes, check_map, gain_map,
+                     map_in_slices, robot_spec)
 from .background import BackgroundView, short
 from ..views.callbacks import on
 
@@ -37,6 +38,10 @@ TITLES = {"iae": "Σ IAE (rad·s)", "tv": "Σ TV (N·m)", "t_e": "slowest t_e (s
 RAMP = np.array([[48, 18, 59], [70, 107, 227], [40, 187, 236], [50, 241, 152], [164, 252, 60], [251, 185, 56], [240, 93, 30]], float)
 NONE = np.array([170, 170, 170], float)  # ∞: never settled or diverged
 TILE = 0.09  # m, size of a 3D tile
+# slices of rows a map runs in (a long job's turn ends between slices: app.ui.jobs.turns); few, because
+# a slice is one batch and the Python kernel's smaller batches cost more per cell (app.core.studies.sweep);
+# with the compiled kernel four slices, or twelve, cost what the whole map costs (bench/bench_turns.py)
+MAP_SLICES = 4
 
 
 def colors(values: np.ndarray) -> np.ndarray:
@@ -149,6 +154,26 @@ class GainMapView(BackgroundView):
         check_map(base, x, y)
         self.current = base
         return gain_map, (base, xf, x, yf, y)
+
+    def driver(self, base: Scenario) -> Callable[[Any, Callable, Callable[[], bool], int], GainMap | None]:
+        """The long job: ``drive(runner, progress, cancel, priority)`` computes :meth:`job_call`'s
+        map in :data:`MAP_SLICES` slices of rows (at least as many rows per slice as the runner
+        runs parts at once), one runner call each: the map's turns end between slices
+        (:mod:`app.ui.jobs.turns`). Checked at once, as :meth:`job_call`."""
+        _fn, args = self.job_call(base)
+
+        def drive(runner: Any, progress: Callable, cancel: Callable[[], bool], priority: int) -> GainMap | None:
+            rows = max(runner.parts(), -(-len(args[4]) // MAP_SLICES))
+            call = lambda fn, *a, **kw: runner.call(fn, *a, priority=priority, **kw)  # noqa: E731
+            return map_in_slices(call, *args, rows=rows, progress=progress, cancel=cancel)
+
+        return drive
+
+    def again(self, why: str) -> None:
+        """A slice's process died mid-call: that slice runs once more on a fresh one (the map
+        goes on); the status says so until the next job starts."""
+        self.note = f" — a slice of rows ran again: {why.split(';')[0]}"
+        self.progressed(self.progress.value / 100.0)
 
     def show(self, gm: GainMap) -> None:
         """Heat maps, front, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""

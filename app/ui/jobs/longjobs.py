@@ -1,12 +1,14 @@
 """Long jobs of a tab: the gain map, the robustness study and the tuning, in the results column's tabs.
 
 At most one runs per tab (a new one replaces it); they go to the shared scheduler as ``sweep``
-jobs, which run one at a time across the server and never take the last worker from
-interactive runs (:mod:`app.ui.jobs.scheduler`); while one waits, its status says its place in the
-queue. A gain map runs in a worker's child process (:func:`app.core.studies.sweep.gain_map`; if that
-process dies mid-map, the map runs once more on a fresh one and its status says so); a study
-drives dask from the worker thread (:func:`app.core.studies.montecarlo.study`); a tuning drives the
-worker's runner from the worker thread, a generation per call (:func:`app.core.studies.tune.tune`).
+jobs, which run one at a time across the server, taking turns of a few seconds
+(:mod:`app.ui.jobs.turns`), and never take the last worker from interactive runs
+(:mod:`app.ui.jobs.scheduler`); while one waits for its first turn, its status says its place in
+the queue, and between turns that it is paused. A gain map runs in slices of rows in a worker's child
+process (:func:`app.core.studies.sweep.map_in_slices`; if that process dies mid-slice, the slice runs
+once more on a fresh one and its status says so); a study drives dask in waves
+(:func:`app.core.studies.montecarlo.study`); a tuning drives the worker's runner, a generation per
+call (:func:`app.core.studies.tune.tune`).
 """
 from __future__ import annotations
 
@@ -48,7 +50,7 @@ class LongJobs:
         """Sweep the gain map's two gains around the current scenario."""
         base = self.current()
         if base is not None:
-            self._start(self.gainmap, lambda: {"remote": self.gainmap.job_call(base)}, base)
+            self._start(self.gainmap, lambda: {"drive": self.gainmap.driver(base)}, base)
 
     def start_study(self) -> None:
         """Monte Carlo of the chosen controllers around the current scenario, through dask."""
@@ -75,7 +77,7 @@ class LongJobs:
             return
         self.cancel()  # a new long job replaces the running one
         job = Job(self.key, "sweep", dataclasses.replace(base), self._done, self._progress, self._error, self._queued,
-                  on_retry=self._retry, owner=self.owner, **work)
+                  on_started=self._turn, on_retry=self._retry, owner=self.owner, **work)
         self.job, self.view = job, view
         view.started()
         refusal = self.scheduler.submit(job)
@@ -95,8 +97,19 @@ class LongJobs:
         return next((view for made, view in self._controls_of if id(handle) in made), None)
 
     def _queued(self, job: Job, ahead: int) -> None:
-        if job is self.job and not job.started:
-            self.view.say(f"queued: {ahead} long job{'s' * (ahead != 1)} ahead (one runs at a time on this server)")
+        if job is not self.job:
+            return
+        jobs = f"{ahead} long job{'s' * (ahead != 1)}"
+        if not job.started:
+            self.view.say(f"queued: {jobs} ahead (one runs at a time on this server, in turns of a few seconds)")
+        else:  # between its turns
+            self.view.say(f"paused at {self.view.progress.value:.0f} %: {jobs} take{'s' * (ahead == 1)} a turn first "
+                          "(long jobs share this server in turns of a few seconds)")
+
+    def _turn(self, job: Job) -> None:
+        """A turn starts (the first, or after a pause): the status says the job runs."""
+        if job is self.job:
+            self.view.progressed(self.view.progress.value / 100.0)
 
     def _progress(self, job: Job, fraction: float, snapshot: Any) -> None:
         if job is self.job:

@@ -23,13 +23,15 @@
   running per ``owner`` (a tab's client address: one person's many tabs), at most
   :data:`MAX_LONG_WAITING` waiting on the server (:meth:`Scheduler.long_refusal`: "queue full: N
   ahead"), and the waiting ones start round-robin across owners, the owner served longest ago
-  first (issue 35: five tabs of one person made a sixth wait 5 × 5 min): a newcomer waits for the
-  one running job, not for another's queue. A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
+  first (issue 35: five tabs of one person made a sixth wait 5 × 5 min). Long jobs take turns
+  (:mod:`app.ui.jobs.turns`): one that has held the long-job place ``slice_s`` s while another
+  waits pauses at its next call and goes back in the queue, so a newcomer waits for the turn in
+  progress, not for the jobs before it. A job runs :func:`simulate` on its scenario, or ``remote`` = (fn, args), a
   module-level ``fn(*args, progress=, cancel=)``, or ``run(progress, cancel)``, a closure run in
   the worker thread, or ``drive(runner, progress, cancel, priority)``, a closure run in the
   worker thread that makes many calls of that worker's runner (a tuning: one call per
   generation, :func:`app.core.studies.tune.evaluate_with`). Sessions are told their queue position ("queued (k ahead)").
-* Callbacks run in the worker thread; an exception in a simulation or in a callback is handed to
+* Callbacks run in the worker thread (a long job's, but ``on_started``, in its driver thread); an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 * Where the simulations run is the ``executor``'s business (:mod:`app.core.run.executors`): each
   worker thread gets a runner and calls ``runner.call(fn, *args, progress=, cancel=,
@@ -58,6 +60,7 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from .turns import SLICE, Lane, LaneRunner, Stopped
 from ...core import (
     ChildStartError,
     EmbeddedExecutor,
@@ -92,7 +95,7 @@ class Job:
     on_progress: Callable[["Job", float, Callable[[], Result]], None] | None = None
     on_error: Callable[["Job", str], None] | None = None
     on_queued: Callable[["Job", int], None] | None = None
-    on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job
+    on_started: Callable[["Job"], None] | None = None  # called in the worker thread as it takes the job (a long job: each turn)
     on_retry: Callable[["Job", str], None] | None = None  # a long job's child died: it runs once more (why)
     run: Callable[[Callable[[float], None], Callable[[], bool]], Any] | None = None  # (progress, cancel), in the thread
     remote: tuple[Callable[..., Any], tuple] | None = None  # (fn, args): fn(*args, progress=, cancel=) in the child
@@ -101,6 +104,7 @@ class Job:
     cancelled: bool = field(default=False)
     started: bool = field(default=False)
     submitted: float = field(default=0.0)  # time.monotonic() of its submit
+    lane: Lane | None = field(default=None)  # a long job's turns, from its first (app.ui.jobs.turns)
 
     @property
     def who(self) -> Any:
@@ -108,10 +112,13 @@ class Job:
 
 
 class Scheduler:
-    def __init__(self, workers: int | None = None, isolate: bool = True, executor: Executor | None = None):
+    def __init__(self, workers: int | None = None, isolate: bool = True, executor: Executor | None = None,
+                 slice_s: float = SLICE):
         """``workers`` threads (default: as many as the ``executor`` runs at once; the number of
         cores for the default executor, child processes or, without ``isolate``, in-thread).
-        With an elastic executor and no ``workers`` given, the count follows the executor's."""
+        With an elastic executor and no ``workers`` given, the count follows the executor's.
+        ``slice_s``: the s a long job holds its turn while another waits (:mod:`~app.ui.jobs.turns`)."""
+        self.slice = slice_s
         self.executor = executor if executor is not None else EmbeddedExecutor(workers, isolate)
         self.isolate = isolate
         self.workers = max(1, workers or self.executor.threads())
@@ -129,6 +136,7 @@ class Scheduler:
         self._slots: list[threading.Thread | None] = []  # worker thread i serves while i < workers
         self._threads: list[threading.Thread] = []  # every worker thread started (for close)
         self._runners: list[Runner] = []  # their runners (close() aborts their children)
+        self._drivers: list[threading.Thread] = []  # long jobs' driver threads (close waits for them too)
         with self._cond:
             self._fill()
         self._follower = None
@@ -149,8 +157,9 @@ class Scheduler:
                 self._drop(job.key, "check")
             queue = self._queues[job.kind]
             self._drop(job.key, job.kind, running=job.kind != "main", pending=False)
+            self._stop_paused(queue.get(job.key))  # (a long job between turns: replaced, it stops)
             queue[job.key] = job  # in the pending job's place, or at the back (an OrderedDict)
-            self._cond.notify()
+            self._cond.notify_all()  # (all: lanes wait on this condition too)
         self._announce()
         return None
 
@@ -226,7 +235,7 @@ class Scheduler:
         for runner in runners:  # a child still starting, or running a cancelled job, ends now
             runner.abort()
         end = time.monotonic() + CLOSE_WAIT  # one wait for all (one each: 5 s per worker whose child was starting)
-        for t in [*self._threads, *([self._follower] if self._follower is not None else [])]:
+        for t in [*self._threads, *self._drivers, *([self._follower] if self._follower is not None else [])]:
             t.join(max(0.0, end - time.monotonic()))
 
     # ---- internals ---------------------------------------------------------------------
@@ -258,10 +267,25 @@ class Scheduler:
         """Forget the pending job of (key, kind) (with ``pending``) and cancel the running one
         (with ``running``)."""
         if pending:
-            self._queues[kind].pop(key, None)
+            self._stop_paused(self._queues[kind].pop(key, None))
         job = self._running.get((key, kind))
         if running and job is not None:
             job.cancelled = True
+
+    def _stop_paused(self, job: Job | None) -> None:
+        """``job`` left the queue: if it is a long job between turns, its driver stops (under the lock)."""
+        if job is not None and job.lane is not None:
+            job.cancelled = True
+            self._cond.notify_all()
+
+    def _requeue(self, job: Job) -> bool:
+        """A long job yields its turn: back in the queue, unless cancelled or replaced (under the lock)."""
+        queue = self._queues["sweep"]
+        if job.cancelled or self._closed or job.key in queue:
+            return False
+        queue[job.key] = job
+        self._cond.notify_all()
+        return True
 
     def _long_order(self) -> list[Job]:
         """The waiting long jobs in the order they are to start (under the lock): round-robin
@@ -374,40 +398,79 @@ class Scheduler:
             if job is None:
                 return
             self._announce()
-            self.started += 1
-            self.by_kind[job.kind, "started"] += 1
+            if job.lane is None:  # (a long job's later turns are not new jobs)
+                self.started += 1
+                self.by_kind[job.kind, "started"] += 1
             if job.on_started is not None:  # a queued job says it runs now, not at its first progress
                 self._safe(job, job.on_started, job)
             stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
             try:
-                def progress(f: float, snap: Callable[[], Result] | None = None, j: Job = job) -> None:
-                    if j.on_progress is not None and not stale():
-                        self._safe(j, j.on_progress, j, f, snap)
-
-                if job.run is not None:
-                    result = job.run(progress, stale)
-                elif job.drive is not None:  # drives many calls of this worker's runner from this thread
-                    result = job.drive(self._runner_for(runner, job, stale), progress, stale, PRIORITY[job.kind])
+                if job.kind == "sweep":  # a long job takes turns: its body runs in its driver thread
+                    self._turn(runner, job, stale)
                 else:
-                    result = self._call(runner, job, progress if job.on_progress is not None else None, stale)
-                if stale() or (isinstance(result, Result) and result.status == "cancelled"):
-                    self.cancelled += 1
-                    self.by_kind[job.kind, "cancelled"] += 1
-                else:
-                    self.finished += 1
-                    self.by_kind[job.kind, "finished"] += 1
-                    self._safe(job, job.on_done, job, result)
-            except Exception:  # a failing simulation must not take the worker with it
-                self.failed += 1
-                self.by_kind[job.kind, "failed"] += 1
-                if job.on_error is not None and not self._closed:  # (a stopping scheduler's aborted children: no one to tell)
-                    self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
+                    self._execute(job, runner, stale)
             finally:
                 with self._cond:
                     if self._running.get((job.key, job.kind)) is job:
                         del self._running[(job.key, job.kind)]
                     self._cond.notify_all()  # a background slot may have freed
                 self._announce()
+
+    def _turn(self, runner: Runner, job: Job, stale: Callable[[], bool]) -> None:
+        """Give long ``job`` a turn on this worker's ``runner``: its first starts its driver
+        thread; return when it yields the turn or ends (:mod:`app.ui.jobs.turns`)."""
+        if job.lane is not None:
+            job.lane.grant(runner)
+            return
+        lane = Lane(self._cond, stale, lambda: bool(self._queues["sweep"]), lambda: self._requeue(job), self.slice)
+        job.lane = lane
+
+        def drive() -> None:
+            try:
+                self._execute(job, None, stale)
+            finally:
+                lane.end()
+
+        driver = threading.Thread(target=drive, name=f"long-{self.started}", daemon=True)
+        with self._cond:
+            self._drivers = [t for t in self._drivers if t.is_alive()] + [driver]
+        lane.grant(runner, start=driver.start)
+
+    def _execute(self, job: Job, runner: Runner | None, stale: Callable[[], bool]) -> None:
+        """Run ``job``'s body and tell its callbacks how it ended (in the worker thread; a long
+        job's in its driver thread, with ``runner`` None: the runner of each turn it holds)."""
+        lane = job.lane
+        try:
+            def progress(f: float, snap: Callable[[], Result] | None = None, j: Job = job) -> None:
+                if j.on_progress is not None and not stale():
+                    self._safe(j, j.on_progress, j, f, snap)
+                if lane is not None and job.run is not None:  # a study's progress is its yield point
+                    lane.hold()
+
+            if job.run is not None:
+                result = job.run(progress, stale)
+            elif job.drive is not None:  # drives many calls of this worker's runner from this thread
+                calls = LaneRunner(lane, lambda r: self._runner_for(r, job, stale)) if lane is not None \
+                    else self._runner_for(runner, job, stale)
+                result = job.drive(calls, progress, stale, PRIORITY[job.kind])
+            else:
+                result = self._call(lane.hold() if lane is not None else runner, job,
+                                    progress if job.on_progress is not None else None, stale)
+            if stale() or (isinstance(result, Result) and result.status == "cancelled"):
+                self.cancelled += 1
+                self.by_kind[job.kind, "cancelled"] += 1
+            else:
+                self.finished += 1
+                self.by_kind[job.kind, "finished"] += 1
+                self._safe(job, job.on_done, job, result)
+        except Stopped:  # cancelled (or the server stops) while it waited for its next turn
+            self.cancelled += 1
+            self.by_kind[job.kind, "cancelled"] += 1
+        except Exception:  # a failing simulation must not take the worker with it
+            self.failed += 1
+            self.by_kind[job.kind, "failed"] += 1
+            if job.on_error is not None and not self._closed:  # (a stopping scheduler's aborted children: no one to tell)
+                self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
 
 
 class _OnceMore:
