@@ -374,6 +374,34 @@ def test_a_fast_on_off_on_of_the_switch_from_parallel_callbacks_leaves_the_budge
     assert live_budget.BUDGET.used == pytest.approx(used)
 
 
+def test_a_frame_that_outlasts_the_stop_does_not_leave_its_live_status(session):
+    """Issue 35 (low): "live · t = 0.0 s · 1.00× real time" stayed in tabs after fast toggles under
+    load. A frame whose messages wait longer than stop() waits for the loop (JOIN s: the event loop
+    is busy) wrote its live status after the batch run's, and stayed. Now a frame's messages and
+    stop()'s are ordered (one lock), and a stopped loop writes nothing: the batch run's status is
+    the last word. Fails on the old code (the frame's status lands after the batch run's)."""
+    s = session
+    turn_on(s)
+    real, stalled, armed = s.results.set_status, threading.Event(), threading.Event()
+
+    def slow(text):  # the next frame's status waits longer than stop() waits for the loop
+        if armed.is_set() and text.startswith("live"):
+            armed.clear()
+            stalled.set()
+            time.sleep(live_view.JOIN + 3.0)
+        real(text)
+
+    s.results.set_status = slow
+    armed.set()
+    assert stalled.wait(DEADLINE)
+    s.live.controls.switch.value = False  # stop(): waits JOIN s for the loop, then shows the batch run
+    assert s.wait_idle(DEADLINE) and s.result.scenario == s.runs.wanted
+    assert wait(lambda: live_threads() == [])  # the stalled frame has ended
+    time.sleep(0.2)
+    assert s.results.status.content.startswith("**Status:** ok"), s.results.status.content
+    assert s.results.metrics.visible and not s.live.on
+
+
 def _overlay_one_marker_at_a_time(t, curves, labels, events):
     """The oracle: each marker inserted on its own in time order (with_overlay before it was
     linear), three samples each: its low end, its high end, and a NaN that cuts it from the next."""

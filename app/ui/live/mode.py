@@ -54,6 +54,7 @@ PLOT_EVERY = 3  # frames between plot updates (10 Hz)
 TEXT_EVERY = 10  # frames between metric-row and status updates (3 Hz)
 PLOT_POINTS = 400
 NOTICE = 6.0  # s a notice stays in the live status
+JOIN = 5.0  # s stop() waits for the loop thread to end before it goes on (its writes are ordered anyway: _writes)
 
 
 class LiveControls:
@@ -106,7 +107,8 @@ class Live:
         self.view: LiveScene | None = None
         self.pacer: Pacer | None = None
         self.thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._stop = threading.Event()  # the current loop thread's (each thread has its own: a late one cannot be revived)
+        self._writes = threading.Lock()  # a frame's messages, and stop()'s: a stopped loop's frame never lands after them
         self.hidden = False  # the page is hidden: the loop rests (set_hidden)
         self._shown = threading.Condition()  # wakes a resting loop: shown again, or stopped
         self.atomic = getattr(target, "atomic", contextlib.nullcontext)  # a frame's messages as one block
@@ -189,9 +191,9 @@ class Live:
             self.target_status = ""
             self.view.kicks = {}  # the last run's (their times are that run's)
         self.plots.show(True)
-        self._stop.clear()
+        self._stop = stop = threading.Event()  # (a new one: the old thread, if it is still alive, stays stopped)
         self.cpu, self.frames, self._started = {"sim": 0.0, "draw": 0.0}, 0, time.perf_counter()
-        self.thread = threading.Thread(target=self._loop, name=f"live-{id(self):x}", daemon=True)
+        self.thread = threading.Thread(target=self._loop, args=(stop,), name=f"live-{id(self):x}", daemon=True)
         self.thread.start()
 
     def _end_thread(self) -> None:
@@ -200,7 +202,7 @@ class Live:
         with self._shown:
             self._shown.notify_all()
         if thread is not None and thread is not threading.current_thread():
-            thread.join(5.0)
+            thread.join(JOIN)
 
     def stop(self, resume: bool = True) -> None:
         """Live mode off: the loop ends now; the tab shows batch runs again (of the live scenario).
@@ -209,7 +211,8 @@ class Live:
             self._end_thread()
             BUDGET.give(self)
             sc = self.scenario
-            with contextlib.suppress(Exception):  # the client may be gone (close)
+            # (after a frame in progress: under load a frame may outlast the join; its status is older)
+            with self._writes, contextlib.suppress(Exception):  # the client may be gone (close)
                 self._set_switch(False)
                 self.controls.show(False)
                 self.plots.show(False)
@@ -320,22 +323,22 @@ class Live:
             self.hidden = hidden
             self._shown.notify_all()
 
-    def _rest_while_hidden(self) -> bool:
+    def _rest_while_hidden(self, stop: threading.Event) -> bool:
         """Wait while the page is hidden; False if the loop is to end meanwhile."""
         with self._shown:
-            self._shown.wait_for(lambda: not self.hidden or self._stop.is_set())
+            self._shown.wait_for(lambda: not self.hidden or stop.is_set())
         with self.lock:
             if self.pacer is not None:
                 self.pacer.reset()
-        return not self._stop.is_set()
+        return not stop.is_set()
 
     # ---- the loop (its own thread) ------------------------------------------------------------------
-    def _loop(self) -> None:
+    def _loop(self, stop: threading.Event) -> None:
         """The frames until live mode stops; an exception ends live mode (issue 35: a NaN speed
         killed the thread while the tab kept its share of the live budget): the budget share is
         given back, the run shown as a batch run, and the tab told why."""
         try:
-            self._frames()
+            self._frames(stop)
         except Exception as exc:
             LOG.warning("tsmc-lab: live mode stopped: %s", why(exc))
             me = threading.current_thread()
@@ -349,13 +352,13 @@ class Live:
             self.stop()
         self.notify("Live mode stopped", f"the live run failed ({why(exc)}); the arm is shown as a batch run")
 
-    def _frames(self) -> None:
+    def _frames(self, stop: threading.Event) -> None:
         period = 1.0 / FPS
         deadline = time.perf_counter()
         frame = 0
-        while not self._stop.is_set():
+        while not stop.is_set():
             if self.hidden:
-                if not self._rest_while_hidden():
+                if not self._rest_while_hidden(stop):
                     return
                 deadline = time.perf_counter()
             c0 = time.thread_time()
@@ -378,7 +381,9 @@ class Live:
             c1 = time.thread_time()
             busy = plot is not None or text is not None or view.dragging or bool(kicks) or self.scene.due(q, qd)
             try:
-                with self.atomic() if busy else contextlib.nullcontext():  # the frame's messages: one wake-up of the event loop
+                with self._writes, self.atomic() if busy else contextlib.nullcontext():  # the frame's messages: one wake-up of the event loop
+                    if stop.is_set():  # stopped meanwhile: stop() has said (or is about to say) what the tab shows
+                        return
                     self.scene.pose(q, qd)
                     view.follow(tool, force, stiffness)
                     view.show_kicks(kicks)
@@ -395,7 +400,7 @@ class Live:
             self.frames += 1
             frame += 1
             deadline = max(deadline + period, time.perf_counter())  # a late frame is not made up
-            if self._stop.wait(max(0.0, deadline - time.perf_counter())):
+            if stop.wait(max(0.0, deadline - time.perf_counter())):
                 return
 
     def _take_inputs(self, run: LiveRun, view: LiveScene) -> None:
