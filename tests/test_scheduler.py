@@ -570,3 +570,51 @@ def test_a_study_yields_its_turn_at_its_progress_reports():
         assert sum(1 for x, y in zip(log, log[1:]) if x != y) >= 6  # turns, not one after the other
     finally:
         sched.close()
+
+
+@pytest.mark.parametrize("how", ["replaced", "cancelled"])
+def test_a_paused_long_job_cancelled_as_a_worker_takes_it_leaves_no_worker_behind(how):
+    """Found in review: a paused job that a worker has taken off the queue but not yet granted its
+    turn (the worker runs ``on_started`` in between: in the app, a message to the page) and that
+    is cancelled there, or replaced by a new long job of its tab. Its driver saw it stale and
+    ended, then the grant waited for ever for a turn nobody would give back: the long-job place
+    stayed taken, no long job ran again, close() left the worker behind. And a cancel there made
+    one more call of the cancelled job. Now the grant of an ended job is no turn, and a turn
+    granted to a stale job ends at once."""
+    sched = Scheduler(workers=2, isolate=False, slice_s=0.0)
+    log, done, turns, window = [], [], [0], threading.Event()
+
+    def step(tag, k, progress=None, cancel=None):
+        log.append((tag, cancel()))
+        time.sleep(0.02)
+        return k
+
+    def job(tag, calls, on_started=None):
+        def drive(runner, progress, cancel, priority):
+            return [runner.call(step, tag, k, cancel=cancel) for k in range(calls)]
+        return Job(tag, "sweep", SHORT, lambda j, r: done.append(tag), drive=drive, owner=tag, on_started=on_started)
+
+    def slow_started(j):  # slow on its second turn: the window between the queue and the grant
+        turns[0] += 1
+        if turns[0] == 2:
+            window.set()
+            time.sleep(0.3)
+
+    try:
+        sched.submit(job("a", 20, slow_started))
+        sched.submit(job("b", 20))
+        assert window.wait(DEADLINE)
+        if how == "replaced":
+            sched.cancel("a", "sweep")  # as LongJobs._start does before it submits the tab's new job
+            sched.submit(job("a", 3))
+        else:
+            sched.cancel("a", "sweep")
+        assert wait(lambda: "b" in done and (how == "cancelled" or done.count("a") == 1)), (done, dict(sched.by_kind))
+        assert wait(lambda: sched.running() == 0)
+        assert not any(t == "a" and cancelled for t, cancelled in log)  # no call of a cancelled job
+        assert sched.by_kind["sweep", "cancelled"] == 1
+    finally:
+        t0 = time.monotonic()
+        sched.close()
+        closing = time.monotonic() - t0
+    assert closing < scheduler_mod.CLOSE_WAIT and not any(t.is_alive() for t in sched._threads + sched._drivers)

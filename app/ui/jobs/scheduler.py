@@ -31,7 +31,8 @@
   the worker thread, or ``drive(runner, progress, cancel, priority)``, a closure run in the
   worker thread that makes many calls of that worker's runner (a tuning: one call per
   generation, :func:`app.core.studies.tune.evaluate_with`). Sessions are told their queue position ("queued (k ahead)").
-* Callbacks run in the worker thread (a long job's, but ``on_started``, in its driver thread); an exception in a simulation or in a callback is handed to
+* Callbacks run in the worker thread (a long job's in its driver thread, except ``on_started``,
+  which runs in the worker thread that grants each turn); an exception in a simulation or in a callback is handed to
   the job's ``on_error`` and the worker goes on.
 * Where the simulations run is the ``executor``'s business (:mod:`app.core.run.executors`): each
   worker thread gets a runner and calls ``runner.call(fn, *args, progress=, cancel=,
@@ -345,12 +346,19 @@ class Scheduler:
                 self._cond.wait()
         return None
 
+    def _count(self, job: Job, event: str) -> None:
+        """Count ``job``'s ``event`` (under the lock: workers and long jobs' drivers count at once)."""
+        with self._cond:
+            setattr(self, event, getattr(self, event) + 1)
+            self.by_kind[job.kind, event] += 1
+
     def _safe(self, job: Job, fn: Callable, *args) -> bool:
         try:
             fn(*args)
             return True
         except Exception:
-            self.failed += 1
+            with self._cond:
+                self.failed += 1
             if job.on_error is not None and fn is not job.on_error:
                 try:
                     job.on_error(job, traceback.format_exc(limit=3))
@@ -399,8 +407,7 @@ class Scheduler:
                 return
             self._announce()
             if job.lane is None:  # (a long job's later turns are not new jobs)
-                self.started += 1
-                self.by_kind[job.kind, "started"] += 1
+                self._count(job, "started")
             if job.on_started is not None:  # a queued job says it runs now, not at its first progress
                 self._safe(job, job.on_started, job)
             stale = lambda j=job: j.cancelled or self._closed  # noqa: E731
@@ -457,18 +464,14 @@ class Scheduler:
                 result = self._call(lane.hold() if lane is not None else runner, job,
                                     progress if job.on_progress is not None else None, stale)
             if stale() or (isinstance(result, Result) and result.status == "cancelled"):
-                self.cancelled += 1
-                self.by_kind[job.kind, "cancelled"] += 1
+                self._count(job, "cancelled")
             else:
-                self.finished += 1
-                self.by_kind[job.kind, "finished"] += 1
+                self._count(job, "finished")
                 self._safe(job, job.on_done, job, result)
         except Stopped:  # cancelled (or the server stops) while it waited for its next turn
-            self.cancelled += 1
-            self.by_kind[job.kind, "cancelled"] += 1
+            self._count(job, "cancelled")
         except Exception:  # a failing simulation must not take the worker with it
-            self.failed += 1
-            self.by_kind[job.kind, "failed"] += 1
+            self._count(job, "failed")
             if job.on_error is not None and not self._closed:  # (a stopping scheduler's aborted children: no one to tell)
                 self._safe(job, job.on_error, job, traceback.format_exc(limit=3))
 

@@ -117,7 +117,8 @@ class TuneView(BackgroundView):
                 self.bounds = gui.add_dropdown("Bounds", tuple(BOUNDS), initial_value=tuple(BOUNDS)[0])
             self.budget = gui.add_slider("Evaluations", 20, 2000, 10, 200)
             self.seconds = gui.add_number("Time limit (s, 0 = none)", 0.0, min=0.0, step=10.0,
-                                          hint="stop after the generation that ends past it (the best so far is the answer)")
+                                          hint="wall time from the start, waits for its turn included: stop after the generation "
+                                               "that ends past it (the best so far is the answer)")
             self.seed = gui.add_number("Tuning seed", 0, min=0, max=2**31 - 1, step=1)
         on(self.objective, lambda _e: setattr(self.weight, "visible", self.objective.value == OBJECTIVES["iae_tv"]))
         on(self.peak, lambda _e: setattr(self.peak_value, "visible", self.peak.value == PEAKS[1]))

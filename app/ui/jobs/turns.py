@@ -55,8 +55,12 @@ class Lane:
     # ---- the worker's side -------------------------------------------------------------
     def grant(self, runner: Any, start: Callable[[], None] | None = None) -> None:
         """Give the job a turn on ``runner`` (``start``: its driver thread, for the first turn)
-        and wait until it gives the turn back (it yielded, or it ended)."""
+        and wait until it gives the turn back (it yielded, or it ended). A job that ended
+        meanwhile (cancelled between the queue and this grant: its driver saw it and stopped)
+        takes no turn: nobody would give it back."""
         with self.cond:
+            if self.ended:
+                return
             self.runner, self.held, self.since, self.used = runner, True, time.monotonic(), False
             self.turns += 1
             mine = self.turns
@@ -81,7 +85,7 @@ class Lane:
                 self.held = False
                 self.cond.notify_all()  # the worker goes on to the next job
             self.cond.wait_for(lambda: self.held or self.stale())
-            if not self.held:
+            if not self.held or self.stale():  # (cancelled as the grant came: not one more call)
                 raise Stopped()
             self.used = True
             return self.runner
