@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -221,11 +220,12 @@ def map_in_slices(call: Callable[..., object], base: Scenario, x_field: str, x_v
     """:func:`gain_map` as consecutive slices of at most ``rows`` rows, one
     ``call(map_rows, base, …, progress=, cancel=)`` each (a runner's call, so that a long job can
     yield its turn between slices: :mod:`app.ui.jobs.turns`), joined in order: the same map bit
-    for bit (as :func:`split_map`'s blocks; ``elapsed`` the wall time of all slices). ``progress``
+    for bit (as :func:`split_map`'s blocks; ``elapsed`` the slices' own times summed: a long job's
+    waits between its turns are not the map's). ``progress``
     is told the fraction of the whole map; None if cancelled."""
     check_axes(x_field, y_field)
     check_map(base, x_values, y_values)
-    start, n, blocks = time.perf_counter(), len(y_values), []
+    n, blocks = len(y_values), []
     for a in range(0, n, max(1, rows)):
         b = min(n, a + max(1, rows))
         tell = None if progress is None else (lambda f, *_s, a=a, b=b: progress((a + f * (b - a)) / n))
@@ -233,7 +233,7 @@ def map_in_slices(call: Callable[..., object], base: Scenario, x_field: str, x_v
         if part is None or (cancel is not None and cancel()):
             return None
         blocks.append(part)
-    return _join_rows(base, x_field, x_values, y_field, y_values, blocks, time.perf_counter() - start)
+    return _join_rows(base, x_field, x_values, y_field, y_values, blocks, sum(b.elapsed for b in blocks))
 
 
 @splittable(split_map)

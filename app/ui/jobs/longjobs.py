@@ -101,7 +101,8 @@ class LongJobs:
             return
         jobs = f"{ahead} long job{'s' * (ahead != 1)}"
         if not job.started:
-            self.view.say(f"queued: {jobs} ahead (one runs at a time on this server, in turns of a few seconds)")
+            self.view.say("starting…" if ahead == 0 else
+                          f"queued: {jobs} ahead (one runs at a time on this server, in turns of a few seconds)")
         else:  # between its turns
             self.view.say(f"paused at {self.view.progress.value:.0f} %: {jobs} take{'s' * (ahead == 1)} a turn first "
                           "(long jobs share this server in turns of a few seconds)")
