@@ -225,9 +225,9 @@ def map_in_slices(call: Callable[..., object], base: Scenario, x_field: str, x_v
     is told the fraction of the whole map; None if cancelled."""
     check_axes(x_field, y_field)
     check_map(base, x_values, y_values)
-    n, blocks = len(y_values), []
-    for a in range(0, n, max(1, rows)):
-        b = min(n, a + max(1, rows))
+    n, step, blocks = len(y_values), max(1, rows), []
+    for a in range(0, n, step):
+        b = min(n, a + step)
         tell = None if progress is None else (lambda f, *_s, a=a, b=b: progress((a + f * (b - a)) / n))
         part = call(map_rows, base, x_field, x_values, y_field, y_values[a:b], progress=tell, cancel=cancel)
         if part is None or (cancel is not None and cancel()):

@@ -12,6 +12,7 @@ is :func:`app.core.studies.sweep.gain_map` as a long job of the shared scheduler
 from __future__ import annotations
 
 import html
+import math
 from typing import Any, Callable
 
 import numpy as np
@@ -160,12 +161,12 @@ class GainMapView(BackgroundView):
         map in :data:`MAP_SLICES` slices of rows (at least as many rows per slice as the runner
         runs parts at once), one runner call each: the map's turns end between slices
         (:mod:`app.ui.jobs.turns`). Checked at once, as :meth:`job_call`."""
-        _fn, args = self.job_call(base)
+        _fn, (_base, xf, x, yf, y) = self.job_call(base)
 
         def drive(runner: Any, progress: Callable, cancel: Callable[[], bool], priority: int) -> GainMap | None:
-            rows = max(runner.parts(), -(-len(args[4]) // MAP_SLICES))
+            rows = max(runner.parts(), math.ceil(len(y) / MAP_SLICES))
             call = lambda fn, *a, **kw: runner.call(fn, *a, priority=priority, **kw)  # noqa: E731
-            return map_in_slices(call, *args, rows=rows, progress=progress, cancel=cancel)
+            return map_in_slices(call, base, xf, x, yf, y, rows=rows, progress=progress, cancel=cancel)
 
         return drive
 

@@ -48,7 +48,6 @@ class Lane:
         self.runner: Any = None  # the runner of the worker whose turn the job holds
         self.held = False  # whether the job holds a turn now
         self.since = 0.0  # time.monotonic() of the grant
-        self.turns = 0  # turns granted so far
         self.used = False  # whether the job has used its turn (a call, a progress report) since the grant
         self.ended = False
 
@@ -62,13 +61,11 @@ class Lane:
             if self.ended:
                 return
             self.runner, self.held, self.since, self.used = runner, True, time.monotonic(), False
-            self.turns += 1
-            mine = self.turns
             self.cond.notify_all()
         if start is not None:
             start()
-        with self.cond:
-            self.cond.wait_for(lambda: not self.held or self.turns != mine)
+        with self.cond:  # (no other grant can come meanwhile: the job stays running until this worker lets go)
+            self.cond.wait_for(lambda: not self.held)
 
     # ---- the driver's side -------------------------------------------------------------
     def hold(self) -> Any:
@@ -110,4 +107,4 @@ class LaneRunner:
 
     def parts(self) -> int:
         """How many parts a split call runs at once on the current turn's runner."""
-        return max(1, int(getattr(self.lane.runner, "parts", lambda: 1)()))
+        return self.lane.runner.parts()
