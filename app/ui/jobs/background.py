@@ -48,11 +48,13 @@ class BackgroundView:
         self.progress.visible, self.progress.value = True, 0.0
         self.say(text)
 
+    RETRIED = "a part ran again"  # what :meth:`again` says ran once more (a gain map: a slice of rows)
+
     def again(self, why: str) -> None:
-        """The job runs once more from the start (its process died: ``why``); its status says so
-        until the next job starts."""
-        self.note = f" — run again from the start: {why.split(';')[0]}"
-        self.progressed(0.0)
+        """A call of the job ran once more on a fresh process (the one before died: ``why``); the
+        job goes on from where it was, and its status says so until the next job starts."""
+        self.note = f" — {self.RETRIED}: {why.split(';')[0]}"
+        self.progressed(self.progress.value / 100.0)
 
     def progressed(self, fraction: float, snapshot: Any = None) -> None:
         """The job's progress (``snapshot``: its partial result, for views that draw one)."""

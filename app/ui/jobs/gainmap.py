@@ -105,6 +105,8 @@ def heat_html(gm: GainMap, key: str, current: tuple[float, float] | None) -> str
 class GainMapView(BackgroundView):
     """Controls, heat maps, Pareto front and 3D tiles of the gain map; ``load`` applies a cell."""
 
+    RETRIED = "a slice of rows ran again"  # (its process died mid-slice: the map goes on)
+
     def __init__(self, gui: Any, scene: Any, load: Callable[[Scenario], None]):
         self.gui, self.scene, self.load = gui, scene, load
         self.map: GainMap | None = None
@@ -169,12 +171,6 @@ class GainMapView(BackgroundView):
             return map_in_slices(call, base, xf, x, yf, y, rows=rows, progress=progress, cancel=cancel)
 
         return drive
-
-    def again(self, why: str) -> None:
-        """A slice's process died mid-call: that slice runs once more on a fresh one (the map
-        goes on); the status says so until the next job starts."""
-        self.note = f" — a slice of rows ran again: {why.split(';')[0]}"
-        self.progressed(self.progress.value / 100.0)
 
     def show(self, gm: GainMap) -> None:
         """Heat maps, front, summary and tiles of ``gm``; ``self.map`` is set last (tests wait for it)."""
